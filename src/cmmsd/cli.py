@@ -52,7 +52,35 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-SCENARIOS = ("paper", "robot")
+SCENARIOS = ("paper", "robot", "workspace")
+
+
+def _simulate_workspace(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from .experiments import run_workspace_study
+    from .io import render_workspace_report, write_results, write_text
+    from .plotting import save_workspace_figure
+
+    out = Path(args.out)
+    with Console(stderr=True).status("learning the X axis over the workspace"):
+        summary = run_workspace_study(seed=args.seed)
+        save_workspace_figure(summary, out / "workspace_map.png")
+        write_results(out / "results.json", summary)
+        report = render_workspace_report(summary)
+        write_text(out / "report.md", report)
+    table = Table(title="moves never learned: the map's schedule against their own optimum")
+    for column in ("move x \\[m]", "z \\[m]", "map jerk", "own jerk", "error", "trusted"):
+        table.add_column(column, justify="right")
+    for t in summary["tests"]:
+        x0, x1, z0, z1 = t["move"]
+        table.add_row(f"{x0:g} -> {x1:g}", f"{z0:g} -> {z1:g}", f"{t['map']['jerk']:.2f}",
+                      f"{t['own']['jerk']:.2f}", f"{t['jerk_error_vs_own'] * 100:+.2f} %",
+                      "yes" if t["map"]["trusted"] else "no")
+    Console().print(table)
+    Console().print(f"wrote {out / 'report.md'}, {out / 'results.json'} and workspace_map.png")
+    return 0
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -62,6 +90,8 @@ def _simulate(args: argparse.Namespace) -> int:
     from .io import render_simulation_report, write_results, write_text
     from .plotting import save_simulation_figures
 
+    if args.scenario == "workspace":
+        return _simulate_workspace(args)
     console = Console(stderr=True)
     out = Path(args.out)
     with console.status(f"simulating the {args.scenario} scenario"):
@@ -206,7 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "results.json and report.md")
     simulate.add_argument("--scenario", choices=SCENARIOS, default="robot",
                           help="paper: the Section V axis; robot: the 3-axis pick-and-place "
-                               "cycle (default)")
+                               "cycle (default); workspace: the X axis learns a map of its "
+                               "masses and schedules moves it never learned")
     simulate.add_argument("--out", default="simulation", help="output folder")
     simulate.add_argument("--seed", type=int, default=0, help="seed of the noise (default: 0)")
     simulate.set_defaults(handler=_simulate)

@@ -8,14 +8,15 @@ import numpy as np
 import pytest
 
 from cmmsd import AccelerationFeedback, Actuator, Chain, MotorFriction, Sensors, plan_move, simulate
-from cmmsd.learning import PooledLearner, run_jerk_tuning
+from cmmsd.learning import PooledLearner, StabilityGuard, run_jerk_tuning
 
 AXIS = Chain((200.0, 40.0), (0.95e5,), (80.0,))
 FRICTION = MotorFriction(10.0, 5.0, 12.0)
 N = 2500
 
 
-def run_learning(fault=None, chain_at=lambda k: AXIS, actuator=Actuator(), iterations=5):
+def run_learning(fault=None, chain_at=lambda k: AXIS, actuator=Actuator(), iterations=5,
+                 guard=None):
     streams = iter(np.random.SeedSequence(8).spawn(iterations))
     learner = PooledLearner((100.0, 10.0), 100.0, measurement_std=5.0)
     count = {"k": 0}
@@ -30,7 +31,7 @@ def run_learning(fault=None, chain_at=lambda k: AXIS, actuator=Actuator(), itera
         return (fault(k, trial) if fault else trial), move
 
     records = run_jerk_tuning(run, learner, iterations, stiffnesses=(0.95e5,), a_max=4.0,
-                              tune_jerk=True)
+                              tune_jerk=True, guard=guard)
     return records, learner
 
 
@@ -118,3 +119,34 @@ def test_a_learner_says_when_the_masses_are_not_told_apart():
     # the Section V axis, whose load rings against the motor, raises no such warning
     _, normal = run_learning(iterations=2)
     assert not any("do not excite" in e for e in normal.events)
+
+
+GUARD = StabilityGuard(stiffnesses=(0.95e5,), dampings=(80.0,), bandwidth=2 * np.pi * 10,
+                       period=1e-3)
+
+
+def test_masses_that_would_destabilise_the_loop_are_never_applied():
+    # from trial 2 on, the load's accelerometer reads half (a gain fault): the learner
+    # sees a load twice as heavy, within its plausibility range (3x), and learns it; AF
+    # with m2 = 80 kg on the real 40 kg load is unstable (positive acceleration feedback)
+    def half_gain(k, trial):
+        if k < 2:
+            return trial
+        return dataclasses.replace(trial, accelerometers=trial.accelerometers * 0.5)
+
+    unguarded, _ = run_learning(half_gain, iterations=4)
+    assert unguarded[-1].masses[1] == pytest.approx(80.0, rel=0.05)  # applied without guard
+    assert GUARD.spectral_radius(unguarded[-1].masses, AXIS.masses) > 1.0
+
+    records, _ = run_learning(half_gain, iterations=4, guard=GUARD)
+    assert records[0].refused is None and records[1].refused is None
+    assert all(r.refused and "unstable" in r.refused for r in records[2:])
+    for r in records:  # every applied parameter set is stable on the real axis
+        assert GUARD.spectral_radius(r.masses, AXIS.masses) < 1.0
+    assert close(records[-1].masses, AXIS.masses)
+
+
+def test_the_guard_does_not_refuse_good_learning():
+    records, _ = run_learning(iterations=3, guard=GUARD)
+    assert all(r.refused is None for r in records)
+    assert close(records[-1].learned_masses, AXIS.masses)

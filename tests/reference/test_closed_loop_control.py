@@ -72,3 +72,25 @@ def test_sampled_loop_matches_python_control(kind):
     np.testing.assert_allclose(trial.positions[:, 0], response.outputs[0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(trial.force, response.outputs[1], rtol=0,
                                atol=1e-9 * np.abs(trial.force).max())
+
+
+def test_the_stability_guard_predicts_what_the_simulator_does():
+    from cmmsd.learning import StabilityGuard
+
+    axis = Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    guard = StabilityGuard(stiffnesses=(0.95e5,), dampings=(80.0,),
+                           bandwidth=2 * np.pi * 10, period=1e-3)
+    start = np.array([0.0, 1e-4, 0.0, 0.0])  # the load displaced by 0.1 mm, at rest
+    for masses, stable in (((200.0, 40.0), True), ((200.0, 80.0), False)):
+        radius = guard.spectral_radius(masses, axis.masses)
+        assert (radius < 1.0) == stable
+        trial = simulate(axis, AccelerationFeedback.from_bandwidth(masses, 2 * np.pi * 10),
+                         None, 8000, initial_state=start)
+        swing = np.abs(trial.positions[:, 1] - trial.positions[:, 0])
+        early, late = swing[:1000].max(), swing[-1000:].max()
+        # the load's swing decays or grows by the spectral radius per sample
+        assert (late < early) == stable
+        assert late / early == pytest.approx(radius ** 7000, rel=0.3)
+    assert guard.refusal((200.0, 40.0)) is None
+    # a load of 10 kg, three deviations below the estimate, makes this loop unstable
+    assert "unstable" in guard.refusal((200.0, 40.0), accepted=None, std=(0.0, 10.0))

@@ -81,3 +81,45 @@ def test_schema_refuses_unknown_signals():
                   period=1e-3)
     with pytest.raises(LogFormatError, match=r"must map the canonical signal 'force'"):
         LogSchema({"encoder": SignalSpec("x")}, period=1e-3)
+
+
+@pytest.fixture(scope="module")
+def move_log(tmp_path_factory):
+    """A simulated 900 mm move of the Section V axis, exported in the canonical CSV."""
+    chain = Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    move = plan_move(0.9, 2.0, 4.0, 34.0)
+    trial = simulate(chain, AccelerationFeedback.from_bandwidth(chain.masses, 62.8), move, 2000,
+                     sensors=Sensors(), rng=np.random.default_rng(1))
+    path = write_log_csv(tmp_path_factory.mktemp("units") / "move.csv", trial)
+    return path
+
+
+UNITS = LogSchema({**CANONICAL_CSV.signals, "accelerometer_2": SignalSpec("accelerometer_2")},
+                  time="t")
+
+
+def with_scale(signal, scale):
+    spec = UNITS.signals[signal]
+    return LogSchema({**UNITS.signals, signal: SignalSpec(spec.name, scale=scale)}, time="t")
+
+
+def test_consistent_units_are_accepted(move_log):
+    read_log(move_log, UNITS)
+
+
+@pytest.mark.parametrize("signal, scale, match", [
+    ("encoder", 1e3, r"column encoder.*speed.*mm or encoder counts"),
+    ("reference", 1e3, r"column reference.*times the encoder's excursion"),
+    ("accelerometer_2", 1 / 9.81, r"column accelerometer_2.*0\.10\d* times.*g, not m/s\^2"),
+    ("accelerometer_2", -1.0, r"column accelerometer_2.*wrong units or sign \(sign\)"),
+    ("force", -1.0, r"column force.*opposes the encoder's acceleration"),
+])
+def test_wrong_units_are_detected_and_named(move_log, signal, scale, match):
+    with pytest.raises(LogFormatError, match=match) as error:
+        read_log(move_log, with_scale(signal, scale))
+    assert "move.csv" in str(error.value)
+
+
+def test_unit_checks_can_be_turned_off(move_log):
+    schema = LogSchema(with_scale("force", -1.0).signals, time="t", unit_checks=False)
+    read_log(move_log, schema)

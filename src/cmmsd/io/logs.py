@@ -47,6 +47,8 @@ class LogSchema:
     period: float | None = None
     time: str | None = None
     sampling_tolerance: float = 1e-3  # relative spread of the sample intervals allowed
+    unit_checks: bool = True  # refuse signals whose units are detectably wrong
+    plausible_speed: float = 20.0  # [m/s] no machine axis moves faster
 
     def __post_init__(self) -> None:
         for required in ("encoder", "force"):
@@ -67,7 +69,9 @@ class LogSchema:
             signals = {key: SignalSpec(**value) if isinstance(value, dict) else SignalSpec(value)
                        for key, value in data["signals"].items()}
             return cls(signals=signals, period=data.get("period"), time=data.get("time"),
-                       sampling_tolerance=data.get("sampling_tolerance", 1e-3))
+                       sampling_tolerance=data.get("sampling_tolerance", 1e-3),
+                       unit_checks=data.get("unit_checks", True),
+                       plausible_speed=data.get("plausible_speed", 20.0))
         except (KeyError, TypeError) as error:
             raise LogFormatError(source, data, f"is not a log schema ({error})") from None
 
@@ -198,6 +202,8 @@ def read_log(path: str | os.PathLike[str], schema: LogSchema) -> Trial:
                                  f"does not match the schema's period {period} s")
     accelerometer_names = sorted((k for k in signals if k.startswith("accelerometer_")),
                                  key=lambda k: int(k.split("_")[1]))
+    if schema.unit_checks:
+        _check_units(path, schema, signals, float(period), accelerometer_names)
     accelerometers = (np.column_stack([signals[k] for k in accelerometer_names])
                       if accelerometer_names else np.empty((n, 0)))
     zeros = np.zeros(n)
@@ -205,6 +211,69 @@ def read_log(path: str | os.PathLike[str], schema: LogSchema) -> Trial:
                  reference_velocity=zeros, reference_acceleration=zeros,
                  encoder=signals["encoder"], accelerometers=accelerometers,
                  force_measured=signals["force"])
+
+
+def _check_units(path: Path, schema: LogSchema, signals: dict[str, np.ndarray], period: float,
+                 accelerometer_names: list[str]) -> None:
+    """Refuse what is detectably in the wrong units or sign, from the signals' consistency:
+
+    - the encoder's speed beyond ``plausible_speed`` (mm or counts read as m);
+    - the reference against the encoder: the encoder follows it, so their excursions must
+      agree within a factor 2 (one of them in other units);
+    - each accelerometer against the encoder's second derivative, both low-passed far
+      below any flexible mode (2 Hz, where the chain moves as one body): their ratio must
+      lie within a factor 2 (g read as m/s^2 gives 0.1, a sign error -1);
+    - the force against the encoder's acceleration, low-passed the same: positive (a
+      force that decelerates the motor when pushing it is a sign error).
+
+    The force's scale cannot be checked without the mass, which is what is learned."""
+    import scipy.signal
+
+    encoder = signals["encoder"]
+    name = schema.signals["encoder"].name
+    n = encoder.size
+    speed = np.abs(np.diff(encoder)) / period
+    if speed.size and float(np.quantile(speed, 0.999)) > schema.plausible_speed:
+        raise LogFormatError(f"{path.name}: column {name}",
+                             f"speed {float(np.quantile(speed, 0.999)):.4g} m/s",
+                             f"must be below {schema.plausible_speed:g} m/s for a machine axis: "
+                             "is it in mm or encoder counts? (set the schema's scale)")
+    excursion = float(np.ptp(encoder))
+    if "reference" in signals and excursion > 0:
+        ratio = float(np.ptp(signals["reference"])) / excursion
+        if not 0.5 <= ratio <= 2.0:
+            raise LogFormatError(f"{path.name}: column {schema.signals['reference'].name}",
+                                 f"{ratio:.4g} times the encoder's excursion",
+                                 "must agree with the encoder it is followed by within a "
+                                 "factor 2: one of them is in other units")
+    cutoff = min(2.0, 0.1 / period)
+    if n < 200 or excursion == 0:
+        return
+    sos = scipy.signal.butter(2, cutoff, fs=1.0 / period, output="sos")
+    smooth = scipy.signal.sosfiltfilt(sos, encoder)
+    acceleration = np.gradient(np.gradient(smooth, period), period)
+    edge = min(n // 10, int(round(0.1 / period)))  # padding keeps the filters' edges mild
+    core = slice(edge, n - edge)
+    energy = float(acceleration[core] @ acceleration[core])
+    if energy <= 0 or np.sqrt(energy / max(n - 2 * edge, 1)) < 1e-3:
+        return  # too little motion to tell
+
+    def ratio(signal: np.ndarray) -> float:
+        low = scipy.signal.sosfiltfilt(sos, signal)
+        low = low - np.mean(low[core])
+        return float(low[core] @ acceleration[core] / energy)
+
+    for canonical in accelerometer_names:
+        gain = ratio(signals[canonical])
+        if not 0.5 <= gain <= 2.0:
+            hint = " (sign)" if gain < 0 else (" (g, not m/s^2?)" if 0.05 < gain < 0.2 else "")
+            raise LogFormatError(f"{path.name}: column {schema.signals[canonical].name}",
+                                 f"{gain:.4g} times the encoder's acceleration below {cutoff:g} Hz",
+                                 f"must be within a factor 2 of it: wrong units or sign{hint}")
+    if ratio(signals["force"]) <= 0:
+        raise LogFormatError(f"{path.name}: column {schema.signals['force'].name}",
+                             "opposes the encoder's acceleration", "must push the way the motor "
+                             "accelerates: a sign error (set a negative scale)")
 
 
 def write_log_csv(path: str | os.PathLike[str], trial: Trial) -> Path:

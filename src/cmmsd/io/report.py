@@ -316,3 +316,52 @@ def render_simulation_report(summary: dict) -> str:
         lines += ["", "![path](path.png)"]
     lines += ["", "All numbers are also in `results.json`.", ""]
     return "\n".join(lines)
+
+
+def render_workspace_report(summary: dict) -> str:
+    """report.md of ``cmmsd simulate --scenario workspace``: the learned map of the X
+    axis's masses, and moves it never learned against their own learned optimum."""
+    s = summary
+    lines = ["# cmmsd simulate --scenario workspace", "",
+             f"Seed {s['seed']}. The robot's X axis learns a map of its modal masses over "
+             "(x, z) from the training moves below, every sample tagged with where it was "
+             "taken (the X load mass grows as the Z column extends). The map then schedules "
+             "the acceleration-feedback masses and the eq. (6) jerk of test moves it never "
+             "learned; each is compared with the same move's own learned optimum (the pooled "
+             "learner run on that move alone) and with the truth. The stiffness is known "
+             "(the paper's premise); only the masses are learned.", "",
+             "## Training (the jerk re-planned from the map after every trial)", "",
+             "| trial | move x [m] | z [m] | jerk [m/s^3] | learned at the move's centre [kg] "
+             "| true [kg] | load settles [s] |", "|---|---|---|---|---|---|---|"]
+    for i, t in enumerate(s["training"]):
+        x0, x1, z0, z1 = t["move"]
+        settle = "-" if t["settle_time"] is None else f"{t['settle_time']:.3f}"
+        lines.append(f"| {i + 1} | {x0:g} -> {x1:g} | {z0:g} -> {z1:g} | {t['jerk']:.2f} | "
+                     + ", ".join(f"{m:.2f}" for m in t["learned_at_centre"]) + " | "
+                     + ", ".join(f"{m:.2f}" for m in t["true_at_centre"]) + f" | {settle} |")
+    lines += ["", "## Moves never learned", "",
+              "| move x [m] | z [m] | map masses +- std [kg] | map jerk (+-2 std) [m/s^3] "
+              "| own learned jerk | true jerk | jerk vs own | settles, map / own [s] "
+              "| trusted |", "|---|---|---|---|---|---|---|---|---|"]
+    worst = 0.0
+    for t in s["tests"]:
+        x0, x1, z0, z1 = t["move"]
+        m = t["map"]
+        masses = ", ".join(f"{a:.2f} +- {b:.2f}" for a, b in zip(m["masses"], m["std"]))
+        settle = " / ".join("-" if v is None else f"{v:.4f}"
+                            for v in (m["settle_time"], t["own"]["settle_time"]))
+        worst = max(worst, abs(t["jerk_error_vs_own"]))
+        lines.append(f"| {x0:g} -> {x1:g} | {z0:g} -> {z1:g} | {masses} | {m['jerk']:.2f} "
+                     f"({m['jerk_interval'][0]:.2f} .. {m['jerk_interval'][1]:.2f}) | "
+                     f"{t['own']['jerk']:.2f} | {t['true']['jerk']:.2f} | "
+                     f"{t['jerk_error_vs_own'] * 100:+.2f} % | {settle} | "
+                     f"{'yes' if m['trusted'] else 'no'} |")
+    lines += ["", f"Largest jerk error of a scheduled move against its own learned optimum: "
+                  f"{worst * 100:.2f} %.", "",
+              "Friction learned with the map: " + ", ".join(
+                  f"{k} {v:.3g}" for k, v in s["friction"].items()) + ".", ""]
+    if s["events"]:
+        lines += ["What the learner reported:", ""] + [f"- {e}" for e in s["events"]] + [""]
+    lines += ["![the learned map](workspace_map.png)", "",
+              "All numbers are also in `results.json`.", ""]
+    return "\n".join(lines)

@@ -25,6 +25,7 @@ from .kalman import ModalMassEstimator
 
 if TYPE_CHECKING:
     from .learners import PaperFilter, PooledLearner
+    from .stability import StabilityGuard
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,6 +40,9 @@ class IterationRecord:
         trial, move: what was run.
         plan: what the planner was given besides the masses: the jerk, or the design
             (for example a Shaper) when the loop tunes something else.
+        refused: why the learned masses were not applied (a ``StabilityGuard`` found a
+            plant they would destabilise), or None; when refused, the next trial keeps
+            this trial's masses.
     """
 
     iteration: int
@@ -48,6 +52,7 @@ class IterationRecord:
     trial: Trial
     move: Move
     plan: object = None
+    refused: str | None = None
 
 
 def jerk_from_masses(masses: tuple[float, ...] | np.ndarray, stiffnesses: tuple[float, ...],
@@ -72,6 +77,7 @@ def run_jerk_tuning(
     fixed_jerk: float = math.inf,
     regression_cutoff: float | None = None,
     design: Callable[[tuple[float, ...]], object] | None = None,
+    guard: "StabilityGuard | None" = None,
 ) -> list[IterationRecord]:
     """Run ``n_iterations`` trials of steps 1-4 and record each.
 
@@ -79,6 +85,8 @@ def run_jerk_tuning(
     ``fixed_jerk`` (the paper's Figs. 5-6 use the bang-bang profile, ``inf``).
     ``design(masses)`` replaces step 3's jerk rule: whatever it returns (a shaper, say) is
     given to ``run_trial(masses, design(masses))``.
+    ``guard`` checks the learned masses before they are applied: refused masses are
+    recorded, and the next trial runs with the last accepted ones.
     """
     if isinstance(n_iterations, bool) or not isinstance(n_iterations, int) or n_iterations < 1:
         raise LearningError("n_iterations", n_iterations, "must be an integer >= 1")
@@ -88,6 +96,7 @@ def run_jerk_tuning(
                                          else {"cutoff": regression_cutoff}))
                if isinstance(estimator, ModalMassEstimator) else estimator)
     masses = tuple(float(m) for m in learner.prior_masses)
+    learned_before = False  # the prior guess is no plant to check a candidate against
     records: list[IterationRecord] = []
     for iteration in range(n_iterations):
         if design is not None:
@@ -101,8 +110,22 @@ def run_jerk_tuning(
         if np.any(learned <= 0.0):
             raise LearningError("learned_masses", tuple(learned),
                                 "must stay > 0 kg; the trial did not excite the masses")
+        refused = None
+        if guard is not None:
+            refused = guard.refusal(learned, _mass_std(learner),
+                                    masses if learned_before else None)
         records.append(IterationRecord(iteration=iteration, masses=masses, jerk=jerk,
                                        learned_masses=tuple(float(x) for x in learned),
-                                       trial=trial, move=move, plan=plan))
-        masses = tuple(float(x) for x in learned)
+                                       trial=trial, move=move, plan=plan, refused=refused))
+        if refused is None:
+            masses = tuple(float(x) for x in learned)
+            learned_before = True
     return records
+
+
+def _mass_std(learner) -> np.ndarray | None:
+    """The standard deviations of the masses a learner just learned, when it has them."""
+    state = getattr(getattr(learner, "estimator", None), "state", None)
+    if state is None or not hasattr(state, "std"):
+        return None
+    return np.asarray(state.std[:learner.n_masses])

@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import LearningError
 from ..sim import Trial
 from .kalman import ModalMassEstimator, stop_stage_mean
-from .pooled import FrictionTerms, PooledEstimator, identification_signals
+from .pooled import FrictionTerms, PooledEstimator, identification_samples
 from .regression import DEFAULT_CUTOFF, regression_signals
 
 
@@ -64,6 +64,8 @@ class PooledLearner:
         self.cutoff = cutoff
         self.prior_masses = masses
         self.n_masses = masses.size
+        self.n_mass_parameters = masses.size
+        self.estimator_prior = np.concatenate((masses, np.zeros(n_terms)))
         self.estimator = PooledEstimator(
             names, np.concatenate((masses, np.zeros(n_terms))),
             np.concatenate((np.broadcast_to(mass_std, masses.shape), np.full(n_terms, friction_std))),
@@ -92,6 +94,28 @@ class PooledLearner:
         return float(np.sqrt(scipy.stats.chi2.isf(self.outlier_probability, 1)))
 
     def update(self, trial: Trial, move) -> np.ndarray:
+        """Learn from one trial; return the masses to use next [kg]."""
+        return self._learn(trial, None)
+
+    # hooks that a learner over the workspace (cmmsd.learning.workspace) replaces
+    def _rows(self, observation: np.ndarray, samples: np.ndarray, positions) -> np.ndarray:
+        """The observation rows in the estimator's parameters (here: the masses)."""
+        return observation
+
+    def _forget_masses(self, information: np.ndarray) -> np.ndarray:
+        """The information after a detected change: the masses' prior again."""
+        k = self.n_mass_parameters
+        information = information.copy()
+        information[:k, :] = 0.0
+        information[:, :k] = 0.0
+        information[np.arange(k), np.arange(k)] = 1.0 / 100.0**2
+        return information
+
+    def _mass_information(self, state, positions) -> np.ndarray:
+        """The information on the chain's masses where the trial was taken."""
+        return state.information[:self.n_masses, :self.n_masses]
+
+    def _learn(self, trial: Trial, positions) -> np.ndarray:
         if trial.n_masses != self.n_masses:
             raise LearningError("trial", f"{trial.n_masses} masses",
                                 f"must have the learner's {self.n_masses}")
@@ -103,46 +127,48 @@ class PooledLearner:
         reach = int(round(3.0 / (self.cutoff * trial.period)))
         exclude = np.convolve(faulty, np.ones(2 * reach + 1), mode="same") > 0 \
             if faulty.any() else None
-        observation, _, force = identification_signals(
+        observation, _, force, samples = identification_samples(
             trial, self.friction, cutoff=self.cutoff, decimation=1, drop=reach,
             moving_only=self.friction is not None, exclude=exclude)
+        observation = self._rows(observation, samples, positions)
         previous = self.estimator.state
         observation, force = self._gate(observation, force, previous)
         if previous.iterations > 0 and self._changed(observation, force, previous):
             # the machine changed: forget the masses (keep the friction), learn afresh
             self.events.append(f"trial {previous.iterations}: the residuals left their band, "
                                "a change of the masses is assumed; their covariance is reset")
-            information = previous.information.copy()
-            k = self.n_masses
-            information[:k, :] = 0.0
-            information[:, :k] = 0.0
-            information[np.arange(k), np.arange(k)] = 1.0 / 100.0**2
-            self.estimator.state = dataclasses.replace(previous, information=information)
+            self.estimator.state = dataclasses.replace(
+                previous, information=self._forget_masses(previous.information))
         state = self.estimator.update(observation, force)
-        masses = state.mean[:self.n_masses].copy()
-        block = state.information[:self.n_masses, :self.n_masses]
+        k = self.n_mass_parameters
+        masses = state.mean[:k].copy()
+        block = self._mass_information(state, positions)
         scale = np.sqrt(np.diag(block))
         condition = float(np.linalg.cond(block / np.outer(scale, scale)))
         if self.n_masses > 1 and condition > self.identifiability_limit:
             self.events.append(f"trial {previous.iterations}: the trials do not excite the "
                                f"masses separately (condition number {condition:.3g}); only "
                                "their combination is learned")
+        # plausible: within plausible_step of the current estimate where that is known
+        # (relative std below 10 %), within plausible_range of the prior elsewhere
+        prior = self.estimator_prior[:k]
+        low, high = (f * prior for f in self.plausible_range)
         if previous.iterations > 0:
-            current = previous.mean[:self.n_masses]
-            low, high = current / self.plausible_step, current * self.plausible_step
-        else:
-            low, high = (f * self.prior_masses for f in self.plausible_range)
+            current = previous.mean[:k]
+            known = previous.std[:k] <= 0.1 * np.abs(current)
+            low = np.where(known, current / self.plausible_step, low)
+            high = np.where(known, current * self.plausible_step, high)
         if np.any(masses < low) or np.any(masses > high) or not np.all(np.isfinite(masses)):
             self.events.append(f"trial {previous.iterations}: learned masses "
-                               f"{np.round(masses, 2).tolist()} outside the plausible range; "
-                               "rolled back to the last good estimate")
+                               f"{np.round(masses, 2).tolist()[:8]} outside the plausible "
+                               "range; rolled back to the last good estimate")
             self.estimator.state = previous
-            return previous.mean[:self.n_masses].copy()
+            return previous.mean[:k].copy()
         return masses
 
     def _repair_sensors(self, trial: Trial):
         """Raw samples that cannot be trusted are repaired before any filter smears them:
-        force spikes (beyond twice the gate in robust deviations from a 9-sample median)
+        force spikes (beyond twice the gate in deviations from a 9-sample median)
         are bridged by interpolation; accelerometer samples that are NaN or stuck (exactly
         constant for 50 samples while the motor accelerates) are bridged for the filters
         and returned as faulty, to be left out with the filters' reach around them."""
@@ -153,8 +179,13 @@ class PooledLearner:
         force = trial.force_measured.copy()
         median = scipy.signal.medfilt(force, 9)
         deviation = force - median
-        scale = 1.4826 * np.median(np.abs(deviation)) + 1e-12
-        spikes = np.abs(deviation) > 2 * self.gate * scale  # twice the gate: spikes only
+        # the scale is the larger of the robust deviation and what the 99th percentile
+        # implies for a normal law: a drive's own single-sample force steps (its
+        # derivative term on a quantised encoder) are signal, not spikes, and they are
+        # more than 1 % of the samples; a sensor's spikes are fewer
+        magnitude = np.abs(deviation)
+        scale = max(1.4826 * np.median(magnitude), np.quantile(magnitude, 0.99) / 2.576) + 1e-12
+        spikes = magnitude > 2 * self.gate * scale  # twice the gate: spikes only
         if spikes.any():
             self.events.append(f"trial {self.estimator.state.iterations}: {int(spikes.sum())} "
                                "spikes in the raw signals, bridged")
@@ -202,11 +233,17 @@ class PooledLearner:
         """The previous estimate predicts this trial's force ``change_ratio`` times worse
         (RMS) than the trial's own best fit: the machine changed, or the estimate diverged.
         Comparing with the trial's own fit keeps an imperfect model (unmodelled friction)
-        from reading as a change."""
+        from reading as a change. The part of the prediction error that the previous
+        estimate's own uncertainty can explain is not counted: the mean of ``(x^T d)^2``
+        for an error d ~ N(0, P) has the expectation ``mean(x^T P x)`` and is dominated by
+        a few directions of P, so up to 9 times that (3 deviations of one chi-square
+        degree of freedom) is allowed. A trial where the learner knew little (a new place
+        in the workspace) is then no change."""
         fit, *_ = np.linalg.lstsq(observation, force, rcond=None)
         own = np.sqrt(np.mean((force - observation @ fit) ** 2)) + 1e-12
-        previous = np.sqrt(np.mean((force - observation @ state.mean) ** 2))
-        return bool(previous / own > self.change_ratio)
+        predicted = np.mean((force - observation @ state.mean) ** 2)
+        expected = np.mean(np.einsum("ij,jk,ik->i", observation, state.covariance, observation))
+        return bool(np.sqrt(max(predicted - 9.0 * expected, 0.0)) / own > self.change_ratio)
 
     @property
     def parameters(self) -> dict[str, float]:

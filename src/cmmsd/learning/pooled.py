@@ -78,6 +78,18 @@ def identification_signals(trial: Trial, terms: FrictionTerms | None = None,
     than ``terms.deadband`` are left out (their static friction is unknown); samples
     flagged in ``exclude`` (faulty sensors) are left out too.
     """
+    observation, names, force, _ = identification_samples(
+        trial, terms, cutoff, decimation, drop, moving_only, exclude)
+    return observation, names, force
+
+
+def identification_samples(trial: Trial, terms: FrictionTerms | None = None,
+                           cutoff: float = 100.0, decimation: int = 10, drop: int = 49,
+                           moving_only: bool = False, exclude: np.ndarray | None = None,
+                           ) -> tuple[np.ndarray, list[str], np.ndarray, np.ndarray | None]:
+    """``identification_signals`` and, without decimation, the indices of the trial's
+    samples the rows come from (None with decimation), so that each row can be tagged
+    with where in the workspace it was taken."""
     fc = positive("cutoff", cutoff, LearningError)
     if fc >= 0.5 / trial.period:
         raise LearningError("cutoff", fc, f"must be below the Nyquist frequency {0.5 / trial.period} Hz")
@@ -109,7 +121,8 @@ def identification_signals(trial: Trial, terms: FrictionTerms | None = None,
         observation = scipy.signal.decimate(observation, decimation, ftype="iir", axis=0,
                                             zero_phase=True)
         force = scipy.signal.decimate(force, decimation, ftype="iir", zero_phase=True)
-    return observation, names, force
+        return observation, names, force, None
+    return observation, names, force, np.flatnonzero(keep)
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,21 +156,34 @@ class PooledEstimator:
         prior_mean, prior_std: the prior per parameter.
         measurement_std: sqrt(R) of one sample's equation [N].
         drift_std: per-trial drift of each parameter (Omega's diagonal square roots).
+        prior_information: a full prior information matrix (p, p) instead of
+            ``diag(1 / prior_std**2)``, for priors that couple parameters (a smooth map).
     """
 
     def __init__(self, names: list[str], prior_mean, prior_std, measurement_std: float,
-                 drift_std=0.0) -> None:
+                 drift_std=0.0, prior_information: np.ndarray | None = None) -> None:
         p = len(names)
         mean = np.array(float_tuple("prior_mean", prior_mean, LearningError, length=p))
         std = np.array(float_tuple("prior_std", prior_std, LearningError, length=p))
         if np.any(std <= 0):
             raise LearningError("prior_std", tuple(std), "must all be > 0")
+        if prior_information is None:
+            prior_information = np.diag(1.0 / std**2)
+        else:
+            prior_information = finite_array("prior_information", prior_information,
+                                             LearningError, shape=(p, p))
+            try:
+                np.linalg.cholesky(0.5 * (prior_information + prior_information.T))
+            except np.linalg.LinAlgError:
+                raise LearningError("prior_information", "matrix",
+                                    "must be symmetric positive definite") from None
         self.measurement_variance = positive("measurement_std", measurement_std, LearningError) ** 2
         drift = np.broadcast_to(np.asarray(drift_std, dtype=float), (p,))
         if np.any(drift < 0) or not np.all(np.isfinite(drift)):
             raise LearningError("drift_std", drift_std, "must be >= 0")
         self.drift = np.diag(drift**2)
-        self.state = PooledState(mean=mean, information=np.diag(1.0 / std**2), names=tuple(names))
+        self.state = PooledState(mean=mean, information=np.array(prior_information, dtype=float),
+                                 names=tuple(names))
 
     def update(self, observation: np.ndarray, force: np.ndarray) -> PooledState:
         s = self.state

@@ -273,3 +273,34 @@ def save_convergence_figure(history: list[dict], target) -> Path:
         ax.set_ylabel(name)
     axes[-1, 0].set_xlabel("logs ingested")
     return _save(fig, Path(target))
+
+
+def save_workspace_figure(summary: dict, target) -> Path:
+    """The learned load-side mass of the X axis against z at several x, with its
+    +-2 std band and the truth, the training moves' z and the test moves marked."""
+    m = summary["map"]
+    points = np.asarray(m["points"])
+    mean, std, true = (np.asarray(m[k]) for k in ("mean", "std", "true"))
+    n_masses = mean.shape[1]
+    fig, axes = plt.subplots(1, n_masses, figsize=(5 * n_masses, 3.6), squeeze=False,
+                             layout="constrained")
+    xs = np.unique(points[:, 0])
+    for i, ax in enumerate(axes[0]):
+        for x, color in zip(xs[::5], ("C0", "C1", "C2")):
+            on = np.isclose(points[:, 0], x)
+            z = points[on, 1]
+            ax.plot(z, mean[on, i], color=color, label=f"learned, x = {x:g} m")
+            ax.fill_between(z, mean[on, i] - 2 * std[on, i], mean[on, i] + 2 * std[on, i],
+                            color=color, alpha=0.2)
+            ax.plot(z, true[on, i], "k--", lw=0.8)
+        for t in summary["training"]:
+            ax.axvspan(min(t["move"][2:]) - 0.003, max(t["move"][2:]) + 0.003, color="0.9",
+                       zorder=0)
+        for t in summary["tests"]:
+            ax.errorbar(t["move"][3], t["map"]["masses"][i], 2 * t["map"]["std"][i], fmt="kx")
+        ax.set_xlabel("z [m]")
+        ax.set_ylabel(f"m{i + 1} [kg]")
+        _axes(ax)
+    axes[0, 0].legend(fontsize=7, title="dashed: true; grey: trained z; x: test moves",
+                      title_fontsize=7)
+    return _save(fig, Path(target))

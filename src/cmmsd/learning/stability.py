@@ -1,0 +1,104 @@
+"""A learned parameter set is applied only if the sampled loop it makes is stable.
+
+Acceleration feedback with an overestimated load mass feeds the load's acceleration back
+positively: on the Section V axis (2 % damping, 10 Hz bandwidth, 1 kHz) the sampled
+loop goes unstable once the estimate of m2 is about 1.6 times the truth, well inside
+any plausibility range a learner could state. So before the jerk tuning applies learned
+masses, :class:`StabilityGuard` computes the spectral radius of the sampled closed loop
+(:func:`cmmsd.control.closed_loop.closed_loop_matrix`, equal to the simulator's loop) of
+the candidate controller on every plant the learner cannot rule out: the candidate
+masses moved by up to ``spread`` standard deviations (a grid over that box), and the last
+accepted masses (the machine as it was, if the new data are the fault). The stiffnesses
+and dampings are the ones the user knows (the paper takes K as known; a damping can be
+identified from a log with ``cmmsd resonance``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control import AccelerationFeedback
+from ..control.closed_loop import closed_loop_matrix
+from ..errors import LearningError
+from ..model import Chain
+from ..validation import float_tuple, positive
+
+
+@dataclass(frozen=True)
+class StabilityGuard:
+    """Checks candidate masses before they are applied.
+
+    Attributes:
+        stiffnesses, dampings: the chain's springs [N/m] and dampers [N s/m], known.
+        bandwidth, damping_ratio: how the controller is placed from the masses
+            (``AccelerationFeedback.from_bandwidth``) [rad/s, -].
+        period: sampling period [s].
+        spread: how many standard deviations of the masses the plant may be away.
+        margin: the spectral radius must stay below ``1 - margin``.
+        points_per_mass: plants checked along each mass's +- spread range (odd: the
+            candidate itself is one).
+    """
+
+    stiffnesses: tuple[float, ...]
+    dampings: tuple[float, ...]
+    bandwidth: float
+    period: float
+    damping_ratio: float = 1.0
+    spread: float = 3.0
+    margin: float = 0.0
+    points_per_mass: int = 7
+
+    def __post_init__(self) -> None:
+        k = float_tuple("stiffnesses", self.stiffnesses, LearningError, min_length=1)
+        c = float_tuple("dampings", self.dampings, LearningError, length=len(k))
+        if any(x <= 0 for x in k) or any(x < 0 for x in c):
+            raise LearningError("(stiffnesses, dampings)", (k, c), "must be > 0 and >= 0")
+        object.__setattr__(self, "stiffnesses", k)
+        object.__setattr__(self, "dampings", c)
+        positive("bandwidth", self.bandwidth, LearningError)
+        positive("period", self.period, LearningError)
+        positive("damping_ratio", self.damping_ratio, LearningError)
+        if not (math.isfinite(self.spread) and self.spread >= 0):
+            raise LearningError("spread", self.spread, "must be >= 0 deviations")
+        if isinstance(self.points_per_mass, bool) or not isinstance(self.points_per_mass, int) \
+                or self.points_per_mass < 2:
+            raise LearningError("points_per_mass", self.points_per_mass, "must be an integer >= 2")
+        if not (0.0 <= self.margin < 1.0):
+            raise LearningError("margin", self.margin, "must be in [0, 1)")
+
+    def spectral_radius(self, controller_masses, plant_masses) -> float:
+        controller = AccelerationFeedback.from_bandwidth(controller_masses, self.bandwidth,
+                                                         self.damping_ratio)
+        plant = Chain(tuple(float(m) for m in plant_masses), self.stiffnesses, self.dampings)
+        return float(np.max(np.abs(np.linalg.eigvals(
+            closed_loop_matrix(plant, controller, self.period)))))
+
+    def refusal(self, candidate, std=None, accepted=None) -> str | None:
+        """Why ``candidate`` must not be applied, or None when every plant it may meet
+        (candidate +- spread * std, and the ``accepted`` masses) gives a stable loop."""
+        candidate = np.asarray(candidate, dtype=float)
+        if candidate.size != len(self.stiffnesses) + 1:
+            raise LearningError("candidate", candidate.tolist(),
+                                f"must have {len(self.stiffnesses) + 1} masses")
+        std = np.zeros_like(candidate) if std is None else np.asarray(std, dtype=float)
+        plants = [candidate]
+        if np.any(std > 0):
+            # a grid over the box, not only its corners: the loop's stability is not
+            # monotonic in the plant's masses (a lighter load shifts its mode as well)
+            offsets = np.linspace(-self.spread, self.spread, self.points_per_mass)
+            for steps in itertools.product(offsets, repeat=candidate.size):
+                plants.append(np.maximum(candidate + np.array(steps) * std, 1e-3 * candidate))
+        if accepted is not None:
+            plants.append(np.asarray(accepted, dtype=float))
+        limit = 1.0 - self.margin
+        for plant in plants:
+            radius = self.spectral_radius(candidate, plant)
+            if not radius < limit:
+                return (f"the loop with masses {np.round(candidate, 2).tolist()} would be "
+                        f"unstable on a plant of masses {np.round(plant, 2).tolist()} "
+                        f"(spectral radius {radius:.6f} >= {limit})")
+        return None
