@@ -179,8 +179,13 @@ def _learn(args: argparse.Namespace) -> int:
 
     from .io.session import SessionSettings, ingest, open_session, write_parameters
 
-    settings = SessionSettings(log_schema=args.schema, n_masses=args.masses,
-                               friction=not args.no_friction)
+    import math
+
+    settings = SessionSettings(
+        log_schema=args.schema, n_masses=args.masses, friction=not args.no_friction,
+        prior_masses=tuple(args.prior_masses) if args.prior_masses else (100.0,) * args.masses,
+        bandwidth=2 * math.pi * args.bandwidth_hz, a_max=args.a_max,
+        stiffnesses=tuple(args.stiffness or ()), dampings=tuple(args.damping or ()))
     console = Console()
     session = open_session(args.session, settings)
     for warning in session.warnings:
@@ -197,6 +202,15 @@ def _learn(args: argparse.Namespace) -> int:
     for name, value, std in zip(state.names, state.mean, state.std):
         table.add_row(name, f"{value:.4f}", f"{std:.2g}")
     console.print(table)
+    applied = session.applied
+    if applied is not None and "derivative_gain" in applied:
+        jerk = "none" if applied.get("jerk") is None else f"{applied['jerk']:.3f} m/s^3"
+        console.print(f"controller: k1 {applied['derivative_gain']:.6g} N s/m, "
+                      f"k2 {applied['proportional_gain']:.6g} N/m; jerk {jerk}; "
+                      f"stability: {applied.get('stability')}")
+    if applied is not None and applied.get("refused"):
+        console.print(f"[red]refused:[/red] {applied['refused']}; the controller above is "
+                      "the last one that passed")
     _write_learning_report(session)
     console.print(f"wrote {parameters} and {Path(args.session) / 'report.md'}")
     return 0
@@ -214,6 +228,18 @@ def _write_learning_report(session) -> None:
     for entry in session.history:
         lines.append(f"| {entry['log']} | " + " | ".join(
             f"{entry['parameters'][n]:.4f}" for n in session.estimator.state.names) + " |")
+    applied = session.applied
+    if applied is not None and "derivative_gain" in applied:
+        lines += ["", f"Controller applied: masses {', '.join(f'{m:.3f}' for m in applied['masses'])}"
+                  f" kg, k1 = {applied['derivative_gain']:.6g} N s/m, k2 = "
+                  f"{applied['proportional_gain']:.6g} N/m, jerk "
+                  f"{'none' if applied['jerk'] is None else format(applied['jerk'], '.3f')}; "
+                  f"stability: {applied['stability']}."]
+    if applied is not None and applied.get("refused"):
+        lines += ["", f"**Refused** the newest estimate: {applied['refused']}."]
+    for entry in session.history:
+        for event in entry.get("events", []):
+            lines += [f"- {entry['log']}: {event}"]
     lines += ["", "![convergence](convergence.png)", ""]
     save_convergence_figure(session.history, session.folder / "convergence.png")
     write_text(session.folder / "report.md", "\n".join(lines))
@@ -273,6 +299,17 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--masses", type=int, default=1, help="masses of the chain (default 1)")
     learn.add_argument("--no-friction", action="store_true",
                        help="the paper's model: no friction terms")
+    learn.add_argument("--prior-masses", type=float, nargs="+", default=None,
+                       help="prior masses [kg] (default 100 each)")
+    learn.add_argument("--bandwidth-hz", type=float, default=10.0,
+                       help="acceleration-feedback bandwidth [Hz] of the controller written "
+                            "(default 10)")
+    learn.add_argument("--a-max", type=float, default=None,
+                       help="planner acceleration [m/s^2], for the eq. (6) jerk")
+    learn.add_argument("--stiffness", type=float, nargs="+", default=None,
+                       help="known spring stiffnesses [N/m] (N-1 values)")
+    learn.add_argument("--damping", type=float, nargs="+", default=None,
+                       help="known dampers [N s/m], for the stability check")
     learn.set_defaults(handler=_learn)
     return parser
 

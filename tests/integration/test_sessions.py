@@ -138,3 +138,101 @@ def test_cli_learn_refuses_a_bad_log(tmp_path):
                                capture_output=True, text=True, timeout=300)
     assert completed.returncode == 2
     assert "bad.csv" in completed.stderr
+
+
+def two_mass_schema(folder, unit_checks=True, positions=()):
+    signals = {"encoder": "encoder", "force": "force", "reference": "reference",
+               "accelerometer_2": "accelerometer_2",
+               **{f"position_{p}": f"position_{p}" for p in positions}}
+    path = folder / "schema.json"
+    path.write_text(json.dumps({"time": "t", "signals": signals, "unit_checks": unit_checks}))
+    return str(path)
+
+
+def section_v_log(folder, name, seed, load=40.0):
+    """A trial of the Section V axis (its load ``load`` kg) under AF with the masses
+    (200, 40) kg, exported as CSV."""
+    import numpy as np
+
+    from cmmsd import AccelerationFeedback, Chain, plan_move, simulate
+    from cmmsd.experiments import PaperScenario
+    from cmmsd.io import write_log_csv
+
+    s = PaperScenario()
+    move = plan_move(s.distance, s.v_max, s.a_max, s.true_jerk)
+    chain = Chain((200.0, load), s.chain.stiffnesses, s.chain.dampings)
+    trial = simulate(chain, AccelerationFeedback.from_bandwidth(s.chain.masses, s.bandwidth),
+                     move, s.n_samples, friction=s.friction, sensors=s.sensors,
+                     rng=np.random.default_rng(seed))
+    return write_log_csv(folder / name, trial)
+
+
+def test_a_session_writes_the_controller_and_jerk_and_refuses_an_unstable_one(tmp_path):
+    import numpy as np
+
+    from cmmsd.experiments import PaperScenario
+    from cmmsd.learning import StabilityGuard
+
+    s = PaperScenario()
+    settings = SessionSettings(log_schema=two_mass_schema(tmp_path, unit_checks=False),
+                               n_masses=2, prior_masses=(100.0, 10.0), prior_std=100.0,
+                               measurement_std=5.0, bandwidth=s.bandwidth, a_max=s.a_max,
+                               stiffnesses=s.chain.stiffnesses, dampings=s.chain.dampings)
+    session = open_session(tmp_path / "s", settings)
+    ingest(session, section_v_log(tmp_path, "good.csv", 1))
+    applied = session.applied
+    assert applied["refused"] is None and "stable on every plant" in applied["stability"]
+    np.testing.assert_allclose(applied["masses"], s.chain.masses, rtol=0.02)
+    assert applied["jerk"] == pytest.approx(s.true_jerk, rel=0.02)
+    assert applied["proportional_gain"] == pytest.approx(s.bandwidth**2 * applied["masses"][0])
+    # the axis now carries a 110 kg load: the pooled estimate of the load mass rises until
+    # AF with it would be unstable on the axis as it was when the last controller was
+    # applied; that controller is refused and the last one kept (it stays stable on both:
+    # an underestimated load mass is the safe side)
+    for k in range(4):
+        ingest(session, section_v_log(tmp_path, f"heavy{k}.csv", 10 + k, load=110.0))
+    learned = session.estimator.state.mean[:2]
+    guard = StabilityGuard(s.chain.stiffnesses, s.chain.dampings, s.bandwidth, s.period)
+    assert guard.spectral_radius(learned, s.chain.masses) > 1.0
+    reopened = open_session(tmp_path / "s")
+    assert "unstable" in reopened.applied["refused"]
+    assert reopened.applied["masses"] == pytest.approx(applied["masses"])  # the good one kept
+    assert guard.spectral_radius(applied["masses"], (200.0, 110.0)) < 1.0
+    sessions.write_parameters(reopened)
+    written = json.loads((tmp_path / "s" / "parameters.json").read_text())
+    assert "unstable" in written["controller"]["refused"]
+
+
+def test_a_map_session_learns_where_each_log_was_taken(tmp_path):
+    import numpy as np
+
+    from cmmsd.experiments.workspace import WorkspaceStudy, run_x_move, true_chain
+    from cmmsd.io import write_log_csv
+
+    study = WorkspaceStudy()
+    settings = SessionSettings(log_schema=two_mass_schema(tmp_path, positions=("z",)),
+                               n_masses=2, prior_masses=(100.0, 10.0), prior_std=100.0,
+                               measurement_std=5.0, map_coordinates=("x", "z"),
+                               map_grid=(study.grid_x, study.grid_z), own_coordinate="x",
+                               cutoff=25.0)
+    session = open_session(tmp_path / "map", settings)
+    for k, move in enumerate(study.training):
+        start = np.array([move[0], move[2]])
+        masses = true_chain(study, start).masses
+        trial, _, _ = run_x_move(study, move, masses, 35.0, np.random.default_rng(k))
+        assert ingest(session, write_log_csv(tmp_path / f"move{k}.csv", trial))
+    reopened = open_session(tmp_path / "map")  # the map survives the round trip
+    estimate = reopened.map_learner.masses_at(np.array([[0.5, 0.4]]))
+    # one pass over the three moves (the study makes three, re-planned): 2 %
+    np.testing.assert_allclose(estimate.mean[0], true_chain(study, (0.5, 0.4)).masses,
+                               rtol=0.02)
+    sessions.write_parameters(reopened)
+    written = json.loads((tmp_path / "map" / "parameters.json").read_text())
+    assert written["map"]["coordinates"] == ["x", "z"]
+    assert np.asarray(written["map"]["node_masses"]).shape == (3, 3, 2)
+    # a log without the other axis's position cannot be placed on the map
+    plain = section_v_log(tmp_path, "no_position.csv", 5)
+    from cmmsd.io import LogFormatError
+
+    with pytest.raises(LogFormatError, match=r"no_position.csv: column='position_z'.*missing"):
+        ingest(reopened, plain)

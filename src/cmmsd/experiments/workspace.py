@@ -15,6 +15,7 @@ is taken as known); only the masses are learned. Pure: no files, no plots.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -123,6 +124,7 @@ def run_x_move(study: WorkspaceStudy, move, masses, jerk: float, rng: np.random.
     sample_z = moves[2].at(trial.time)[0] if moves[2] is not None else np.full(n_samples, z0)
     positions = np.column_stack((np.clip(trial.encoder, *robot.maps["x"].bounds("x")),
                                  sample_z))
+    trial = dataclasses.replace(trial, workspace_positions={"z": sample_z})
     return trial, x_move, positions
 
 

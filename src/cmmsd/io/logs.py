@@ -6,7 +6,8 @@ how to scale it to SI units: ``{"period": 0.001, "time": "t", "signals": {"encod
 {"name": "qm"}, "force": {"name": "vir", "scale_by": "gtau"}, "reference": {"name":
 "qg"}}}``. Canonical signals: ``encoder`` [m], ``force`` [N] (measured motor force),
 ``reference`` [m] (optional), ``accelerometer_2`` .. ``accelerometer_N`` [m/s^2]
-(optional, in order). Every error names the file and the column.
+(optional, in order), ``position_<coordinate>`` [m] (optional: the other axes' positions,
+for learning a workspace map). Every error names the file and the column.
 """
 
 from __future__ import annotations
@@ -57,9 +58,10 @@ class LogSchema:
                                      f"must map the canonical signal '{required}'")
         allowed = {"encoder", "force", "reference"}
         for name in self.signals:
-            if name not in allowed and not name.startswith("accelerometer_"):
+            if name not in allowed and not name.startswith(("accelerometer_", "position_")):
                 raise LogFormatError(f"schema.signals.{name}", name, "is not a canonical signal "
-                                     "(encoder, force, reference, accelerometer_2 ..)")
+                                     "(encoder, force, reference, accelerometer_2 .., "
+                                     "position_<coordinate>)")
         if self.period is None and self.time is None:
             raise LogFormatError("schema.period", None, "give the period or a time column")
 
@@ -207,10 +209,11 @@ def read_log(path: str | os.PathLike[str], schema: LogSchema) -> Trial:
     accelerometers = (np.column_stack([signals[k] for k in accelerometer_names])
                       if accelerometer_names else np.empty((n, 0)))
     zeros = np.zeros(n)
+    workspace = {k[len("position_"):]: v for k, v in signals.items() if k.startswith("position_")}
     return Trial(period=float(period), reference_position=signals.get("reference", zeros),
                  reference_velocity=zeros, reference_acceleration=zeros,
                  encoder=signals["encoder"], accelerometers=accelerometers,
-                 force_measured=signals["force"])
+                 force_measured=signals["force"], workspace_positions=workspace or None)
 
 
 def _check_units(path: Path, schema: LogSchema, signals: dict[str, np.ndarray], period: float,
@@ -280,10 +283,13 @@ def write_log_csv(path: str | os.PathLike[str], trial: Trial) -> Path:
     """Export a trial (simulated or read) as CSV in the canonical columns, atomically."""
     from .atomic import atomic_path
 
+    others = trial.workspace_positions or {}
     header = ["t", "encoder", "force", "reference"] + [
-        f"accelerometer_{i + 2}" for i in range(trial.accelerometers.shape[1])]
+        f"accelerometer_{i + 2}" for i in range(trial.accelerometers.shape[1])] + [
+        f"position_{name}" for name in others]
     data = np.column_stack((trial.time, trial.encoder, trial.force_measured,
-                            trial.reference_position, trial.accelerometers))
+                            trial.reference_position, trial.accelerometers,
+                            *[np.asarray(v, dtype=float) for v in others.values()]))
     with atomic_path(path) as temporary:
         np.savetxt(temporary, data, delimiter=",", header=",".join(header), comments="",
                    fmt="%.17g")

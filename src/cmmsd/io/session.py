@@ -26,8 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..learning import FrictionTerms, PooledEstimator, PooledState, identification_signals
+import math
+
+from ..errors import CmmsdError, ParameterError
+from ..learning import (FrictionTerms, MassMapLearner, PooledEstimator, PooledState,
+                        StabilityGuard, identification_signals, jerk_from_masses)
 from .atomic import _fsync_directory, atomic_path
 from .logs import LogSchema, builtin_schema, read_log
 
@@ -51,6 +54,14 @@ class SessionSettings:
         cutoff, decimation: the preprocessing (see cmmsd.learning.identification_signals).
         prior_masses, prior_std: the prior of the masses [kg].
         measurement_std: sqrt(R) [N].
+        bandwidth: the acceleration feedback's bandwidth [rad/s], for the controller
+            written to parameters.json.
+        a_max: the planner's acceleration [m/s^2], for the eq. (6) jerk (None: no jerk).
+        stiffnesses, dampings: the chain's known springs [N/m] and dampers [N s/m]; the
+            stiffnesses give the jerk, both the stability check of the new controller.
+        map_coordinates, map_grid, own_coordinate, curvature_std: a workspace map of the
+            masses instead of one set (see cmmsd.learning.MassMapLearner); the logs then
+            carry ``position_<coordinate>`` for the coordinates other than the own one.
     """
 
     log_schema: str = "emps"
@@ -61,18 +72,72 @@ class SessionSettings:
     prior_masses: tuple[float, ...] = (100.0,)
     prior_std: float = 1e6
     measurement_std: float = 2.0
+    bandwidth: float = 2.0 * math.pi * 10.0
+    a_max: float | None = None
+    stiffnesses: tuple[float, ...] = ()
+    dampings: tuple[float, ...] = ()
+    map_coordinates: tuple[str, ...] = ()
+    map_grid: tuple[tuple[float, ...], ...] = ()
+    own_coordinate: str | None = None
+    curvature_std: float = 150.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_masses, bool) or not isinstance(self.n_masses, int) \
+                or self.n_masses < 1:
+            raise SessionError("settings.n_masses", self.n_masses, "must be an integer >= 1")
+        if len(self.prior_masses) != self.n_masses:
+            raise SessionError("settings.prior_masses", self.prior_masses,
+                               f"must hold {self.n_masses} masses")
+        if self.stiffnesses and len(self.stiffnesses) != self.n_masses - 1:
+            raise SessionError("settings.stiffnesses", self.stiffnesses,
+                               f"must hold n_masses - 1 = {self.n_masses - 1} values [N/m]")
+        if self.dampings and len(self.dampings) != len(self.stiffnesses):
+            raise SessionError("settings.dampings", self.dampings,
+                               "must hold one value per stiffness [N s/m]")
+        if len(self.map_grid) != len(self.map_coordinates):
+            raise SessionError("settings.map_grid", self.map_grid,
+                               f"must hold one node list per map coordinate "
+                               f"{self.map_coordinates}")
+        if not (math.isfinite(self.bandwidth) and self.bandwidth > 0):
+            raise SessionError("settings.bandwidth", self.bandwidth, "must be > 0 rad/s")
+        if self.a_max is not None and not (math.isfinite(self.a_max) and self.a_max > 0):
+            raise SessionError("settings.a_max", self.a_max, "must be > 0 m/s^2 or None")
+
+    @property
+    def has_map(self) -> bool:
+        return bool(self.map_coordinates)
 
     def to_dict(self) -> dict:
         return {"log_schema": self.log_schema, "n_masses": self.n_masses,
                 "friction": self.friction, "cutoff": self.cutoff,
                 "decimation": self.decimation, "prior_masses": list(self.prior_masses),
-                "prior_std": self.prior_std, "measurement_std": self.measurement_std}
+                "prior_std": self.prior_std, "measurement_std": self.measurement_std,
+                "bandwidth": self.bandwidth, "a_max": self.a_max,
+                "stiffnesses": list(self.stiffnesses), "dampings": list(self.dampings),
+                "map_coordinates": list(self.map_coordinates),
+                "map_grid": [list(g) for g in self.map_grid],
+                "own_coordinate": self.own_coordinate, "curvature_std": self.curvature_std}
 
     @classmethod
     def from_dict(cls, data: dict) -> "SessionSettings":
         data = dict(data)
-        data["prior_masses"] = tuple(data["prior_masses"])
-        return cls(**data)
+        for key in ("prior_masses", "stiffnesses", "dampings", "map_coordinates"):
+            if key in data:
+                data[key] = tuple(data[key])
+        if "map_grid" in data:
+            data["map_grid"] = tuple(tuple(g) for g in data["map_grid"])
+        try:
+            return cls(**data)
+        except TypeError as error:
+            raise SessionError("settings", sorted(data), f"are not session settings ({error})") \
+                from None
+
+    def new_map_learner(self) -> MassMapLearner:
+        return MassMapLearner(self.map_coordinates, tuple(np.array(g) for g in self.map_grid),
+                              self.prior_masses, min(self.prior_std, 1e4), self.curvature_std,
+                              self.measurement_std,
+                              friction=FrictionTerms(deadband=1e-3) if self.friction else None,
+                              cutoff=self.cutoff, own_coordinate=self.own_coordinate)
 
     def schema(self) -> LogSchema:
         path = Path(self.log_schema)
@@ -83,6 +148,8 @@ class SessionSettings:
         return FrictionTerms() if self.friction else None
 
     def new_estimator(self) -> PooledEstimator:
+        if self.has_map:
+            return self.new_map_learner().estimator
         names = [f"m{i + 1}" for i in range(self.n_masses)]
         n_terms = 0
         if self.friction:
@@ -100,6 +167,8 @@ class Session:
     estimator: PooledEstimator
     history: list[dict] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    map_learner: MassMapLearner | None = None
+    applied: dict | None = None  # the last controller that passed the stability check
 
     def ingested(self, digest: str) -> bool:
         return any(entry["sha256"] == digest for entry in self.history)
@@ -110,7 +179,8 @@ def _payload(session: Session) -> dict:
     return {"schema_version": SCHEMA_VERSION, "settings": session.settings.to_dict(),
             "names": list(state.names), "mean": state.mean.tolist(),
             "information": state.information.tolist(), "n_equations": state.n_equations,
-            "iterations": state.iterations, "history": session.history}
+            "iterations": state.iterations, "history": session.history,
+            "applied": session.applied}
 
 
 def _digest(payload: dict) -> str:
@@ -152,7 +222,8 @@ def _restore(folder: Path, payload: dict, warnings: list[str]) -> Session:
                            f"must be {SCHEMA_VERSION}; this cmmsd cannot read that session "
                            "(nothing was changed)")
     settings = SessionSettings.from_dict(payload["settings"])
-    estimator = settings.new_estimator()
+    learner = settings.new_map_learner() if settings.has_map else None
+    estimator = learner.estimator if learner else settings.new_estimator()
     if list(estimator.state.names) != payload["names"]:
         raise SessionError(str(folder / STATE), payload["names"],
                            f"do not match the settings' parameters {list(estimator.state.names)}")
@@ -161,7 +232,8 @@ def _restore(folder: Path, payload: dict, warnings: list[str]) -> Session:
                                   names=tuple(payload["names"]),
                                   n_equations=payload["n_equations"],
                                   iterations=payload["iterations"])
-    return Session(folder, settings, estimator, list(payload["history"]), warnings)
+    return Session(folder, settings, estimator, list(payload["history"]), warnings,
+                   map_learner=learner, applied=payload.get("applied"))
 
 
 def open_session(folder: str | os.PathLike[str],
@@ -200,7 +272,9 @@ def open_session(folder: str | os.PathLike[str],
     if settings is None:
         raise SessionError("session", str(folder), "has no state; create it with settings")
     folder.mkdir(parents=True, exist_ok=True)
-    session = Session(folder, settings, settings.new_estimator(), [], warnings)
+    learner = settings.new_map_learner() if settings.has_map else None
+    session = Session(folder, settings, learner.estimator if learner else settings.new_estimator(),
+                      [], warnings, map_learner=learner)
     save(session)
     return session
 
@@ -218,14 +292,63 @@ def ingest(session: Session, log: str | os.PathLike[str]) -> bool:
     if trial.n_masses != session.settings.n_masses:
         raise SessionError(f"{path.name}", f"{trial.n_masses} masses",
                            f"must match the session's {session.settings.n_masses}")
-    observation, names, force = identification_signals(
-        trial, session.settings.terms(), cutoff=session.settings.cutoff,
-        decimation=session.settings.decimation)
-    state = session.estimator.update(observation, force)
-    session.history.append({"log": path.name, "sha256": digest,
-                            "parameters": state.as_dict(), "equations": int(force.size)})
+    entry = {"log": path.name, "sha256": digest, "period": trial.period}
+    if session.map_learner is not None:
+        learner = session.map_learner
+        learner.events = []
+        before = session.estimator.state.n_equations
+        try:
+            learner.update(trial, None)
+        except CmmsdError as error:
+            raise SessionError(path.name, "log", f"cannot be learned from ({error})") from None
+        state = session.estimator.state
+        entry["events"] = list(learner.events)
+        entry["equations"] = int(state.n_equations - before)
+    else:
+        observation, names, force = identification_signals(
+            trial, session.settings.terms(), cutoff=session.settings.cutoff,
+            decimation=session.settings.decimation)
+        state = session.estimator.update(observation, force)
+        entry["equations"] = int(force.size)
+    entry["parameters"] = state.as_dict()
+    session.history.append(entry)
+    session.applied = _controller(session)
     save(session)
     return True
+
+
+def _controller(session: Session) -> dict | None:
+    """The controller (and jerk) to apply from what is learned, if it passes the
+    stability check; otherwise the last one that passed (with the refusal recorded)."""
+    settings = session.settings
+    if settings.has_map:
+        return session.applied  # a map schedules per move: see cmmsd.learning.schedule_move
+    from ..control import AccelerationFeedback
+
+    state = session.estimator.state
+    n = settings.n_masses
+    masses = state.mean[:n]
+    if np.any(masses <= 0):
+        return {**(session.applied or {}), "refused": f"masses {masses.tolist()} are not > 0"}
+    controller = AccelerationFeedback.from_bandwidth(masses, settings.bandwidth)
+    candidate = {"masses": masses.tolist(), "derivative_gain": controller.derivative_gain,
+                 "proportional_gain": controller.proportional_gain,
+                 "bandwidth": settings.bandwidth, "jerk": None, "stability": "not checked "
+                 "(give the session stiffnesses and dampings)", "refused": None}
+    if settings.stiffnesses and settings.a_max is not None and n >= 2:
+        candidate["jerk"] = jerk_from_masses(masses, settings.stiffnesses, settings.a_max)
+    if n == 1 or (settings.stiffnesses and settings.dampings):
+        guard = StabilityGuard(settings.stiffnesses, settings.dampings, settings.bandwidth,
+                               session.history[-1]["period"])
+        accepted = None if session.applied is None else session.applied.get("masses")
+        reason = guard.refusal(masses, state.std[:n], accepted)
+        if reason is not None:
+            previous = dict(session.applied) if session.applied else {}
+            previous["refused"] = reason
+            return previous
+        candidate["stability"] = (f"stable on every plant within {guard.spread:g} standard "
+                                  "deviations of the masses and on the last applied masses")
+    return candidate
 
 
 def write_parameters(session: Session) -> Path:
@@ -236,7 +359,16 @@ def write_parameters(session: Session) -> Path:
             "parameters": state.as_dict(),
             "std": dict(zip(state.names, (float(x) for x in state.std))),
             "condition_number": session.estimator.condition_number(),
+            "controller": session.applied,
             "logs": [entry["log"] for entry in session.history]}
+    if session.map_learner is not None:
+        learner = session.map_learner
+        k = learner.n_mass_parameters
+        std = state.std[:k].reshape(*learner.shape, learner.n_masses)
+        data["masses"] = None  # one set per place: the map below, scheduled per move
+        data["map"] = {"coordinates": list(learner.coordinates),
+                       "grid": [g.tolist() for g in learner.grid],
+                       "node_masses": learner.node_masses.tolist(), "node_std": std.tolist()}
     from .atomic import write_text
 
     return write_text(session.folder / "parameters.json", json.dumps(data, indent=2) + "\n")

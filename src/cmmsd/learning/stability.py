@@ -33,7 +33,8 @@ class StabilityGuard:
     """Checks candidate masses before they are applied.
 
     Attributes:
-        stiffnesses, dampings: the chain's springs [N/m] and dampers [N s/m], known.
+        stiffnesses, dampings: the chain's springs [N/m] and dampers [N s/m], known
+            (none for a rigid axis: the check is then the sampled PD on the mass).
         bandwidth, damping_ratio: how the controller is placed from the masses
             (``AccelerationFeedback.from_bandwidth``) [rad/s, -].
         period: sampling period [s].
@@ -53,7 +54,7 @@ class StabilityGuard:
     points_per_mass: int = 7
 
     def __post_init__(self) -> None:
-        k = float_tuple("stiffnesses", self.stiffnesses, LearningError, min_length=1)
+        k = float_tuple("stiffnesses", self.stiffnesses, LearningError, min_length=0)
         c = float_tuple("dampings", self.dampings, LearningError, length=len(k))
         if any(x <= 0 for x in k) or any(x < 0 for x in c):
             raise LearningError("(stiffnesses, dampings)", (k, c), "must be > 0 and >= 0")

@@ -127,18 +127,24 @@ class MassMapLearner(PooledLearner):
             each coordinate [kg/m^2]: how sharply the masses may bend between nodes.
         measurement_std, friction, friction_std, drift_std, cutoff: as
             :class:`PooledLearner` (the friction terms are one set for the whole axis).
+        own_coordinate: the coordinate that is this axis's own position (its encoder).
 
     ``update(trial, move, positions)`` takes the workspace position of every sample of
-    the trial, ``(n_samples, D)`` in the order of ``coordinates`` (for the axis's own
-    coordinate, its encoder).
+    the trial, ``(n_samples, D)`` in the order of ``coordinates``; without it, the
+    positions are the encoder for ``own_coordinate`` and the trial's
+    ``workspace_positions`` for the others (what a log carries).
     """
 
     def __init__(self, coordinates, grid, initial_masses, mass_std: float,
                  curvature_std: float, measurement_std: float,
                  friction: FrictionTerms | None = FrictionTerms(deadband=1e-3),
                  friction_std: float = 1e3, drift_std: float = 0.1,
-                 cutoff: float = DEFAULT_CUTOFF) -> None:
+                 cutoff: float = DEFAULT_CUTOFF, own_coordinate: str | None = None) -> None:
         self.coordinates, self.grid = _check_grid(coordinates, grid)
+        self.own_coordinate = self.coordinates[0] if own_coordinate is None else own_coordinate
+        if self.own_coordinate not in self.coordinates:
+            raise LearningError("own_coordinate", own_coordinate,
+                                f"must be one of the coordinates {self.coordinates}")
         masses = np.asarray(initial_masses, dtype=float)
         if masses.ndim != 1 or masses.size < 1 or np.any(masses <= 0):
             raise LearningError("initial_masses", initial_masses, "must be masses > 0 kg")
@@ -172,11 +178,25 @@ class MassMapLearner(PooledLearner):
         self.name = "workspace map, pooled with friction terms" if friction is not None \
             else "workspace map, the paper's model"
 
+    def positions_of(self, trial: Trial) -> np.ndarray:
+        """Each sample's position: the encoder for the own coordinate, the trial's
+        ``workspace_positions`` for the others."""
+        logged = trial.workspace_positions or {}
+        columns = []
+        for name in self.coordinates:
+            if name == self.own_coordinate:
+                columns.append(trial.encoder)
+            elif name in logged:
+                columns.append(np.asarray(logged[name], dtype=float))
+            else:
+                raise LearningError("trial.workspace_positions", sorted(logged),
+                                    f"must hold the position '{name}' of every sample "
+                                    f"(log it as position_{name}) to learn the map")
+        return np.column_stack(columns)
+
     def _positions(self, trial: Trial, positions) -> np.ndarray:
         if positions is None:
-            raise LearningError("positions", None,
-                                f"must give the workspace position {self.coordinates} of "
-                                "every sample of the trial")
+            positions = self.positions_of(trial)
         return finite_array("positions", positions, LearningError,
                             shape=(trial.n_samples, len(self.coordinates)))
 

@@ -32,6 +32,11 @@ class Trial:
         stuck: whether the motor mass was stuck by static friction at ``t_k``.
         metrics: the simulator's streaming metrics of the trial (see
             ``cmmsd.sim.METRIC_NAMES``), the same numbers a batch reports.
+
+    Optional in either:
+        workspace_positions: positions of the other axes logged with the trial, by
+            workspace coordinate name, each ``(n_samples,)`` [m] (where in the workspace
+            each sample was taken, for learning a map of the masses).
     """
 
     period: float
@@ -48,6 +53,7 @@ class Trial:
     motor_force: np.ndarray | None = None
     stuck: np.ndarray | None = None
     metrics: dict[str, float] | None = None
+    workspace_positions: dict[str, np.ndarray] | None = None
 
     @property
     def n_samples(self) -> int:
