@@ -19,7 +19,16 @@ def _reproduce(args: argparse.Namespace) -> int:
     from .plotting import save_reproduction_figures
 
     console = Console(stderr=True)
-    scenario = PaperScenario(n_iterations=4) if args.quick else PaperScenario()
+    if args.scenario is not None:
+        from .io.catalog import load_scenario
+
+        _, scenario, file_seed = load_scenario(args.scenario, ("reproduce",))
+        if args.seed is None:
+            args.seed = file_seed
+    else:
+        scenario = PaperScenario(n_iterations=4) if args.quick else PaperScenario()
+    if args.seed is None:
+        args.seed = 0
     out = Path(args.out)
     with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                   console=console, transient=False) as progress:
@@ -52,10 +61,9 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-SCENARIOS = ("paper", "robot", "workspace")
 
 
-def _simulate_workspace(args: argparse.Namespace) -> int:
+def _simulate_workspace(args: argparse.Namespace, study) -> int:
     from rich.console import Console
     from rich.table import Table
 
@@ -65,7 +73,7 @@ def _simulate_workspace(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     with Console(stderr=True).status("learning the X axis over the workspace"):
-        summary = run_workspace_study(seed=args.seed)
+        summary = run_workspace_study(study, seed=args.seed)
         save_workspace_figure(summary, out / "workspace_map.png")
         write_results(out / "results.json", summary)
         report = render_workspace_report(summary)
@@ -90,12 +98,20 @@ def _simulate(args: argparse.Namespace) -> int:
     from .io import render_simulation_report, write_results, write_text
     from .plotting import save_simulation_figures
 
-    if args.scenario == "workspace":
-        return _simulate_workspace(args)
+    from .io.catalog import load_scenario
+
+    name = {"paper": "paper-axis"}.get(args.scenario, args.scenario)
+    kind, scenario, file_seed = load_scenario(name, ("simulate-paper", "simulate-robot",
+                                                     "workspace"))
+    if args.seed is None:
+        args.seed = file_seed
+    if kind == "workspace":
+        return _simulate_workspace(args, scenario)
     console = Console(stderr=True)
     out = Path(args.out)
     with console.status(f"simulating the {args.scenario} scenario"):
-        run = (run_robot_cycle if args.scenario == "robot" else run_paper_axis)(seed=args.seed)
+        run = (run_robot_cycle if kind == "simulate-robot" else run_paper_axis)(
+            scenario, seed=args.seed)
         summary = run.summary()
         save_simulation_figures(run, out)
         write_results(out / "results.json", summary)
@@ -181,11 +197,17 @@ def _learn(args: argparse.Namespace) -> int:
 
     import math
 
-    settings = SessionSettings(
-        log_schema=args.schema, n_masses=args.masses, friction=not args.no_friction,
-        prior_masses=tuple(args.prior_masses) if args.prior_masses else (100.0,) * args.masses,
-        bandwidth=2 * math.pi * args.bandwidth_hz, a_max=args.a_max,
-        stiffnesses=tuple(args.stiffness or ()), dampings=tuple(args.damping or ()))
+    if args.settings is not None:
+        from .io.catalog import load_scenario
+
+        _, settings, _ = load_scenario(args.settings, ("learn",))
+    else:
+        settings = SessionSettings(
+            log_schema=args.schema, n_masses=args.masses, friction=not args.no_friction,
+            prior_masses=tuple(args.prior_masses) if args.prior_masses
+            else (100.0,) * args.masses,
+            bandwidth=2 * math.pi * args.bandwidth_hz, a_max=args.a_max,
+            stiffnesses=tuple(args.stiffness or ()), dampings=tuple(args.damping or ()))
     console = Console()
     session = open_session(args.session, settings)
     for warning in session.warnings:
@@ -245,6 +267,77 @@ def _write_learning_report(session) -> None:
     write_text(session.folder / "report.md", "\n".join(lines))
 
 
+def _scenario_list(args: argparse.Namespace) -> int:
+    from .io.catalog import builtin_scenarios
+
+    for name, data in builtin_scenarios().items():
+        print(f"{name:12s} kind {data['kind']}")
+    return 0
+
+
+def _scenario_show(args: argparse.Namespace) -> int:
+    from .io.catalog import show
+
+    sys.stdout.write(show(args.name))
+    return 0
+
+
+def _scenario_check(args: argparse.Namespace) -> int:
+    from .io.catalog import kind_types, load_scenario
+
+    kind, obj, seed = load_scenario(args.file, tuple(kind_types()))
+    count = f", {len(obj.points)} points" if kind == "sweep" else ""
+    print(f"{args.file}: kind {kind}, seed {seed}{count}: valid")
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import json
+
+    from rich.console import Console
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+    from rich.table import Table
+
+    from .io import render_sweep_report, write_text
+    from .io.catalog import load_scenario
+    from .plotting import save_sweep_figure
+    from .sweep import ResultStore, run_sweep
+    from .sweep.summary import columns_of, summarize
+
+    _, sweep, _ = load_scenario(args.spec, ("sweep",))  # every point validated here
+    out = Path(args.out or f"sweep-{sweep.name}")
+    console = Console(stderr=True)
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
+                  console=console) as progress:
+        task = progress.add_task(f"sweep {sweep.name}", total=None)
+
+        def report(done: int, total: int) -> None:
+            progress.update(task, completed=done, total=total)
+
+        outcome = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers,
+                            progress=report)
+    table = ResultStore(out, sweep).table()
+    axes = list(sweep.axis_values)
+    summary = summarize(columns_of(table), axes, list(sweep.spec.metrics))
+    write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    write_text(out / "report.md", render_sweep_report(summary, sweep.name, sweep.digest))
+    save_sweep_figure(summary, out / "sweep.png")
+    shown = Table(title=f"sweep {sweep.name}: {outcome.computed} computed, {outcome.skipped} "
+                        f"done before, {outcome.failed} failed, {outcome.seconds:.1f} s")
+    metrics = list(sweep.spec.metrics)[:4]
+    shown.add_column(axes[0] if axes else "all")
+    for m in metrics:
+        shown.add_column(m, justify="right")
+    for row in (summary["axes"][axes[0]] if axes else []):
+        shown.add_row(str(row["value"]), *["-" if not row[m]["n"] else f"{row[m]['mean']:.4g}"
+                                           for m in metrics])
+    Console().print(shown)
+    Console().print(f"wrote {out / 'results.parquet'}, summary.json, report.md and sweep.png")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cmmsd", description=(
         "Learning acceleration-feedback control of chained mass-spring-damper axes."))
@@ -253,19 +346,24 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce", help="simulate the paper's Section V experiment; write figures, "
                           "results.json and report.md")
     reproduce.add_argument("--out", default="results", help="output folder (default: results)")
-    reproduce.add_argument("--seed", type=int, default=0, help="seed of the noise (default: 0)")
+    reproduce.add_argument("--seed", type=int, default=None,
+                           help="seed of the noise (default: the scenario file's, or 0)")
+    reproduce.add_argument("--scenario", default=None,
+                           help="a scenario file (.toml, kind reproduce) or built-in name")
     reproduce.add_argument("--quick", action="store_true",
                            help="fewer learning iterations (for tests)")
     reproduce.set_defaults(handler=_reproduce)
     simulate = commands.add_parser(
         "simulate", help="simulate a named scenario; write figures of all axes, "
                          "results.json and report.md")
-    simulate.add_argument("--scenario", choices=SCENARIOS, default="robot",
+    simulate.add_argument("--scenario", default="robot",
                           help="paper: the Section V axis; robot: the 3-axis pick-and-place "
                                "cycle (default); workspace: the X axis learns a map of its "
-                               "masses and schedules moves it never learned")
+                               "masses and schedules moves it never learned; or a scenario "
+                               "file (.toml, kind simulate-paper, simulate-robot or workspace)")
     simulate.add_argument("--out", default="simulation", help="output folder")
-    simulate.add_argument("--seed", type=int, default=0, help="seed of the noise (default: 0)")
+    simulate.add_argument("--seed", type=int, default=None,
+                          help="seed of the noise (default: the scenario file's, or 0)")
     simulate.set_defaults(handler=_simulate)
     shaper = commands.add_parser("shaper", help="design an input shaper: print its impulses "
                                                 "and write its sensitivity plot")
@@ -310,6 +408,28 @@ def build_parser() -> argparse.ArgumentParser:
                        help="known spring stiffnesses [N/m] (N-1 values)")
     learn.add_argument("--damping", type=float, nargs="+", default=None,
                        help="known dampers [N s/m], for the stability check")
+    learn.add_argument("--settings", default=None,
+                       help="session settings from a scenario file (.toml, kind learn) or "
+                            "built-in name, instead of the options above")
+    sweep = commands.add_parser("sweep", help="run a sweep of learning runs (a sweep file), "
+                                              "locally or on a Dask cluster; resumable")
+    sweep.add_argument("spec", help="sweep file (.toml, kind sweep) or built-in name")
+    sweep.add_argument("--out", default=None, help="results folder (default: sweep-NAME)")
+    sweep.add_argument("--scheduler", default=None,
+                       help="Dask scheduler address (tcp://host:port); default: local processes")
+    sweep.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default: the CPUs)")
+    sweep.set_defaults(handler=_sweep)
+    scenario = commands.add_parser("scenario", help="the built-in scenarios as TOML files")
+    scenario_commands = scenario.add_subparsers(dest="action", required=True)
+    scenario_commands.add_parser("list", help="the built-in scenarios").set_defaults(
+        handler=_scenario_list)
+    show = scenario_commands.add_parser("show", help="print a built-in scenario as TOML")
+    show.add_argument("name")
+    show.set_defaults(handler=_scenario_show)
+    check = scenario_commands.add_parser("check", help="parse and validate a scenario file")
+    check.add_argument("file")
+    check.set_defaults(handler=_scenario_check)
     learn.set_defaults(handler=_learn)
     return parser
 

@@ -365,3 +365,43 @@ def render_workspace_report(summary: dict) -> str:
     lines += ["![the learned map](workspace_map.png)", "",
               "All numbers are also in `results.json`.", ""]
     return "\n".join(lines)
+
+
+def _cell(stats: dict, scale: float = 1.0) -> str:
+    if not stats["n"]:
+        return "-"
+    return f"{stats['mean'] * scale:.4g} ± {stats['std'] * scale:.2g} (n={stats['n']})"
+
+
+def render_sweep_report(summary: dict, name: str, digest: str) -> str:
+    """report.md of ``cmmsd sweep``: the points, what failed, and per axis value the
+    mean ± standard deviation of every metric over the points that ran."""
+    s = summary
+    lines = [f"# cmmsd sweep {name}", "",
+             f"Sweep digest {digest}: {s['points']} points, {s['ok']} ran, {s['errors']} "
+             f"raised, {s['timeouts']} timed out. Each cell is the mean ± standard deviation "
+             "over the points that ran, marginal over the other axes; `results.parquet` "
+             "holds every point.", ""]
+    metrics = s["metrics"]
+    for axis, rows in s["axes"].items():
+        lines += [f"## {axis}", "", f"| {axis} | " + " | ".join(metrics) + " |",
+                  "|---|" + "---|" * len(metrics)]
+        for row in rows:
+            lines.append(f"| {row['value']} | " + " | ".join(_cell(row[m]) for m in metrics)
+                         + " |")
+        lines.append("")
+    if s["pairs"]:
+        first, second = s["pairs"]["axes"]
+        metric = metrics[0]
+        lines += [f"## {metric} by {first} and {second}", "",
+                  f"| {first} | {second} | {metric} |", "|---|---|---|"]
+        for cell in s["pairs"]["cells"]:
+            lines.append(f"| {cell[first]} | {cell[second]} | {_cell(cell[metric])} |")
+        lines.append("")
+    if s["failures"]:
+        lines += ["## Points that failed", "", "| point | status | error |", "|---|---|---|"]
+        for f in s["failures"]:
+            lines.append(f"| {f['point']} | {f['status']} | {f['error'][:200]} |")
+        lines.append("")
+    lines += ["![metrics against the axes](sweep.png)", ""]
+    return "\n".join(lines)

@@ -108,7 +108,7 @@ def run_jerk_tuning(
         trial, move = run_trial(masses, plan)
         learned = np.asarray(learner.update(trial, move))  # step 2
         if np.any(learned <= 0.0):
-            raise LearningError("learned_masses", tuple(learned),
+            raise LearningError("learned_masses", tuple(round(float(m), 3) for m in learned),
                                 "must stay > 0 kg; the trial did not excite the masses")
         refused = None
         if guard is not None:

@@ -304,3 +304,43 @@ def save_workspace_figure(summary: dict, target) -> Path:
     axes[0, 0].legend(fontsize=7, title="dashed: true; grey: trained z; x: test moves",
                       title_fontsize=7)
     return _save(fig, Path(target))
+
+
+def save_sweep_figure(summary: dict, target) -> Path:
+    """Each metric against the first axis, one line per value of the second (mean and
+    ±1 std over the other axes and the replicates)."""
+    metrics = summary["metrics"][:6]
+    axes_names = list(summary["axes"])
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics), 3.2),
+                             squeeze=False, layout="constrained")
+    if not axes_names:
+        return _save(fig, Path(target))
+    first = axes_names[0]
+    if summary["pairs"]:
+        second = summary["pairs"]["axes"][1]
+        groups: dict = {}
+        for cell in summary["pairs"]["cells"]:
+            groups.setdefault(cell[second], []).append(cell)
+    else:
+        second = None
+        groups = {None: [{first: r["value"], **{m: r[m] for m in metrics}}
+                         for r in summary["axes"][first]]}
+    for ax, metric in zip(axes[0], metrics):
+        for label, cells in groups.items():
+            xs = [c[first] for c in cells if c[metric]["n"]]
+            if not xs:
+                continue
+            mean = np.array([c[metric]["mean"] for c in cells if c[metric]["n"]])
+            std = np.array([c[metric]["std"] for c in cells if c[metric]["n"]])
+            numeric = all(isinstance(x, float) for x in xs)
+            position = np.asarray(xs, dtype=float) if numeric else np.arange(len(xs))
+            ax.errorbar(position, mean, std, marker="o", capsize=2,
+                        label=None if second is None else f"{second.split('.')[-1]} = {label}")
+            if not numeric:
+                ax.set_xticks(position, xs)
+        ax.set_xlabel(first.split(".")[-1])
+        ax.set_title(metric, fontsize=9)
+        _axes(ax)
+    if second is not None:
+        axes[0, 0].legend(fontsize=7)
+    return _save(fig, Path(target))

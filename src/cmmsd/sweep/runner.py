@@ -1,0 +1,143 @@
+"""Running a sweep: locally on a process pool, or on a Dask cluster; resumable.
+
+The points not yet in the results folder are grouped into tasks of
+``points_per_task`` points and submitted; each task's rows are written as soon as it
+comes back, so a sweep killed at any moment keeps every finished task, and rerunning it
+skips them. Local runs use a process pool started with "spawn" (numba's threads and
+fork do not mix); a pool whose worker died is restarted and the unfinished tasks are
+resubmitted. On Dask (``scheduler="tcp://host:port"``), tasks are submitted with
+``pure=False``: Dask would otherwise take two identical calls for one and run it once,
+and each task carries everything it needs (the base point as plain data, the seed, the
+points' indices), so the same seeds give the same bits on either executor.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from ..io.scenario_files import to_plain
+from .spec import Sweep, SweepSpecError, chunks
+from .store import ResultStore
+from .worker import run_task
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    """What a run of a sweep did: points computed now, skipped (done before), failed
+    (error or timeout, among the computed), and the results folder."""
+
+    computed: int
+    skipped: int
+    failed: int
+    folder: Path
+    seconds: float
+
+
+def connect(scheduler: str, timeout: float = 10.0):
+    """A ``dask.distributed.Client`` to ``scheduler``, or a clear error before any work."""
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - dask[distributed] is a dependency
+        raise SweepSpecError("scheduler", scheduler, "needs dask.distributed") from None
+    try:
+        return Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as error:
+        raise SweepSpecError("scheduler", scheduler,
+                             f"cannot be reached ({type(error).__name__}: {error})") from None
+
+
+def run_sweep(sweep: Sweep, out: str | os.PathLike[str], *, scheduler: str | None = None,
+              client=None, workers: int | None = None,
+              progress: Callable[[int, int], None] | None = None,
+              connect_timeout: float = 10.0) -> SweepOutcome:
+    """Run the points of ``sweep`` not yet in ``out``; write each task's rows as it ends.
+
+    Args:
+        scheduler: a Dask scheduler address; None runs on a local process pool.
+        client: an existing ``distributed.Client`` (instead of ``scheduler``).
+        workers: local processes (default: the CPUs).
+        progress: called with (points finished in this run, points to run).
+        connect_timeout: how long to try reaching the scheduler [s].
+    """
+    started = time.perf_counter()
+    own_client = scheduler is not None and client is None
+    if own_client:
+        client = connect(scheduler, connect_timeout)  # before any work: an unreachable scheduler fails here
+    try:
+        return _run(sweep, out, client, workers, progress, started)
+    finally:
+        if own_client:
+            client.close()
+
+
+def _run(sweep, out, client, workers, progress, started) -> SweepOutcome:
+    store = ResultStore(out, sweep)
+    done = store.done()
+    todo = [p for p in sweep.points if p.index not in done]
+    base = to_plain(sweep.base)
+    spec = sweep.spec
+    tasks = [[(p.index, p.replicate, p.values) for p in chunk]
+             for chunk in chunks(todo, spec.points_per_task)]
+    arguments = (base, sweep.seed, spec.timeout, list(spec.metrics))
+    finished = failed = 0
+    if progress:
+        progress(0, len(todo))
+
+    def record(rows: list[dict]) -> None:
+        nonlocal finished, failed
+        store.append(rows)
+        finished += len(rows)
+        failed += sum(row["status"] != "ok" for row in rows)
+        if progress:
+            progress(finished, len(todo))
+
+    if tasks and client is not None:
+        from distributed import as_completed
+
+        futures = [client.submit(run_task, *arguments, task, pure=False) for task in tasks]
+        for future in as_completed(futures, loop=client.loop):
+            record(future.result())
+    elif tasks:
+        _run_local(tasks, arguments, workers, record)
+    if todo or not (store.folder / "results.parquet").exists():
+        store.consolidate()
+    return SweepOutcome(computed=finished, skipped=len(sweep.points) - len(todo),
+                        failed=failed, folder=store.folder,
+                        seconds=time.perf_counter() - started)
+
+
+def _run_local(tasks, arguments, workers, record, restarts: int = 2) -> None:
+    workers = workers or os.cpu_count() or 1
+    pending = list(tasks)
+    context = multiprocessing.get_context("spawn")
+    for attempt in range(restarts + 1):
+        with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(pending)),
+                                                    mp_context=context) as pool:
+            futures = {pool.submit(run_task, *arguments, task): task for task in pending}
+            lost = []
+            for future in concurrent.futures.as_completed(futures):
+                try:
+                    record(future.result())
+                except concurrent.futures.process.BrokenProcessPool:
+                    lost.append(futures[future])
+        if not lost:
+            return
+        pending = lost
+    # the pool kept dying: record the points it could not run, so the sweep ends
+    for task in pending:
+        record([_lost_row(index, replicate, arguments[3]) for index, replicate, _ in task])
+
+
+def _lost_row(index: int, replicate: int, metrics: list[str]) -> dict:
+    import math
+
+    return {"point": index, "replicate": replicate, "status": "error",
+            "error": "the worker process died running this point's task", "worker": "",
+            "elapsed": math.nan, "cmmsd_version": "", "numpy_version": "", "scipy_version": "",
+            "numba_version": "", "python_version": "", **{m: math.nan for m in metrics}}

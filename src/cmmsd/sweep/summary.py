@@ -1,0 +1,76 @@
+"""A sweep's results in a few numbers: per axis value, each metric's mean, spread and
+count over the points that ran, and the points that failed. Pure: columns in, a dict out
+(the same numbers go to the report, the summary JSON and the figures)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def columns_of(table) -> dict[str, np.ndarray]:
+    """A pyarrow table as numpy columns (strings as object arrays)."""
+    out = {}
+    for name in table.column_names:
+        values = table.column(name).to_pylist()
+        try:
+            out[name] = np.array([math.nan if v is None else v for v in values], dtype=float)
+        except (TypeError, ValueError):
+            out[name] = np.array(["" if v is None else str(v) for v in values], dtype=object)
+    return out
+
+
+def _stats(values: np.ndarray) -> dict:
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return {"n": 0, "mean": None, "std": None, "min": None, "max": None}
+    return {"n": int(finite.size), "mean": float(finite.mean()),
+            "std": float(finite.std(ddof=1)) if finite.size > 1 else 0.0,
+            "min": float(finite.min()), "max": float(finite.max())}
+
+
+def summarize(columns: dict[str, np.ndarray], axes: list[str], metrics: list[str]) -> dict:
+    """Marginal statistics per axis value, and per pair of values of the first two axes."""
+    status = columns["status"]
+    ok = status == "ok"
+    failures = [{"point": int(p), "status": str(s), "error": str(e)}
+                for p, s, e, good in zip(columns["point"], status, columns["error"], ok)
+                if not good]
+    out = {"points": int(status.size), "ok": int(ok.sum()),
+           "errors": int((status == "error").sum()), "timeouts": int((status == "timeout").sum()),
+           "failures": failures[:50], "metrics": list(metrics), "axes": {}, "pairs": None}
+    for axis in axes:
+        rows = []
+        for value in _ordered(columns[axis]):
+            selected = ok & (columns[axis] == value)
+            rows.append({"value": _plain(value),
+                         **{m: _stats(columns[m][selected]) for m in metrics}})
+        out["axes"][axis] = rows
+    if len(axes) >= 2:
+        first, second = axes[:2]
+        cells = []
+        for a in _ordered(columns[first]):
+            for b in _ordered(columns[second]):
+                selected = ok & (columns[first] == a) & (columns[second] == b)
+                cells.append({first: _plain(a), second: _plain(b),
+                              **{m: _stats(columns[m][selected]) for m in metrics}})
+        out["pairs"] = {"axes": [first, second], "cells": cells}
+    return out
+
+
+def _ordered(values: np.ndarray) -> list:
+    seen = []
+    for v in values:
+        if not any(v == s for s in seen):
+            seen.append(v)
+    try:
+        return sorted(seen)
+    except TypeError:
+        return seen
+
+
+def _plain(value):
+    if isinstance(value, (np.floating, float)):
+        return float(value)
+    return str(value)
