@@ -320,7 +320,7 @@ def _sweep(args: argparse.Namespace) -> int:
                             progress=report)
     table = ResultStore(out, sweep).table()
     axes = list(sweep.axis_values)
-    summary = summarize(columns_of(table), axes, list(sweep.spec.metrics))
+    summary = summarize(columns_of(table), axes, list(sweep.spec.metrics), sweep.spec.holds)
     write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     write_text(out / "report.md", render_sweep_report(summary, sweep.name, sweep.digest))
     save_sweep_figure(summary, out / "sweep.png")

@@ -52,7 +52,8 @@ def robustness_sweep(quick: bool = False) -> dict:
         replicates = 1
     spec = SweepSpec(axes=axes, replicates=replicates, points_per_task=6, timeout=300.0,
                      metrics=("jerk_error", "mass_error", "iterations_to_2pct", "cycle_time",
-                              "residual_vibration", "rms_tracking_error", "refused_updates"))
+                              "residual_vibration", "rms_tracking_error", "refused_updates"),
+                     holds={"jerk_error": 0.02})
     return sweep_document("robustness", spec, LearningRun(iterations=4), seed=2026)
 
 

@@ -383,6 +383,33 @@ def render_sweep_report(summary: dict, name: str, digest: str) -> str:
              "over the points that ran, marginal over the other axes; `results.parquet` "
              "holds every point.", ""]
     metrics = s["metrics"]
+    if s.get("grouped"):
+        group = s["group"]
+        criterion = " and ".join(f"|{m}| <= {b:g}" for m, b in s["holds"].items()) or \
+            "the point ran"
+        lines += [f"## Where each {group} holds", "",
+                  f"A point holds when it ran and {criterion}. Each cell: the share of "
+                  f"points that hold, then the mean ± std of {metrics[0]} over those that "
+                  "ran; marginal over the other axes.", ""]
+        for axis, cells in s["grouped"].items():
+            names = []
+            for c in cells:
+                if c["group"] not in names:
+                    names.append(c["group"])
+            lines += [f"| {axis} | " + " | ".join(f"{group} = {n}" for n in names) + " |",
+                      "|---|" + "---|" * len(names)]
+            values = []
+            for c in cells:
+                if c["value"] not in values:
+                    values.append(c["value"])
+            for value in values:
+                row = []
+                for n in names:
+                    c = next(c for c in cells if c["value"] == value and c["group"] == n)
+                    share = "-" if c["holds"] is None else f"{c['holds'] * 100:.0f} %"
+                    row.append(f"{share}; {_cell(c[metrics[0]])}")
+                lines.append(f"| {value} | " + " | ".join(row) + " |")
+            lines.append("")
     for axis, rows in s["axes"].items():
         lines += [f"## {axis}", "", f"| {axis} | " + " | ".join(metrics) + " |",
                   "|---|" + "---|" * len(metrics)]

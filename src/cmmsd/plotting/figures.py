@@ -307,8 +307,11 @@ def save_workspace_figure(summary: dict, target) -> Path:
 
 
 def save_sweep_figure(summary: dict, target) -> Path:
-    """Each metric against the first axis, one line per value of the second (mean and
-    ±1 std over the other axes and the replicates)."""
+    """With a string-valued axis (the method): each of the first metrics against every
+    other axis, one line per method. Otherwise each metric against the first axis, one
+    line per value of the second. Mean and ±1 std over the rest and the replicates."""
+    if summary.get("grouped"):
+        return _save_grouped_sweep_figure(summary, target)
     metrics = summary["metrics"][:6]
     axes_names = list(summary["axes"])
     fig, axes = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics), 3.2),
@@ -343,4 +346,35 @@ def save_sweep_figure(summary: dict, target) -> Path:
         _axes(ax)
     if second is not None:
         axes[0, 0].legend(fontsize=7)
+    return _save(fig, Path(target))
+
+
+def _save_grouped_sweep_figure(summary: dict, target) -> Path:
+    metrics = summary["metrics"][:3]
+    grouped = summary["grouped"]
+    fig, axes = plt.subplots(len(metrics), len(grouped),
+                             figsize=(3.3 * len(grouped), 2.6 * len(metrics)),
+                             squeeze=False, layout="constrained")
+    for column, (axis, cells) in enumerate(grouped.items()):
+        groups: dict = {}
+        for cell in cells:
+            groups.setdefault(cell["group"], []).append(cell)
+        for row, metric in enumerate(metrics):
+            ax = axes[row, column]
+            for name, items in groups.items():
+                items = [c for c in items if c[metric]["n"]]
+                if not items:
+                    continue
+                xs = [c["value"] for c in items]
+                numeric = all(isinstance(x, float) for x in xs)
+                position = np.asarray(xs, dtype=float) if numeric else np.arange(len(xs))
+                ax.errorbar(position, [c[metric]["mean"] for c in items],
+                            [c[metric]["std"] for c in items], marker="o", capsize=2,
+                            label=str(name))
+            if row == len(metrics) - 1:
+                ax.set_xlabel(axis.split(".")[-1])
+            if column == 0:
+                ax.set_ylabel(metric)
+            _axes(ax)
+    axes[0, 0].legend(fontsize=7, title=summary["group"], title_fontsize=7)
     return _save(fig, Path(target))

@@ -14,6 +14,7 @@ points' indices), so the same seeds give the same bits on either executor.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import multiprocessing
 import os
 import time
@@ -112,7 +113,34 @@ def _run(sweep, out, client, workers, progress, started) -> SweepOutcome:
                         seconds=time.perf_counter() - started)
 
 
+# one thread per worker for the BLAS and OpenMP pools: each worker process is one
+# point at a time, and a BLAS pool per process would put 2 x cores threads on the cores
+# (measured: 2 workers 4x slower than 1 with them; Dask's nanny sets the same)
+SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                   "NUMBA_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _environment(values: dict[str, str]):
+    """Set environment variables for the processes started inside, then restore them."""
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
 def _run_local(tasks, arguments, workers, record, restarts: int = 2) -> None:
+    with _environment(SINGLE_THREADED):  # the spawned workers inherit it
+        _run_pool(tasks, arguments, workers, record, restarts)
+
+
+def _run_pool(tasks, arguments, workers, record, restarts: int) -> None:
     workers = workers or os.cpu_count() or 1
     pending = list(tasks)
     context = multiprocessing.get_context("spawn")
@@ -120,14 +148,21 @@ def _run_local(tasks, arguments, workers, record, restarts: int = 2) -> None:
         with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(pending)),
                                                     mp_context=context) as pool:
             futures = {pool.submit(run_task, *arguments, task): task for task in pending}
-            lost = []
+            lost, finished = [], 0
             for future in concurrent.futures.as_completed(futures):
                 try:
                     record(future.result())
+                    finished += 1
                 except concurrent.futures.process.BrokenProcessPool:
                     lost.append(futures[future])
         if not lost:
             return
+        if finished == 0 and attempt == 0:
+            raise SweepSpecError(
+                "workers", f"{len(lost)} tasks", "died before any task finished: a script "
+                "that runs a sweep on local processes must guard its top level with "
+                "`if __name__ == \"__main__\":` (they are started with 'spawn'); what "
+                "finished before is kept")
         pending = lost
     # the pool kept dying: record the points it could not run, so the sweep ends
     for task in pending:

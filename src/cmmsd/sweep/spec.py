@@ -97,6 +97,9 @@ class SweepSpec:
         metrics: the metrics kept (see ``cmmsd.experiments.learning_run.METRICS``).
         points_per_task: points one task runs, so that a task amortises scheduling.
         timeout: seconds a point may run; a point over it is recorded as timed out.
+        holds: what "the method holds" means at a point, for the summary: every listed
+            metric within its bound in absolute value (``{jerk_error = 0.02}``), and the
+            point ran.
     """
 
     axes: tuple[SweepAxis, ...] = ()
@@ -104,8 +107,15 @@ class SweepSpec:
     metrics: tuple[str, ...] = METRICS
     points_per_task: int = 1
     timeout: float = 600.0
+    holds: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for metric, bound in self.holds.items():
+            if metric not in self.metrics:
+                raise SweepSpecError(f"holds.{metric}", bound, "must bound a kept metric "
+                                     f"({list(self.metrics)})")
+            if not (bound >= 0):
+                raise SweepSpecError(f"holds.{metric}", bound, "must be >= 0")
         for name in ("replicates", "points_per_task"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:

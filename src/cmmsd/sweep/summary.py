@@ -30,10 +30,17 @@ def _stats(values: np.ndarray) -> dict:
             "min": float(finite.min()), "max": float(finite.max())}
 
 
-def summarize(columns: dict[str, np.ndarray], axes: list[str], metrics: list[str]) -> dict:
-    """Marginal statistics per axis value, and per pair of values of the first two axes."""
+def summarize(columns: dict[str, np.ndarray], axes: list[str], metrics: list[str],
+              holds: dict[str, float] | None = None) -> dict:
+    """Marginal statistics per axis value, per pair of values of the first two axes, and,
+    when an axis takes strings (the method, say), per value of every other axis and of
+    that group axis, with the share of points where the method ``holds``."""
     status = columns["status"]
     ok = status == "ok"
+    holding = ok.copy()
+    for metric, bound in (holds or {}).items():
+        with np.errstate(invalid="ignore"):
+            holding &= np.abs(columns[metric]) <= bound
     failures = [{"point": int(p), "status": str(s), "error": str(e)}
                 for p, s, e, good in zip(columns["point"], status, columns["error"], ok)
                 if not good]
@@ -56,6 +63,23 @@ def summarize(columns: dict[str, np.ndarray], axes: list[str], metrics: list[str
                 cells.append({first: _plain(a), second: _plain(b),
                               **{m: _stats(columns[m][selected]) for m in metrics}})
         out["pairs"] = {"axes": [first, second], "cells": cells}
+    groups = [a for a in axes if columns[a].dtype == object]
+    out["group"] = groups[-1] if groups else None
+    out["holds"] = dict(holds or {})
+    out["grouped"] = {}
+    if out["group"] is not None:
+        group = out["group"]
+        for axis in (a for a in axes if a != group):
+            cells = []
+            for value in _ordered(columns[axis]):
+                for g in _ordered(columns[group]):
+                    selected = (columns[axis] == value) & (columns[group] == g)
+                    cells.append({"value": _plain(value), "group": _plain(g),
+                                  "points": int(selected.sum()),
+                                  "holds": float(holding[selected].mean()) if selected.any()
+                                  else None,
+                                  **{m: _stats(columns[m][selected & ok]) for m in metrics}})
+            out["grouped"][axis] = cells
     return out
 
 
