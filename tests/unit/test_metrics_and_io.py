@@ -45,6 +45,7 @@ def test_results_json_has_no_inf_or_nan(tmp_path):
 
 def test_importing_cmmsd_loads_no_plotting_or_io_libraries():
     code = ("import sys, cmmsd, cmmsd.learning, cmmsd.experiments; "
-            "print(sorted(m for m in ('matplotlib', 'h5py', 'dask', 'rich') if m in sys.modules))")
+            "print(sorted(m for m in ('matplotlib', 'h5py', 'dask', 'distributed', 'pyarrow', 'rich')"
+            " if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
