@@ -17,7 +17,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .scenario_files import ScenarioFileError, dumps_toml, from_plain, read_toml, to_plain
+from .scenario_files import (ScenarioFileError, dumps_toml, file_seed, from_plain, read_toml,
+                             to_plain)
 
 
 def kind_types() -> dict[str, type]:
@@ -101,17 +102,12 @@ def load_scenario(source: str | os.PathLike[str], kinds: tuple[str, ...]):
     kind = data.get("kind")
     if kind not in kinds:
         raise ScenarioFileError(f"{origin}: kind", kind, f"must be one of {list(kinds)} here")
-    unknown = sorted(set(data) - {"kind", "seed", "scenario", "name", "sweep"})
-    if unknown:
-        raise ScenarioFileError(f"{origin}: {unknown[0]}", data[unknown[0]],
-                                "is not a key of a scenario file (kind, seed, scenario)")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ScenarioFileError(f"{origin}: seed", seed, "must be an integer >= 0")
     if kind == "sweep":
         from ..sweep.spec import parse_sweep
 
-        return kind, parse_sweep(data, origin), seed
+        sweep = parse_sweep(data, origin)
+        return kind, sweep, sweep.seed
+    seed = file_seed(data, origin, {"kind", "seed", "scenario"})
     obj = from_plain(kind_types()[kind], data.get("scenario", {}), origin, "scenario")
     return kind, obj, seed
 

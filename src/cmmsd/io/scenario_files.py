@@ -19,7 +19,6 @@ the dataclasses' own fields and type hints, so every object keeps its one valida
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import tomllib
 import types
@@ -234,6 +233,18 @@ def replace_path(obj, dotted: str, value, source: str = "sweep", prefix: str = "
     except ParameterError as error:
         raise ScenarioFileError(f"{source}: {prefix}{dotted}", value,
                                 f"{error.name}: {error.allowed}") from None
+
+
+def file_seed(data: dict, origin: str, keys: set[str], error=ScenarioFileError) -> int:
+    """Refuse top-level keys a file of this kind does not have; return its seed."""
+    unknown = sorted(set(data) - keys)
+    if unknown:
+        raise error(f"{origin}: {unknown[0]}", data[unknown[0]],
+                    f"is not a key of this file ({', '.join(sorted(keys))})")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise error(f"{origin}: seed", seed, "must be an integer >= 0")
+    return seed
 
 
 def read_toml(path: str | os.PathLike[str]) -> dict:

@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from ..experiments.learning_run import METRICS, LearningRun
-from ..io.scenario_files import (ScenarioFileError, from_plain, read_toml, replace_path,
-                                 to_plain)
+from ..io.scenario_files import (ScenarioFileError, file_seed, from_plain, read_toml,
+                                 replace_path, to_plain)
 
 SWEEP_SCHEMA_VERSION = 1
 
@@ -168,13 +168,7 @@ def parse_sweep(data: dict, source: str = "sweep") -> Sweep:
     """A sweep from the plain data of a sweep file."""
     if data.get("kind") != "sweep":
         raise SweepSpecError(f"{source}: kind", data.get("kind"), "must be 'sweep'")
-    unknown = sorted(set(data) - {"kind", "seed", "name", "sweep", "scenario"})
-    if unknown:
-        raise SweepSpecError(f"{source}: {unknown[0]}", data[unknown[0]],
-                             "is not a key of a sweep file (kind, name, seed, sweep, scenario)")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise SweepSpecError(f"{source}: seed", seed, "must be an integer >= 0")
+    seed = file_seed(data, source, {"kind", "seed", "name", "sweep", "scenario"}, SweepSpecError)
     try:
         spec = from_plain(SweepSpec, data.get("sweep", {}), source, "sweep")
     except ScenarioFileError as error:
