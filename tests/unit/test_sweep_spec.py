@@ -61,3 +61,14 @@ def test_an_unreachable_scheduler_fails_before_any_work(tmp_path):
     with pytest.raises(SweepSpecError, match=r"scheduler.*127.0.0.1:9.*cannot be reached"):
         run_sweep(sweep, tmp_path / "out", scheduler="tcp://127.0.0.1:9", connect_timeout=2.0)
     assert not (tmp_path / "out").exists()  # nothing was started or written
+
+
+def test_the_digest_changes_with_the_results_not_with_the_grouping():
+    base = spec([{"key": "learner", "values": ["paper", "pooled"]}])
+    digest = parse_sweep(base).digest
+    regrouped = spec([{"key": "learner", "values": ["paper", "pooled"]}], points_per_task=5)
+    assert parse_sweep(regrouped).digest == digest
+    reseeded = {**base, "seed": 6}
+    assert parse_sweep(reseeded).digest != digest
+    other = spec([{"key": "learner", "values": ["paper"]}])
+    assert parse_sweep(other).digest != digest

@@ -154,8 +154,11 @@ class Sweep:
 
     @property
     def digest(self) -> str:
-        """Identifies the sweep's content: results of another digest are not mixed in."""
-        text = json.dumps({"version": SWEEP_SCHEMA_VERSION, "spec": to_plain(self.spec),
+        """Identifies the sweep's content: results of another digest are not mixed in.
+        How the points are grouped into tasks changes no result, so it is left out."""
+        spec = to_plain(self.spec)
+        spec.pop("points_per_task", None)
+        text = json.dumps({"version": SWEEP_SCHEMA_VERSION, "spec": spec,
                            "base": to_plain(self.base), "seed": self.seed},
                           sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
