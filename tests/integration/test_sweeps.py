@@ -176,3 +176,45 @@ def test_scenario_show_gives_a_file_the_commands_run(tmp_path):
     summary = json.loads((tmp_path / "sim" / "results.json").read_text())
     assert summary["scenario"] == "paper"
     assert summary["cycle_planned"] < 1.0  # the 500 mm move of the file, not 900 mm
+
+
+def _child_pids() -> list[int]:
+    pids = []
+    for task in os.listdir("/proc/self/task"):
+        with open(f"/proc/self/task/{task}/children") as handle:
+            pids += [int(p) for p in handle.read().split()]
+    return pids
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux /proc")
+def test_a_local_worker_that_dies_is_replaced_and_nothing_is_lost(tmp_path):
+    import threading
+
+    data = small_sweep(points_per_task=1)
+    data["sweep"]["replicates"] = 5  # 20 points, one per task
+    sweep = parse_sweep(data)
+    out = tmp_path / "out"
+    result = {}
+    before = set(_child_pids())
+    runner = threading.Thread(target=lambda: result.setdefault(
+        "outcome", run_sweep(sweep, out, workers=1)))
+    runner.start()
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "points").glob("part-*.parquet"))) < 2:
+        time.sleep(0.05)
+    def is_worker(pid: int) -> bool:  # not multiprocessing's resource tracker
+        with open(f"/proc/{pid}/cmdline", "rb") as handle:
+            return b"resource_tracker" not in handle.read()
+
+    workers = [p for p in _child_pids() if p not in before and is_worker(p)]
+    assert workers, "the pool's worker process was not found"
+    for pid in workers:
+        os.kill(pid, signal.SIGKILL)  # the worker dies mid-sweep
+    runner.join(timeout=300)
+    outcome = result["outcome"]
+    t = table(out)
+    assert t.column("point").to_pylist() == list(range(20))
+    assert set(t.column("status").to_pylist()) == {"ok"}  # the lost tasks were rerun
+    assert outcome.computed == 20
+    rows = sum(pq.read_metadata(p).num_rows for p in (out / "points").glob("part-*.parquet"))
+    assert rows == 20
