@@ -222,7 +222,7 @@ def test_a_map_session_learns_where_each_log_was_taken(tmp_path):
         trial, _, _ = run_x_move(study, move, masses, 35.0, np.random.default_rng(k))
         assert ingest(session, write_log_csv(tmp_path / f"move{k}.csv", trial))
     reopened = open_session(tmp_path / "map")  # the map survives the round trip
-    estimate = reopened.map_learner.masses_at(np.array([[0.5, 0.4]]))
+    estimate = reopened.learner.masses_at(np.array([[0.5, 0.4]]))
     # one pass over the three moves (the study makes three, re-planned): 2 %
     np.testing.assert_allclose(estimate.mean[0], true_chain(study, (0.5, 0.4)).masses,
                                rtol=0.02)
@@ -236,3 +236,20 @@ def test_a_map_session_learns_where_each_log_was_taken(tmp_path):
 
     with pytest.raises(LogFormatError, match=r"no_position.csv: column='position_z'.*missing"):
         ingest(reopened, plain)
+
+
+def test_sessions_learn_robustly_and_older_sessions_keep_how_they_learned(tmp_path):
+    session = open_session(tmp_path / "new", SessionSettings())
+    assert session.settings.estimator == "robust" and session.learner is not None
+    ingest(session, EMPS)
+    learned = session.estimator.state.as_dict()
+    published = {"m1": 95.1089, "viscous": 203.5034, "coulomb": 20.3935, "offset": -3.1648}
+    for name, value in published.items():
+        assert learned[name] == pytest.approx(value, rel=0.02)  # measured: within 1.2 %
+    assert "events" in open_session(tmp_path / "new").history[0]
+    # a state written before the setting existed has no "estimator": it stays IDIM-LS
+    data = SessionSettings().to_dict()
+    del data["estimator"]
+    assert SessionSettings.from_dict(data).estimator == "idim"
+    with pytest.raises(SessionError, match="settings.estimator"):
+        SessionSettings(estimator="magic")

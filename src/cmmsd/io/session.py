@@ -29,8 +29,8 @@ import numpy as np
 import math
 
 from ..errors import CmmsdError, ParameterError
-from ..learning import (FrictionTerms, MassMapLearner, PooledEstimator, PooledState,
-                        StabilityGuard, identification_signals, jerk_from_masses)
+from ..learning import (FrictionTerms, MassMapLearner, PooledEstimator, PooledLearner,
+                        PooledState, StabilityGuard, identification_signals, jerk_from_masses)
 from .atomic import _fsync_directory, atomic_path
 from .logs import LogSchema, builtin_schema, read_log
 
@@ -62,6 +62,12 @@ class SessionSettings:
         map_coordinates, map_grid, own_coordinate, curvature_std: a workspace map of the
             masses instead of one set (see cmmsd.learning.MassMapLearner); the logs then
             carry ``position_<coordinate>`` for the coordinates other than the own one.
+        estimator: "robust" (the default: :class:`cmmsd.learning.PooledLearner`, which
+            bridges force spikes, leaves out NaN or stuck accelerometer samples, gates
+            outliers, detects a change of the machine, rolls back implausible estimates
+            and reports each in the history) or "idim" (the EMPS authors' IDIM-LS
+            preparation with ``decimation``, nothing left out). A session saved before
+            this setting existed keeps "idim".
     """
 
     log_schema: str = "emps"
@@ -80,8 +86,11 @@ class SessionSettings:
     map_grid: tuple[tuple[float, ...], ...] = ()
     own_coordinate: str | None = None
     curvature_std: float = 150.0
+    estimator: str = "robust"
 
     def __post_init__(self) -> None:
+        if self.estimator not in ("robust", "idim"):
+            raise SessionError("settings.estimator", self.estimator, "must be 'robust' or 'idim'")
         if isinstance(self.n_masses, bool) or not isinstance(self.n_masses, int) \
                 or self.n_masses < 1:
             raise SessionError("settings.n_masses", self.n_masses, "must be an integer >= 1")
@@ -116,11 +125,13 @@ class SessionSettings:
                 "stiffnesses": list(self.stiffnesses), "dampings": list(self.dampings),
                 "map_coordinates": list(self.map_coordinates),
                 "map_grid": [list(g) for g in self.map_grid],
-                "own_coordinate": self.own_coordinate, "curvature_std": self.curvature_std}
+                "own_coordinate": self.own_coordinate, "curvature_std": self.curvature_std,
+                "estimator": self.estimator}
 
     @classmethod
     def from_dict(cls, data: dict) -> "SessionSettings":
         data = dict(data)
+        data.setdefault("estimator", "idim")  # how a session saved before the setting learned
         for key in ("prior_masses", "stiffnesses", "dampings", "map_coordinates"):
             if key in data:
                 data[key] = tuple(data[key])
@@ -147,6 +158,17 @@ class SessionSettings:
     def terms(self) -> FrictionTerms | None:
         return FrictionTerms() if self.friction else None
 
+    def new_learner(self) -> PooledLearner | MassMapLearner | None:
+        """The learner of a robust or map session (None for "idim")."""
+        if self.has_map:
+            return self.new_map_learner()
+        if self.estimator == "robust":
+            return PooledLearner(self.prior_masses, min(self.prior_std, 1e4),
+                                 self.measurement_std,
+                                 friction=FrictionTerms(deadband=1e-3) if self.friction else None,
+                                 cutoff=self.cutoff)
+        return None
+
     def new_estimator(self) -> PooledEstimator:
         if self.has_map:
             return self.new_map_learner().estimator
@@ -167,7 +189,7 @@ class Session:
     estimator: PooledEstimator
     history: list[dict] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
-    map_learner: MassMapLearner | None = None
+    learner: PooledLearner | MassMapLearner | None = None
     applied: dict | None = None  # the last controller that passed the stability check
 
     def ingested(self, digest: str) -> bool:
@@ -222,7 +244,7 @@ def _restore(folder: Path, payload: dict, warnings: list[str]) -> Session:
                            f"must be {SCHEMA_VERSION}; this cmmsd cannot read that session "
                            "(nothing was changed)")
     settings = SessionSettings.from_dict(payload["settings"])
-    learner = settings.new_map_learner() if settings.has_map else None
+    learner = settings.new_learner()
     estimator = learner.estimator if learner else settings.new_estimator()
     if list(estimator.state.names) != payload["names"]:
         raise SessionError(str(folder / STATE), payload["names"],
@@ -233,7 +255,7 @@ def _restore(folder: Path, payload: dict, warnings: list[str]) -> Session:
                                   n_equations=payload["n_equations"],
                                   iterations=payload["iterations"])
     return Session(folder, settings, estimator, list(payload["history"]), warnings,
-                   map_learner=learner, applied=payload.get("applied"))
+                   learner=learner, applied=payload.get("applied"))
 
 
 def open_session(folder: str | os.PathLike[str],
@@ -272,9 +294,9 @@ def open_session(folder: str | os.PathLike[str],
     if settings is None:
         raise SessionError("session", str(folder), "has no state; create it with settings")
     folder.mkdir(parents=True, exist_ok=True)
-    learner = settings.new_map_learner() if settings.has_map else None
+    learner = settings.new_learner()
     session = Session(folder, settings, learner.estimator if learner else settings.new_estimator(),
-                      [], warnings, map_learner=learner)
+                      [], warnings, learner=learner)
     save(session)
     return session
 
@@ -293,8 +315,8 @@ def ingest(session: Session, log: str | os.PathLike[str]) -> bool:
         raise SessionError(f"{path.name}", f"{trial.n_masses} masses",
                            f"must match the session's {session.settings.n_masses}")
     entry = {"log": path.name, "sha256": digest, "period": trial.period}
-    if session.map_learner is not None:
-        learner = session.map_learner
+    if session.learner is not None:
+        learner = session.learner
         learner.events = []
         before = session.estimator.state.n_equations
         try:
@@ -361,8 +383,8 @@ def write_parameters(session: Session) -> Path:
             "condition_number": session.estimator.condition_number(),
             "controller": session.applied,
             "logs": [entry["log"] for entry in session.history]}
-    if session.map_learner is not None:
-        learner = session.map_learner
+    if session.settings.has_map:
+        learner = session.learner
         k = learner.n_mass_parameters
         std = state.std[:k].reshape(*learner.shape, learner.n_masses)
         data["masses"] = None  # one set per place: the map below, scheduled per move
