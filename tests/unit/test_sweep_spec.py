@@ -72,3 +72,12 @@ def test_the_digest_changes_with_the_results_not_with_the_grouping():
     assert parse_sweep(reseeded).digest != digest
     other = spec([{"key": "learner", "values": ["paper"]}])
     assert parse_sweep(other).digest != digest
+
+
+def test_tasks_group_points_to_amortise_scheduling():
+    from cmmsd.sweep.spec import SweepSpec, task_size
+
+    assert task_size(SweepSpec(), 432, 2) == 32  # capped: little lost with a killed task
+    assert task_size(SweepSpec(), 40, 2) == 5  # about 4 tasks per worker
+    assert task_size(SweepSpec(), 3, 8) == 1
+    assert task_size(SweepSpec(points_per_task=6), 432, 2) == 6

@@ -1,7 +1,7 @@
 """Running a sweep: locally on a process pool, or on a Dask cluster; resumable.
 
-The points not yet in the results folder are grouped into tasks of
-``points_per_task`` points and submitted; each task's rows are written as soon as it
+The points not yet in the results folder are grouped into tasks (``points_per_task``,
+or about 4 tasks per worker) and submitted; each task's rows are written as soon as it
 comes back, so a sweep killed at any moment keeps every finished task, and rerunning it
 skips them. Local runs use a process pool started with "spawn" (numba's threads and
 fork do not mix); a pool whose worker died is restarted and the unfinished tasks are
@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..io.scenario_files import to_plain
-from .spec import Sweep, SweepSpecError, chunks
+from .spec import Sweep, SweepSpecError, chunks, task_size
 from .store import ResultStore
 from .worker import run_task
 
@@ -83,8 +83,12 @@ def _run(sweep, out, client, workers, progress, started) -> SweepOutcome:
     todo = [p for p in sweep.points if p.index not in done]
     base = to_plain(sweep.base)
     spec = sweep.spec
+    if client is not None:
+        slots = sum(client.nthreads().values()) or 1
+    else:
+        slots = workers or os.cpu_count() or 1
     tasks = [[(p.index, p.replicate, p.values) for p in chunk]
-             for chunk in chunks(todo, spec.points_per_task)]
+             for chunk in chunks(todo, task_size(spec, len(todo), slots))]
     arguments = (base, sweep.seed, spec.timeout, list(spec.metrics))
     finished = failed = 0
     if progress:

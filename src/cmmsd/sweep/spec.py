@@ -95,7 +95,9 @@ class SweepSpec:
         axes: the axes (their product is the set of points).
         replicates: runs of every combination, each with its own seed.
         metrics: the metrics kept (see ``cmmsd.experiments.learning_run.METRICS``).
-        points_per_task: points one task runs, so that a task amortises scheduling.
+        points_per_task: points one task runs, so that a task amortises scheduling; by
+            default (None) the points to run are split into about 4 tasks per worker,
+            at most 32 points each (load balance, and little lost with a killed task).
         timeout: seconds a point may run; a point over it is recorded as timed out.
         holds: what "the method holds" means at a point, for the summary: every listed
             metric within its bound in absolute value (``{jerk_error = 0.02}``), and the
@@ -105,7 +107,7 @@ class SweepSpec:
     axes: tuple[SweepAxis, ...] = ()
     replicates: int = 1
     metrics: tuple[str, ...] = METRICS
-    points_per_task: int = 1
+    points_per_task: int | None = None
     timeout: float = 600.0
     holds: dict[str, float] = field(default_factory=dict)
 
@@ -118,6 +120,8 @@ class SweepSpec:
                 raise SweepSpecError(f"holds.{metric}", bound, "must be >= 0")
         for name in ("replicates", "points_per_task"):
             value = getattr(self, name)
+            if name == "points_per_task" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise SweepSpecError(name, value, "must be an integer >= 1")
         if not (self.timeout > 0):
@@ -201,6 +205,13 @@ def sweep_document(sweep_name: str, spec: SweepSpec, base: LearningRun, seed: in
     """The plain data of a sweep file (what ``cmmsd scenario show`` prints)."""
     return {"kind": "sweep", "name": sweep_name, "seed": seed, "sweep": to_plain(spec),
             "scenario": to_plain(base)}
+
+
+def task_size(spec: SweepSpec, n_points: int, workers: int) -> int:
+    """Points per task: the spec's, or about 4 tasks per worker, 1 to 32 points each."""
+    if spec.points_per_task is not None:
+        return spec.points_per_task
+    return max(1, min(32, math.ceil(n_points / (4 * max(workers, 1)))))
 
 
 def chunks(points, size: int) -> list[list]:
