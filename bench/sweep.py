@@ -73,7 +73,9 @@ def main() -> None:
         folder = Path(folder)
         # the first run also fills numba's disk cache, so every timed run loads it alike
         run_sweep(parse_sweep(sweep_document(4)), folder / "warm", workers=1)
-        startup, _ = timed_sweep(4, folder / "startup", workers=2)
+        # start-up: a sweep of 4 points (about 0.1 s of work) on a fresh pool
+        start_one, _ = timed_sweep(4, folder / "start1", workers=1)
+        start_two, _ = timed_sweep(4, folder / "start2", workers=2)
         one, reference = timed_sweep(points, folder / "one", workers=1)
         two, table_two = timed_sweep(points, folder / "two", workers=2)
         with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -90,7 +92,10 @@ def main() -> None:
     print(f"local pool, 1 worker: {one:.2f} s ({one / points * 1e3:.0f} ms/point)")
     print(f"local pool, 2 workers: {two:.2f} s, speed-up {one / two:.2f}x")
     print(f"Dask LocalCluster, 2 workers: {dask_two:.2f} s, speed-up {one / dask_two:.2f}x")
-    print(f"pool start-up (a sweep of 2 points on 2 workers): {startup:.2f} s")
+    print(f"pool start-up (a sweep of 4 points): 1 worker {start_one:.2f} s, "
+          f"2 workers {start_two:.2f} s")
+    print(f"local pool without its start-up: 1 worker {one - start_one:.2f} s, 2 workers "
+          f"{two - start_two:.2f} s, speed-up {(one - start_one) / (two - start_two):.2f}x")
     print("\n## Per-task overhead (tasks that do nothing, 400 of them, workers running)")
     print(f"process pool: {pool_overhead * 1e3:.3f} ms/task; Dask: {dask_overhead * 1e3:.3f} "
           f"ms/task, {dask_overhead / pool_overhead:.1f}x the pool")

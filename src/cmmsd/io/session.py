@@ -170,8 +170,7 @@ class SessionSettings:
         return None
 
     def new_estimator(self) -> PooledEstimator:
-        if self.has_map:
-            return self.new_map_learner().estimator
+        """The plain estimator of an "idim" session."""
         names = [f"m{i + 1}" for i in range(self.n_masses)]
         n_terms = 0
         if self.friction:

@@ -112,7 +112,8 @@ def run_jerk_tuning(
                                 "must stay > 0 kg; the trial did not excite the masses")
         refused = None
         if guard is not None:
-            refused = guard.refusal(learned, _mass_std(learner),
+            # a learner of the user's own need not know its masses' spread
+            refused = guard.refusal(learned, getattr(learner, "mass_std", None),
                                     masses if learned_before else None)
         records.append(IterationRecord(iteration=iteration, masses=masses, jerk=jerk,
                                        learned_masses=tuple(float(x) for x in learned),
@@ -121,11 +122,3 @@ def run_jerk_tuning(
             masses = tuple(float(x) for x in learned)
             learned_before = True
     return records
-
-
-def _mass_std(learner) -> np.ndarray | None:
-    """The standard deviations of the masses a learner just learned, when it has them."""
-    state = getattr(getattr(learner, "estimator", None), "state", None)
-    if state is None or not hasattr(state, "std"):
-        return None
-    return np.asarray(state.std[:learner.n_masses])

@@ -33,6 +33,9 @@ class PaperFilter:
     def prior_masses(self) -> np.ndarray:
         return self.estimator.prior_masses
 
+    # the stop-stage mean of per-sample estimates has no one covariance to report
+    mass_std = None
+
     def update(self, trial: Trial, move) -> np.ndarray:
         accelerations, force = regression_signals(trial, cutoff=self.cutoff)
         self.estimator.update(accelerations, force)
@@ -57,21 +60,37 @@ class PooledLearner:
                  friction_std: float = 1e3,
                  drift_std: float = 0.1, cutoff: float = DEFAULT_CUTOFF) -> None:
         masses = np.asarray(initial_masses, dtype=float)
-        n_terms = 0 if friction is None else len(friction.names())
-        names = [f"m{i + 1}" for i in range(masses.size)] + (
-            [] if friction is None else friction.names())
         self.friction = friction
         self.cutoff = cutoff
         self.prior_masses = masses
         self.n_masses = masses.size
-        self.n_mass_parameters = masses.size
-        self.estimator_prior = np.concatenate((masses, np.zeros(n_terms)))
-        self.estimator = PooledEstimator(
+        self.estimator = self._new_estimator(masses, mass_std, measurement_std, friction_std,
+                                             drift_std)
+        self.n_mass_parameters = self.estimator.state.mean.size - self._n_terms
+        self.estimator_prior = self.estimator.state.mean.copy()  # the prior mean
+        self.name = ("pooled, with friction terms" if friction is not None
+                     else "pooled, the paper's model")
+
+    @property
+    def _n_terms(self) -> int:
+        return 0 if self.friction is None else len(self.friction.names())
+
+    def _new_estimator(self, masses, mass_std, measurement_std, friction_std,
+                       drift_std) -> PooledEstimator:
+        """The estimator over (masses, friction terms); a learner over the workspace
+        replaces it with one over the masses at its map's nodes."""
+        n_terms = self._n_terms
+        names = [f"m{i + 1}" for i in range(masses.size)] + (
+            [] if self.friction is None else self.friction.names())
+        return PooledEstimator(
             names, np.concatenate((masses, np.zeros(n_terms))),
             np.concatenate((np.broadcast_to(mass_std, masses.shape), np.full(n_terms, friction_std))),
             measurement_std, np.concatenate((np.full(masses.size, drift_std), np.zeros(n_terms))))
-        self.name = ("pooled, with friction terms" if friction is not None
-                     else "pooled, the paper's model")
+
+    @property
+    def mass_std(self) -> np.ndarray:
+        """Standard deviations of the masses last returned by ``update`` [kg]."""
+        return self.estimator.state.std[:self.n_masses]
 
     # Plausibility, gating and change detection (what the learner does not trust)
     plausible_range = (0.1, 10.0)  # the first learned masses within these factors of the prior

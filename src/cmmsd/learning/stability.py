@@ -2,8 +2,9 @@
 
 Acceleration feedback with an overestimated load mass feeds the load's acceleration back
 positively: on the Section V axis (2 % damping, 10 Hz bandwidth, 1 kHz) the sampled
-loop goes unstable once the estimate of m2 is about 1.6 times the truth, well inside
-any plausibility range a learner could state. So before the jerk tuning applies learned
+loop is stable with an estimate of m2 1.5 times the truth (spectral radius 0.99989) and
+unstable at 1.75 times (1.00032), well inside any plausibility range a learner could
+state. So before the jerk tuning applies learned
 masses, :class:`StabilityGuard` computes the spectral radius of the sampled closed loop
 (:func:`cmmsd.control.closed_loop.closed_loop_matrix`, equal to the simulator's loop) of
 the candidate controller on every plant the learner cannot rule out: the candidate

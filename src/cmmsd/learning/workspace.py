@@ -36,7 +36,7 @@ from ..sim import Trial
 from ..validation import finite_array, positive
 from .jerk_tuning import jerk_from_masses
 from .learners import PooledLearner
-from .pooled import FrictionTerms
+from .pooled import FrictionTerms, PooledEstimator
 from .regression import DEFAULT_CUTOFF
 
 
@@ -57,25 +57,40 @@ def _check_grid(coordinates, grid) -> tuple[tuple[str, ...], tuple[np.ndarray, .
     return coordinates, tuple(nodes)
 
 
+def _check_points(coordinates, grid, points) -> np.ndarray:
+    """``points`` as a finite ``(n, D)`` array inside the grid's range, or an error
+    naming the coordinate."""
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    if points.shape[1] != len(coordinates) or not np.all(np.isfinite(points)):
+        raise LearningError("points", f"array of shape {points.shape}",
+                            f"must be finite, with one column per coordinate {coordinates}")
+    for d, (name, nodes) in enumerate(zip(coordinates, grid)):
+        if nodes.size == 1:
+            continue
+        outside = (points[:, d] < nodes[0]) | (points[:, d] > nodes[-1])
+        if np.any(outside):
+            raise LearningError(f"points[{name}]", float(points[outside, d][0]),
+                                f"is outside the map's range [{nodes[0]}, {nodes[-1]}] m")
+    return points
+
+
+def _centre(positions: np.ndarray) -> np.ndarray:
+    """The middle of the box of positions a trial covered."""
+    return 0.5 * (positions.min(axis=0) + positions.max(axis=0))
+
+
 def interpolation_weights(coordinates, grid, points) -> np.ndarray:
     """``(n_points, n_nodes)`` multilinear weights of the grid nodes (C order over the
     grid's shape) at ``points`` ``(n_points, D)``; each row sums to 1. Points outside the
     grid's range are refused, naming the coordinate."""
     coordinates, grid = _check_grid(coordinates, grid)
-    points = np.atleast_2d(np.asarray(points, dtype=float))
-    if points.shape[1] != len(coordinates) or not np.all(np.isfinite(points)):
-        raise LearningError("points", f"array of shape {points.shape}",
-                            f"must be finite, with one column per coordinate {coordinates}")
+    points = _check_points(coordinates, grid, points)
     weights = np.ones((points.shape[0], 1))
-    for d, (name, nodes) in enumerate(zip(coordinates, grid)):
+    for d, nodes in enumerate(grid):
         x = points[:, d]
         if nodes.size == 1:
             factor = np.ones((x.size, 1))  # constant along this coordinate
         else:
-            outside = (x < nodes[0]) | (x > nodes[-1])
-            if np.any(outside):
-                raise LearningError(f"points[{name}]", float(x[outside][0]),
-                                    f"is outside the map's range [{nodes[0]}, {nodes[-1]}] m")
             # degree-1 B-splines on these knots are the hat functions of linear interpolation
             knots = np.concatenate(([nodes[0]], nodes, [nodes[-1]]))
             factor = scipy.interpolate.BSpline.design_matrix(x, knots, 1).toarray()
@@ -148,35 +163,34 @@ class MassMapLearner(PooledLearner):
         masses = np.asarray(initial_masses, dtype=float)
         if masses.ndim != 1 or masses.size < 1 or np.any(masses <= 0):
             raise LearningError("initial_masses", initial_masses, "must be masses > 0 kg")
-        value_std = positive("mass_std", mass_std, LearningError)
-        curvature = positive("curvature_std", curvature_std, LearningError)
-        super().__init__(masses, value_std, measurement_std, friction=friction,
-                         friction_std=friction_std, drift_std=drift_std, cutoff=cutoff)
+        positive("mass_std", mass_std, LearningError)
+        self._curvature_std = positive("curvature_std", curvature_std, LearningError)
         self.shape = tuple(g.size for g in self.grid)
         self.n_nodes = int(np.prod(self.shape))
+        self._centre = None  # the middle of the positions the last trial covered
+        super().__init__(masses, mass_std, measurement_std, friction=friction,
+                         friction_std=friction_std, drift_std=drift_std, cutoff=cutoff)
+        self.name = "workspace map, pooled with friction terms" if friction is not None \
+            else "workspace map, the paper's model"
+
+    def _new_estimator(self, masses, mass_std, measurement_std, friction_std,
+                       drift_std) -> PooledEstimator:
+        """The pooled estimator over (node masses, friction), with the GMRF prior."""
         n = masses.size
         k = self.n_nodes * n
+        n_terms = self._n_terms
         # the node masses are ordered (node, mass): parameter node * N + i is M[node, i]
-        field = smoothness_information(self.grid, value_std, curvature)
+        field = smoothness_information(self.grid, mass_std, self._curvature_std)
         self._mass_prior_information = np.kron(field, np.eye(n))
-        n_terms = 0 if friction is None else len(friction.names())
         information = np.zeros((k + n_terms, k + n_terms))
         information[:k, :k] = self._mass_prior_information
         information[k:, k:] = np.eye(n_terms) / friction_std**2
         names = [f"M[{node}]{i + 1}" for node in range(self.n_nodes) for i in range(n)] + (
-            [] if friction is None else friction.names())
+            [] if self.friction is None else self.friction.names())
         prior = np.concatenate((np.tile(masses, self.n_nodes), np.zeros(n_terms)))
-        self.n_mass_parameters = k
-        self.estimator_prior = prior
-        # the pooled estimator over (node masses, friction), with the GMRF prior
-        from .pooled import PooledEstimator
-
-        self.estimator = PooledEstimator(
-            names, prior, np.full(prior.size, 1.0), measurement_std,
-            np.concatenate((np.full(k, drift_std), np.zeros(n_terms))),
-            prior_information=information)
-        self.name = "workspace map, pooled with friction terms" if friction is not None \
-            else "workspace map, the paper's model"
+        return PooledEstimator(names, prior, np.ones(prior.size), measurement_std,
+                               np.concatenate((np.full(k, drift_std), np.zeros(n_terms))),
+                               prior_information=information)
 
     def positions_of(self, trial: Trial) -> np.ndarray:
         """Each sample's position: the encoder for the own coordinate, the trial's
@@ -204,11 +218,15 @@ class MassMapLearner(PooledLearner):
         """Learn from one trial taken at ``positions``; return the masses at the middle
         of the positions it covered [kg]."""
         positions = self._positions(trial, positions)
-        interpolation_weights(self.coordinates, self.grid, positions)  # refuse outside
-        self._trial_positions = positions
+        _check_points(self.coordinates, self.grid, positions)  # refuse outside, before work
         self._learn(trial, positions)
-        centre = 0.5 * (positions.min(axis=0) + positions.max(axis=0))
-        return self.masses_at(centre).mean[0]
+        self._centre = _centre(positions)
+        return self.masses_at(self._centre).mean[0]
+
+    @property
+    def mass_std(self) -> np.ndarray | None:
+        """Standard deviations of the masses last returned by ``update`` [kg]."""
+        return None if self._centre is None else self.masses_at(self._centre).std[0]
 
     def _weights(self, points) -> np.ndarray:
         return interpolation_weights(self.coordinates, self.grid, points)
@@ -236,8 +254,7 @@ class MassMapLearner(PooledLearner):
             weights.shape[0], n, -1)
 
     def _mass_information(self, state, positions):
-        centre = 0.5 * (positions.min(axis=0) + positions.max(axis=0))
-        rows = self._point_rows(centre)[0]
+        rows = self._point_rows(_centre(positions))[0]
         k = self.n_mass_parameters
         covariance = np.linalg.inv(state.information)[:k, :k]
         return np.linalg.inv(rows @ covariance @ rows.T)

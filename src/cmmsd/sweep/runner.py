@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import math
 import multiprocessing
 import os
 import time
@@ -25,7 +26,7 @@ from typing import Callable
 from ..io.scenario_files import to_plain
 from .spec import Sweep, SweepSpecError, chunks, task_size
 from .store import ResultStore
-from .worker import run_task
+from .worker import row, run_task
 
 
 @dataclass(frozen=True)
@@ -170,13 +171,6 @@ def _run_pool(tasks, arguments, workers, record, restarts: int) -> None:
         pending = lost
     # the pool kept dying: record the points it could not run, so the sweep ends
     for task in pending:
-        record([_lost_row(index, replicate, arguments[3]) for index, replicate, _ in task])
-
-
-def _lost_row(index: int, replicate: int, metrics: list[str]) -> dict:
-    import math
-
-    return {"point": index, "replicate": replicate, "status": "error",
-            "error": "the worker process died running this point's task", "worker": "",
-            "elapsed": math.nan, "cmmsd_version": "", "numpy_version": "", "scipy_version": "",
-            "numba_version": "", "python_version": "", **{m: math.nan for m in metrics}}
+        record([{**row(index, replicate, arguments[3], status="error",
+                       error="the worker process died running this point's task"),
+                 "elapsed": math.nan} for index, replicate, _ in task])

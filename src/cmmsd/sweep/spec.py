@@ -187,9 +187,7 @@ def parse_sweep(data: dict, source: str = "sweep") -> Sweep:
     combinations = itertools.product(*axis_values.values()) if spec.axes else [()]
     for combination in combinations:
         values = dict(zip(axis_values, combination))
-        run = base
-        for i, (key, value) in enumerate(values.items()):
-            run = replace_path(run, key, value, source, "scenario.")
+        run = replace_point(base, values, source)
         for replicate in range(spec.replicates):
             points.append(Point(len(points), replicate, values, run))
     return Sweep(name=str(data.get("name", Path(source).stem)), spec=spec, base=base,
@@ -218,9 +216,9 @@ def chunks(points, size: int) -> list[list]:
     return [list(points[i:i + size]) for i in range(0, len(points), size)]
 
 
-def replace_point(run: LearningRun, values: dict) -> LearningRun:
+def replace_point(run: LearningRun, values: dict, source: str = "sweep") -> LearningRun:
     """The run of a point from the base and its axis values (what a worker rebuilds)."""
     for key, value in values.items():
-        run = replace_path(run, key, value, "sweep", "scenario.")
+        run = replace_path(run, key, value, source, "scenario.")
     return run
 

@@ -16,11 +16,7 @@ from pathlib import Path
 
 from ..io.atomic import atomic_path, write_text
 from .spec import Sweep, SweepSpecError
-
-IDENTITY = ("point", "replicate", "sweep", "digest", "status", "error", "elapsed", "worker",
-            "cmmsd_version", "numpy_version", "scipy_version", "numba_version",
-            "python_version")
-
+from .worker import VERSION_COLUMNS
 
 def _arrow_schema(sweep: Sweep):
     import pyarrow as pa
@@ -29,7 +25,7 @@ def _arrow_schema(sweep: Sweep):
               pa.field("sweep", pa.string()), pa.field("digest", pa.string()),
               pa.field("status", pa.string()), pa.field("error", pa.string()),
               pa.field("elapsed", pa.float64()), pa.field("worker", pa.string())]
-    fields += [pa.field(name, pa.string()) for name in IDENTITY[8:]]
+    fields += [pa.field(name, pa.string()) for name in VERSION_COLUMNS]
     for key, values in sweep.axis_values.items():
         if all(isinstance(v, bool) for v in values):
             kind = pa.bool_()

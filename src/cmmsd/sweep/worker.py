@@ -21,15 +21,32 @@ from ..io.scenario_files import from_plain
 from .spec import replace_point
 
 
+VERSION_COLUMNS = ("cmmsd_version", "numpy_version", "scipy_version", "numba_version",
+                   "python_version")
+
+
 def versions() -> dict[str, str]:
     import numba
     import scipy
 
     from .. import __version__
 
-    return {"cmmsd_version": __version__, "numpy_version": np.__version__,
-            "scipy_version": scipy.__version__, "numba_version": numba.__version__,
-            "python_version": platform.python_version()}
+    return dict(zip(VERSION_COLUMNS, (__version__, np.__version__, scipy.__version__,
+                                      numba.__version__, platform.python_version())))
+
+
+def row(index: int, replicate: int, metrics: list[str], *, status: str = "ok",
+        error: str = "", worker: str = "", info: dict | None = None,
+        result: dict | None = None) -> dict:
+    """One point's row: identity, status and error, versions, and every kept metric (NaN
+    where the point gave none)."""
+    result = result or {}
+    out = {"point": index, "replicate": replicate, "status": status, "error": error,
+           "worker": worker, **(info or dict.fromkeys(VERSION_COLUMNS, ""))}
+    for name in metrics:
+        value = result.get(name)
+        out[name] = math.nan if value is None else float(value)
+    return out
 
 
 def run_task(base: dict, seed: int, timeout: float, metrics: list[str],
@@ -40,25 +57,20 @@ def run_task(base: dict, seed: int, timeout: float, metrics: list[str],
     worker = f"{socket.gethostname()}:{os.getpid()}"
     rows = []
     for index, replicate, values in items:
-        row = {"point": index, "replicate": replicate, "status": "ok", "error": "",
-               "worker": worker, **info}
         started = time.perf_counter()
+        status, error, trace, result = "ok", "", None, None
         try:
             run = replace_point(run0, values)
             result = run_learning_point(run, np.random.SeedSequence(seed, spawn_key=(index,)),
                                         timeout=timeout)
-        except PointTimeout as error:
-            row.update(status="timeout", error=str(error))
-            result = {}
-        except Exception as error:  # a failing point is recorded, never fatal
-            row.update(status="error", error=f"{type(error).__name__}: {error}"[:2000])
-            row["traceback"] = traceback.format_exc()[-4000:]
-            result = {}
-        row["elapsed"] = time.perf_counter() - started
-        for name in metrics:
-            value = result.get(name, math.nan)
-            row[name] = float(value) if value is not None else math.nan
-        rows.append(row)
+        except PointTimeout as failure:
+            status, error = "timeout", str(failure)
+        except Exception as failure:  # a failing point is recorded, never fatal
+            status, error = "error", f"{type(failure).__name__}: {failure}"[:2000]
+            trace = traceback.format_exc()[-4000:]
+        rows.append({**row(index, replicate, metrics, status=status, error=error,
+                           worker=worker, info=info, result=result),
+                     "elapsed": time.perf_counter() - started, "traceback": trace})
     return rows
 
 
