@@ -35,21 +35,31 @@ def af_controller(controller, n, period):
 
 
 def cascade_controller(controller, period):
-    kp, kv, ki = controller.kernel_parameters()
-    # states: previous x1, integral of the velocity error (backward Euler, as in the loop)
-    # e_v = kp (xd - x1) + vd - (x1 - p)/Ts ; I+ = I + e_v Ts ; u = kv e_v + ki I+
-    inputs = ["xd", "vd", "x1"]
-    ev = np.array([kp, 1.0, -kp - 1.0 / period])  # coefficients on xd, vd, x1
-    ev_p = 1.0 / period  # coefficient on the state p
-    a = np.array([[0.0, 0.0], [ev_p * period, 1.0]])
-    b = np.vstack((np.array([0.0, 0.0, 1.0]), ev * period))
-    c = np.array([[kv * ev_p + ki * ev_p * period, ki]])
-    d = (kv * ev + ki * ev * period)[None, :]
+    kp, kv, ki, cv, mff, tf = controller.kernel_parameters()
+    alpha = 1.0 - np.exp(-period / tf) if tf > 0 else 1.0
+    # states: previous x1 p, previous filtered velocity f, integral I (backward Euler)
+    # f+ = (1 - alpha) f + alpha (x1 - p)/Ts
+    # e_v = kp (xd - x1) + cv vd - f+ ; I+ = I + e_v Ts ; u = kv e_v + ki I+ + mff ad
+    inputs = ["xd", "vd", "ad", "x1"]
+    f_state = np.array([-alpha / period, 1.0 - alpha, 0.0])  # f+ on (p, f, I)
+    f_input = np.array([0.0, 0.0, 0.0, alpha / period])      # f+ on (xd, vd, ad, x1)
+    ev_state = -f_state
+    ev_input = np.array([kp, cv, 0.0, -kp]) - f_input
+    a = np.vstack((np.zeros(3), f_state, ev_state * period + np.array([0.0, 0.0, 1.0])))
+    b = np.vstack((np.array([0.0, 0.0, 0.0, 1.0]), f_input, ev_input * period))
+    c = (kv + ki * period) * ev_state[None, :] + np.array([[0.0, 0.0, ki]])
+    d = (kv + ki * period) * ev_input[None, :] + np.array([[0.0, 0.0, mff, 0.0]])
     return control.ss(a, b, c, d, period, inputs=inputs, outputs=["u"], name="cascade")
 
 
+def backward_difference(x, period):
+    """The reference's own backward difference, which the controllers compare with the
+    encoder's (before the first sample the reference rests at its start)."""
+    return np.diff(x, prepend=x[0]) / period
+
+
 @pytest.mark.filterwarnings("ignore:Unused output")  # the cascade ignores accelerometers
-@pytest.mark.parametrize("kind", ["af", "cascade"])
+@pytest.mark.parametrize("kind", ["af", "cascade", "cascade-paper", "cascade-ff-filter"])
 def test_sampled_loop_matches_python_control(kind):
     chain = Chain((200.0, 40.0, 15.0), (0.95e5, 4e4), (80.0, 20.0))
     period = 1e-3
@@ -60,13 +70,20 @@ def test_sampled_loop_matches_python_control(kind):
         law = af_controller(controller, chain.n_masses, period)
         inputs = ["xd", "vd", "ad"]
     else:
+        from dataclasses import replace
         controller = CascadeController.symmetric_optimum(chain.total_mass, period)
+        if kind == "cascade-paper":
+            controller = replace(controller, velocity_feedforward=False)
+        elif kind == "cascade-ff-filter":
+            controller = replace(controller, velocity_gain=controller.velocity_gain / 3,
+                                 acceleration_feedforward=chain.total_mass,
+                                 velocity_filter=1e-3)
         law = cascade_controller(controller, period)
-        inputs = ["xd", "vd"]
+        inputs = ["xd", "vd", "ad"]
     plant = plant_discrete(chain, period)
     loop = control.interconnect([plant, law], inplist=inputs, outlist=["x1", "u"])
-    t, xd, vd, ad = move.sample(period, n_samples)
-    signals = {"xd": xd, "vd": vd, "ad": ad}
+    t, xd, _, ad = move.sample(period, n_samples)
+    signals = {"xd": xd, "vd": backward_difference(xd, period), "ad": ad}
     response = control.forced_response(loop, T=t, U=np.vstack([signals[k] for k in inputs]))
     trial = simulate(chain, controller, move, n_samples, period=period)
     np.testing.assert_allclose(trial.positions[:, 0], response.outputs[0], rtol=0, atol=1e-9)

@@ -18,15 +18,15 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..control import AccelerationFeedback
 from ..control.closed_loop import closed_loop_matrix
 from ..errors import LearningError
-from ..model import Chain
-from ..validation import float_tuple, positive
+from ..model import Actuator, Chain
+from ..validation import float_tuple, non_negative, positive
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,9 @@ class StabilityGuard:
         margin: the spectral radius must stay below ``1 - margin``.
         points_per_mass: plants checked along each mass's +- spread range (odd: the
             candidate itself is one).
+        actuator: the drive the loop runs through (delay, current loop); the default is
+            the ideal drive of eq. (1).
+        viscous: the motor's viscous friction [N s/m] (0: none, the cautious choice).
     """
 
     stiffnesses: tuple[float, ...]
@@ -53,8 +56,13 @@ class StabilityGuard:
     spread: float = 3.0
     margin: float = 0.0
     points_per_mass: int = 7
+    actuator: Actuator = field(default_factory=Actuator)
+    viscous: float = 0.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.actuator, Actuator):
+            raise LearningError("actuator", self.actuator, "must be a cmmsd.model.Actuator")
+        non_negative("viscous", self.viscous, LearningError)
         k = float_tuple("stiffnesses", self.stiffnesses, LearningError, min_length=0)
         c = float_tuple("dampings", self.dampings, LearningError, length=len(k))
         if any(x <= 0 for x in k) or any(x < 0 for x in c):
@@ -77,7 +85,7 @@ class StabilityGuard:
                                                          self.damping_ratio)
         plant = Chain(tuple(float(m) for m in plant_masses), self.stiffnesses, self.dampings)
         return float(np.max(np.abs(np.linalg.eigvals(
-            closed_loop_matrix(plant, controller, self.period)))))
+            closed_loop_matrix(plant, controller, self.period, self.actuator, self.viscous)))))
 
     def refusal(self, candidate, std=None, accepted=None) -> str | None:
         """Why ``candidate`` must not be applied, or None when every plant it may meet

@@ -1,6 +1,6 @@
 """How time passes: the sampled-data loop, actuators, sensors and trial records."""
 
-from .actuator import Actuator
+from ..model import Actuator
 from .sensors import Sensors
 from .simulate import (DEFAULT_PERIOD, METRIC_NAMES, BatchResult, OpenLoopForce, TrialSpec,
                        check_sampling, simulate, simulate_batch)

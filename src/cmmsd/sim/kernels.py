@@ -383,7 +383,16 @@ def run_trial(z0, direction0, n_samples, period, segments, open_loop_force, feed
     w = np.zeros(nw)
     w_start = np.zeros(nw)
     previous_encoder = quantise(z[0], encoder_resolution)
+    # The velocity error compares like with like: the encoder's backward difference
+    # estimates v(t_k - Ts/2), so the reference's own backward difference is used, not
+    # v_ref(t_k) (half a sample out of step: 64 um against 6 um of AF tracking error on
+    # the Section V jerk move). Before the first sample the reference rests at its start.
+    previous_reference = segments[0, 1]
     integral = 0.0
+    filtered_velocity = 0.0
+    filter_alpha = 1.0
+    if kind == CONTROLLER_CASCADE and params[5] > 0.0:
+        filter_alpha = -math.expm1(-period / params[5])
     dry = coulomb > 0.0 or static > 0.0
     direction = direction0
     pending = 0.0
@@ -448,17 +457,22 @@ def run_trial(z0, direction0, n_samples, period, segments, open_loop_force, feed
         # control from the measurements of t_k; velocity by backward difference
         velocity = (enc - previous_encoder) / period
         previous_encoder = enc
+        reference_velocity = (x_ref - previous_reference) / period
+        previous_reference = x_ref
         if kind == CONTROLLER_ACCELERATION_FEEDBACK:
             # eq. (2): params = [k1, k2, m1, ..., mN]
-            command = params[2] * a_ref + params[0] * (v_ref - velocity) \
+            command = params[2] * a_ref + params[0] * (reference_velocity - velocity) \
                 + params[1] * (x_ref - enc)
             for i in range(n - 1):
                 command += params[3 + i] * meas_acc[i]
         elif kind == CONTROLLER_CASCADE:
-            # params = [kp, Kv, Kv/Ti]; velocity feed-forward, backward-Euler integral
-            velocity_error = params[0] * (x_ref - enc) + v_ref - velocity
+            # params = [kp, Kv, Kv/Ti, c_v, m_ff, T_f]: velocity feed-forward c_v,
+            # filtered velocity, backward-Euler integral, inertia feed-forward m_ff a^d
+            filtered_velocity += filter_alpha * (velocity - filtered_velocity)
+            velocity_error = params[0] * (x_ref - enc) + params[3] * reference_velocity \
+                - filtered_velocity
             integral += velocity_error * period
-            command = params[1] * velocity_error + params[2] * integral
+            command = params[1] * velocity_error + params[2] * integral + params[4] * a_ref
         else:
             command = open_loop_force[k]
         if feedforward.shape[0] > 0:

@@ -19,7 +19,7 @@ from ..model import Chain, MotorFriction, ParameterMap
 from ..trajectory import Move, Path, ShapedMove
 from ..validation import finite_array, positive
 from . import kernels
-from .actuator import Actuator
+from ..model import Actuator
 from .sensors import Sensors
 from .trial import Trial
 
@@ -448,7 +448,7 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
         z0 = np.empty((m, nz))
         direction0 = np.empty(m, dtype=np.int64)
         kinds = np.empty(m, dtype=np.int64)
-        params = np.zeros((m, 2 + n))
+        params = np.zeros((m, max(2 + n, 6)))  # AF: 2 + N; cascade: 6
         targets = np.empty(m)
         starts = np.empty(m)
         acc_noise = acc_buffer[:m]

@@ -2,7 +2,9 @@
 
 Eq. (1) applies the commanded force directly; a real drive saturates, its current loop
 lags, and the command of sample k may only be ready at sample k+1. Each effect is off by
-default because the paper's model has none of them.
+default because the paper's model has none of them; :meth:`Actuator.realistic` is a
+drive as a commissioning engineer meets it. The drive is part of what the machine is
+(the loop analysis in ``cmmsd.control`` needs it as much as the simulator does).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 from ..errors import ModelError
-from ..validation import non_negative, positive_or_inf
+from ..validation import non_negative, positive, positive_or_inf
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,23 @@ class Actuator:
     force_limit: float = math.inf
     current_loop_time_constant: float = 0.0
     computation_delay: bool = False
+
+    @classmethod
+    def realistic(cls, force_limit: float = 2500.0,
+                  current_loop_bandwidth_hz: float = 1500.0) -> "Actuator":
+        """A drive as it is commissioned: the command of sample k applied from k+1 (one
+        sample of computation delay), a current loop of ``current_loop_bandwidth_hz``
+        [Hz] (a first-order lag of time constant 1 / (2 pi f)), and a force limit [N]."""
+        bandwidth = positive("current_loop_bandwidth_hz", current_loop_bandwidth_hz,
+                             ModelError)
+        return cls(force_limit=force_limit,
+                   current_loop_time_constant=1.0 / (2.0 * math.pi * bandwidth),
+                   computation_delay=True)
+
+    @property
+    def is_ideal(self) -> bool:
+        return (math.isinf(self.force_limit) and self.current_loop_time_constant == 0.0
+                and not self.computation_delay)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "force_limit", positive_or_inf(
