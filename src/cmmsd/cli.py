@@ -17,6 +17,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     from .experiments import PaperScenario, run_reproduction
     from .io import render_report, write_results, write_text
     from .plotting import save_reproduction_figures
+    from .io.report import FIGURES as FIGURE_NAMES
 
     console = Console(stderr=True)
     if args.scenario is not None:
@@ -29,6 +30,12 @@ def _reproduce(args: argparse.Namespace) -> int:
         scenario = PaperScenario(n_iterations=4) if args.quick else PaperScenario()
     if args.seed is None:
         args.seed = 0
+    if args.drive == "ideal":
+        import dataclasses
+
+        from .model import Actuator
+
+        scenario = dataclasses.replace(scenario, drive=Actuator())
     out = Path(args.out)
     with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                   console=console, transient=False) as progress:
@@ -45,19 +52,21 @@ def _reproduce(args: argparse.Namespace) -> int:
     table = Table(title="cmmsd reproduce (Section V)")
     table.add_column("quantity")
     table.add_column("value", justify="right")
-    table.add_row("jerk initial -> learned [m/s^3]",
+    table.add_row("drive", "ideal (eq. 1)" if summary["drive"]["ideal"] else "realistic")
+    table.add_row("jerk initial -> learned \\[m/s^3]",
                   f"{summary['initial_jerk']:.2f} -> {summary['tuned_jerk']:.2f}")
-    table.add_row(f"masses at iteration {summary['tuned_iteration']} [kg]",
+    table.add_row(f"masses at iteration {summary['tuned_iteration']} \\[kg]",
                   ", ".join(f"{m:.1f}" for m in summary["tuned_masses"]))
-    for key, value in summary["rise_time"].items():
-        table.add_row(f"rise time {key} [s]", "not settled" if value is None else f"{value:.4f}")
-    for key, value in summary["cycle_time"].items():
-        table.add_row(f"cycle time {key} [s]", "not settled" if value is None else f"{value:.4f}")
-    for key in ("rise_time_gain_pct", "cycle_time_gain_pct"):
-        value = summary[key]
-        table.add_row(key, "n/a" if value is None else f"{value:+.1f} %")
+    for name, row in summary["baselines"].items():
+        for key, label in (("rise_time_gain_pct", "rise-time gain of tuned AF"),
+                           ("cycle_time_gain_pct", "cycle-time gain (2 mm)"),
+                           ("cycle_time_0p2mm_gain_pct", "cycle-time gain (0.2 mm)")):
+            value = row[key]
+            table.add_row(f"{label} vs {name} \\[%]", "n/a" if value is None else f"{value:+.1f}")
+    table.add_row("largest trial spectral radius", f"{summary['max_trial_spectral_radius']:.5f}")
     Console().print(table)
-    Console().print(f"wrote {out / 'report.md'}, {out / 'results.json'} and 5 figures")
+    Console().print(f"wrote {out / 'report.md'}, {out / 'results.json'} and "
+                    f"{len(FIGURE_NAMES)} figures")
     return 0
 
 
@@ -350,6 +359,10 @@ def build_parser() -> argparse.ArgumentParser:
                            help="seed of the noise (default: the scenario file's, or 0)")
     reproduce.add_argument("--scenario", default=None,
                            help="a scenario file (.toml, kind reproduce) or built-in name")
+    reproduce.add_argument("--drive", choices=("realistic", "ideal"), default="realistic",
+                           help="realistic (default): one sample of computation delay, a "
+                                "1.5 kHz current loop, a 2.5 kN force limit; ideal: the "
+                                "drive of eq. (1), for comparison")
     reproduce.add_argument("--quick", action="store_true",
                            help="fewer learning iterations (for tests)")
     reproduce.set_defaults(handler=_reproduce)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 FIGURES = ["fig4_reference.png", "fig5_masses.png", "fig6_motor_position.png",
-           "fig7_cascade_load.png", "fig8_jerk_and_servo.png"]
+           "fig7_cascade_load.png", "fig8_jerk_and_servo.png", "fig9_planners.png"]
 
 
 def cmmsd_command():
@@ -33,11 +33,16 @@ def test_writes_figures_results_and_report(reproduction):
     for name in FIGURES:
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
-    assert "rise_time_gain_pct" in completed.stdout
+    assert "rise-time gain of tuned AF vs pi-paper [%]" in completed.stdout
+    assert "and 6 figures" in completed.stdout
     report = (out / "report.md").read_text()
     for claim in ("about 3 iterations", "Jerk 65 -> 34", "rise time by 20 %",
                   "Cycle time more than 10 %", "0.2 mm overshoot"):
         assert claim in report
+    for baseline in ("against pi-paper", "against pi-vff", "against pi-vff-aff"):
+        assert baseline in report
+    assert "## A second mode: the three-mass axis" in report
+    assert "No trial ran unstable." in report
     assert not list(out.glob(".*.tmp"))
     assert "## Planning against vibration, and the physical limit" in report
     assert (out / "fig9_planners.png").read_bytes()[:4] == b"\x89PNG"
@@ -72,6 +77,52 @@ def test_results_schema_and_the_papers_learning_claims(reproduction):
     # the report's numbers are the json's numbers
     report = (out / "report.md").read_text()
     assert f"{results['tuned_jerk']:.2f} m/s^3" in report
+
+
+def test_baselines_margins_drive_and_stability_of_every_trial(reproduction):
+    out, _ = reproduction
+    results = json.loads((out / "results.json").read_text())
+    assert results["drive"]["computation_delay"] and not results["drive"]["ideal"]
+    assert 1000 <= results["drive"]["current_loop_bandwidth_hz"] <= 2000
+    assert results["drive"]["force_limit"] is not None
+    assert set(results["baselines"]) == {"pi-paper", "pi-vff", "pi-vff-aff"}
+    keys = {"rise_time", "cycle_time_2mm", "cycle_time_0p2mm", "settle_after_move_end",
+            "overshoot_mm", "crossover_hz", "phase_margin_deg", "gain_margin_db",
+            "spectral_radius"}
+    for name, row in results["baselines"].items():
+        assert keys <= set(row), name
+        assert row["phase_margin_deg"] >= 45.0 and row["gain_margin_db"] >= 6.0, name
+        assert row["spectral_radius"] < 1.0
+    assert keys - {"rise_time", "cycle_time_2mm", "cycle_time_0p2mm", "overshoot_mm",
+                   "settle_after_move_end"} <= set(results["af"])
+    # continuity: the old keys are the velocity-feed-forward baseline
+    assert results["rise_time"]["conventional"] == results["baselines"]["pi-vff"]["rise_time"]
+    radii = results["trial_spectral_radius"]
+    assert len(radii) == len(results["iterations"])
+    assert max(r for run in results["trial_spectral_radius_by_run"].values() for r in run) < 1
+    assert results["unstable_trials"] == []
+    assert max(results["second_mode"]["trial_spectral_radius"]) < 1
+    for run in results["runs"].values():
+        assert set(run["settling"]) == {"load_2mm", "load_0p2mm", "motor_0p2mm"}
+    # "holds" is judged at the paper's number, per baseline, in the report
+    report = (out / "report.md").read_text()
+    row = next(line for line in report.splitlines()
+               if line.startswith("| Tuned AF improves the rise time by 20 %"))
+    for name, cell in zip(("pi-paper", "pi-vff", "pi-vff-aff"), row.split(" | ")[2:5]):
+        gain = results["baselines"][name]["rise_time_gain_pct"]
+        assert cell.startswith("yes" if gain >= 20.0 else "no"), (name, cell, gain)
+        assert f"{gain:+.1f} %" in cell
+
+
+def test_the_ideal_drive_still_runs(tmp_path):
+    out = tmp_path / "ideal"
+    completed = subprocess.run(cmmsd_command() + ["reproduce", "--quick", "--drive", "ideal",
+                                                  "--out", str(out)],
+                               capture_output=True, text=True, timeout=600)
+    assert completed.returncode == 0, completed.stderr
+    results = json.loads((out / "results.json").read_text())
+    assert results["drive"]["ideal"] and not results["drive"]["computation_delay"]
+    assert "the ideal drive of eq. (1)" in (out / "report.md").read_text()
 
 
 def test_bad_option_is_a_clear_error(tmp_path):

@@ -19,7 +19,7 @@ from ..control import AccelerationFeedback
 from ..errors import ExperimentError
 from ..learning import (ModalMassEstimator, PooledLearner, StabilityGuard, jerk_from_masses,
                         run_jerk_tuning)
-from ..model import MotorFriction
+from ..model import Actuator, MotorFriction
 from ..sim import simulate
 from ..trajectory import plan_move
 from .paper import PaperScenario
@@ -40,7 +40,10 @@ class LearningRun:
     """A learning run of the Section V axis (SI units).
 
     Attributes:
-        axis: the axis, its noise, friction, move and Kalman settings.
+        axis: the axis, its noise, friction, move, drive and Kalman settings. By default
+            the robustness study's as published: the ideal drive and a prior spread of
+            100 kg on every mass (``cmmsd reproduce`` runs a realistic drive and a load
+            prior of 30 kg; see :class:`PaperScenario`).
         learner: "paper" (the per-sample filter of eqs. 3-4, no stability check) or
             "pooled" (the project's default: pooled with friction terms, stability-checked).
         iterations: learning trials.
@@ -52,7 +55,8 @@ class LearningRun:
             times this factor, >= 0.
     """
 
-    axis: PaperScenario = field(default_factory=PaperScenario)
+    axis: PaperScenario = field(default_factory=lambda: PaperScenario(
+        prior_std=(100.0, 100.0), drive=Actuator()))
     learner: str = "pooled"
     iterations: int = 4
     stiffness_error: float = 0.0
@@ -108,7 +112,7 @@ def run_learning_point(run: LearningRun, seed: np.random.SeedSequence,
         move = plan_move(s.distance, s.v_max, s.a_max, jerk)
         controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
         return simulate(s.chain, controller, move, s.n_samples, period=s.period,
-                        friction=friction, sensors=s.sensors,
+                        friction=friction, sensors=s.sensors, actuator=s.drive,
                         rng=np.random.default_rng(next(streams))), move
 
     if run.learner == "paper":
@@ -117,7 +121,8 @@ def run_learning_point(run: LearningRun, seed: np.random.SeedSequence,
         guard = None
     else:
         learner = PooledLearner(initial, max(s.prior_std), s.measurement_std)
-        guard = StabilityGuard(stiffnesses, s.chain.dampings, s.bandwidth, s.period)
+        guard = StabilityGuard(stiffnesses, s.chain.dampings, s.bandwidth, s.period,
+                               actuator=s.drive)
     records = run_jerk_tuning(trial, learner, run.iterations, stiffnesses=stiffnesses,
                               a_max=s.a_max, guard=guard)
     true = np.asarray(s.chain.masses)

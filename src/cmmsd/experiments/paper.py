@@ -15,23 +15,28 @@ from __future__ import annotations
 
 import math
 from typing import TYPE_CHECKING
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 
 from ..analysis import CYCLE_TOLERANCE, RISE_TOLERANCE, overshoot, settling_time
-from ..control import AccelerationFeedback, CascadeController
+from ..control import AccelerationFeedback, CascadeController, closed_loop_matrix, loop_figures
+from ..control.baselines import BASELINES, MarginRule, TunedCascade, baseline, tune_for_margins
+from ..control.loops import spectral_radius
 from ..errors import ExperimentError
-from ..learning import IterationRecord, ModalMassEstimator, jerk_from_masses, run_jerk_tuning
-from ..model import Chain, MotorFriction
+from ..learning import (IterationRecord, ModalMassEstimator, StabilityGuard, jerk_from_masses,
+                        run_jerk_tuning)
+from ..model import Actuator, Chain, MotorFriction
 from ..sim import Sensors, Trial, simulate
 from ..trajectory import Move, plan_move
+from ..validation import positive
 
 if TYPE_CHECKING:
     from .planners import PlannerComparison
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+FINE_TOLERANCE = 0.2e-3  # [m]: the load band that separates servos (the 2 mm band does not)
 
 
 @dataclass(frozen=True)
@@ -47,13 +52,34 @@ class PaperScenario:
         bandwidth: natural frequency of ``m1 s^2 + k1 s + k2`` [rad/s], critically damped.
         position_gain: the cascade's k_p [1/s] (the paper's 14).
         prior_std, measurement_std, drift_std: the Kalman filter's sqrt(P0) per mass [kg],
-            sqrt(R) [N] and sqrt(Omega) per mass [kg].
+            sqrt(R) [N] and sqrt(Omega) per mass [kg]. The load's prior spread is 3x its
+            first guess, so that the first update approaches the load mass from below
+            (Theorem 1: underestimated masses keep AF stable). With 100 kg it overshoots
+            to 1.8x (73 kg) and that trial's sampled loop on the drive is unstable
+            (spectral radius 1.0010); every trial's radius is recorded.
         n_iterations: learning trials per learning run.
         tuned_iteration: the trial reported as "tuned" (the paper's "after 3 iterations").
         trial_duration: length of every trial [s] (the move and its settling).
         period: sampling period [s].
-        baseline_slowdowns: factors on the cascade's small time constant T_sigma for the
-            baseline-sensitivity study (1 = the baseline itself).
+        baseline_slowdowns: factors on the symmetric-optimum cascade's small time
+            constant T_sigma for the baseline-sensitivity study.
+        drive: the drive every controller runs on (``Actuator.realistic()``: one sample
+            of computation delay, a 1.5 kHz current loop, a 2.5 kN force limit;
+            ``Actuator()`` is the ideal drive of eq. (1)).
+        margin_rule: how the baselines' velocity PI is tuned on that drive.
+        fixed_gain_mass: the m1 [kg] with which the "fixed gains" variant of AF places
+            its PD gains once (the true motor mass: the gains tuned AF ends with); the
+            default AF places them from each estimate of m1.
+        stability_guard: apply learned masses only when the sampled loop they make is
+            stable (``StabilityGuard`` on the drive) on every plant within 3 standard
+            deviations of them and on the masses last applied. Off by default: it cannot
+            see an overestimate the filter is sure of (the 1.8x first update above
+            passes it), and with the per-sample filter's spread after bang-bang trials
+            its box holds loads of half the estimate, so it refuses every servo update
+            (measured: the servo learning then never leaves the first guess). The prior
+            above is what keeps the default run stable; the radii show it.
+        second_mode_chain: a three-mass variant of the axis (a second mode well above
+            the first, below the sampling limit) on which the same rules are run.
     """
 
     chain: Chain = field(default_factory=lambda: Chain((200.0, 40.0), (0.95e5,), (80.0,)))
@@ -67,7 +93,7 @@ class PaperScenario:
     initial_masses: tuple[float, ...] = (100.0, 10.0)
     bandwidth: float = 2.0 * math.pi * 10.0
     position_gain: float = 14.0
-    prior_std: tuple[float, ...] = (100.0, 100.0)
+    prior_std: tuple[float, ...] = (100.0, 30.0)
     measurement_std: float = 5.0
     drift_std: float = 0.1
     n_iterations: int = 6
@@ -75,8 +101,20 @@ class PaperScenario:
     trial_duration: float = 2.5
     period: float = 1e-3
     baseline_slowdowns: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0)
+    drive: Actuator = field(default_factory=Actuator.realistic)
+    margin_rule: MarginRule = field(default_factory=MarginRule)
+    fixed_gain_mass: float = 200.0
+    stability_guard: bool = False
+    second_mode_chain: Chain = field(default_factory=lambda: Chain(
+        (180.0, 20.0, 40.0), (2.0e6, 0.95e5), (400.0, 80.0)))
 
     def __post_init__(self) -> None:
+        if not isinstance(self.drive, Actuator):
+            raise ExperimentError("drive", self.drive, "must be a cmmsd.model.Actuator")
+        positive("fixed_gain_mass", self.fixed_gain_mass, ExperimentError)
+        if self.second_mode_chain.n_masses != 3:
+            raise ExperimentError("second_mode_chain", self.second_mode_chain.masses,
+                                  "must be a chain of three masses")
         if len(self.initial_masses) != self.chain.n_masses:
             raise ExperimentError("initial_masses", self.initial_masses,
                                   f"must have {self.chain.n_masses} entries, one per mass")
@@ -106,7 +144,11 @@ class PaperScenario:
 
 @dataclass(frozen=True)
 class Run:
-    """One trial with its move and its measured figures of merit."""
+    """One trial with its move and its measured figures of merit.
+
+    ``settling`` holds, per band (``load_2mm``, ``load_0p2mm``, ``motor_0p2mm``), the
+    time [s] from which the mass stays within it, from the move's start
+    (``from_start``) and after the move's end (``after_move_end``); inf: never."""
 
     label: str
     trial: Trial
@@ -115,13 +157,62 @@ class Run:
     cycle_time: float
     motor_overshoot: float
     load_overshoot: float
+    settling: dict = field(default_factory=dict, compare=False)
+
+
+@dataclass(frozen=True)
+class ControllerFigures:
+    """A controller of the comparison with its loops measured on the drive."""
+
+    name: str
+    description: str
+    controller: AccelerationFeedback | CascadeController
+    loops: dict  # loop name -> LoopMargins
+
+    def summary(self) -> dict:
+        primary = self.loops["pd" if "pd" in self.loops else "velocity"]
+        whole = self.loops["force"]
+        margins_of = [m for k, m in self.loops.items()
+                      if not (k == "force" and "pd" in self.loops)]
+        return {
+            "crossover_hz": _json_float(primary.crossover_hz),
+            "phase_margin_deg": _json_float(min(m.phase_margin_deg for m in margins_of)),
+            "gain_margin_db": _json_float(min(m.gain_margin_db for m in margins_of)),
+            "modulus_margin": whole.modulus_margin,
+            "spectral_radius": whole.spectral_radius,
+            "loops": {k: m.summary() for k, m in self.loops.items()},
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class SecondModeCheck:
+    """The three-mass variant: the same rules on a plant with a second mode."""
+
+    chain: Chain
+    modes_hz: tuple[float, ...]
+    controllers: dict  # name -> ControllerFigures
+    bang_bang: dict  # name -> Run
+    jerk: dict  # name -> Run (eq. (6) of the first mode; AF with its learned masses)
+    learning: tuple[IterationRecord, ...]
+    trial_spectral_radius: tuple[float, ...]
+
+    def summary(self) -> dict:
+        return {
+            "masses": list(self.chain.masses), "stiffnesses": list(self.chain.stiffnesses),
+            "dampings": list(self.chain.dampings), "modes_hz": list(self.modes_hz),
+            "controllers": {k: c.summary() for k, c in self.controllers.items()},
+            "bang_bang": {k: _run_summary(r) for k, r in self.bang_bang.items()},
+            "jerk": {k: _run_summary(r) for k, r in self.jerk.items()},
+            "learned_masses": [list(r.learned_masses) for r in self.learning],
+            "trial_spectral_radius": list(self.trial_spectral_radius),
+        }
 
 
 @dataclass(frozen=True, eq=False)
 class Reproduction:
     scenario: PaperScenario
     seed: int
-    cascade_bang_bang: Run
+    cascade_bang_bang: Run  # the pi-vff baseline, kept under its old name
     cascade_jerk: Run
     servo_learning: tuple[IterationRecord, ...]
     combined_learning: tuple[IterationRecord, ...]
@@ -129,7 +220,15 @@ class Reproduction:
     af_tuned_servo: Run  # servo learning, tuned iteration (bang-bang)
     af_initial_jerk: Run  # combined learning, iteration 0 (jerk 65)
     af_tuned: Run  # combined learning, tuned iteration
-    baseline_sensitivity: tuple[tuple[float, float, Run], ...]  # (T_sigma, crossover, run)
+    baseline_sensitivity: tuple[tuple[float, float, Run, object], ...]
+    # (T_sigma, design crossover, run, LoopMargins of its velocity loop)
+    baselines: dict = field(default_factory=dict)  # name -> (ControllerFigures, bang, jerk)
+    af_figures: ControllerFigures | None = None
+    af_fixed_initial: Run | None = None  # fixed PD gains, initial masses, bang-bang
+    af_fixed_figures: ControllerFigures | None = None
+    trial_spectral_radius: dict = field(default_factory=dict)  # learning run -> radii
+    refusals: dict = field(default_factory=dict)  # learning run -> refusals
+    second_mode: SecondModeCheck | None = None
     planners: "PlannerComparison | None" = None
     shaper_learning: tuple[IterationRecord, ...] = ()
     estimator_study: tuple[dict, ...] = ()
@@ -142,7 +241,8 @@ class Reproduction:
 
         def iterations(records: tuple[IterationRecord, ...]) -> list[dict]:
             return [{"masses": list(r.masses), "jerk": _json_float(r.jerk),
-                     "learned_masses": list(r.learned_masses)} for r in records]
+                     "learned_masses": list(r.learned_masses), "refused": r.refused}
+                    for r in records]
 
         def converged_at(records: tuple[IterationRecord, ...], tolerance: float) -> int | None:
             for r in records:
@@ -156,6 +256,35 @@ class Reproduction:
                 "af_tuned": self.af_tuned_servo.rise_time}
         runs4 = {"cascade_bang_bang": self.cascade_bang_bang, "cascade_jerk": self.cascade_jerk,
                  "af_initial": self.af_initial_jerk, "af_tuned": self.af_tuned}
+        all_runs = [self.cascade_bang_bang, self.cascade_jerk, self.af_initial,
+                    self.af_tuned_servo, self.af_initial_jerk, self.af_tuned]
+        if self.af_fixed_initial is not None:
+            all_runs.append(self.af_fixed_initial)
+        for _, bang, jerk in self.baselines.values():
+            all_runs += [bang, jerk]
+        baselines = {}
+        for name, (figures, bang, jerk) in self.baselines.items():
+            row = figures.summary()
+            row.update({
+                "description": figures.description,
+                "rise_time": _json_float(bang.rise_time),
+                "cycle_time_2mm": _json_float(jerk.settling["load_2mm"]["from_start"]),
+                "cycle_time_0p2mm": _json_float(jerk.settling["load_0p2mm"]["from_start"]),
+                "settle_after_move_end": {k: _json_float(v["after_move_end"])
+                                          for k, v in jerk.settling.items()},
+                "overshoot_mm": 1e3 * bang.motor_overshoot,
+                "jerk_move_overshoot_mm": 1e3 * jerk.motor_overshoot,
+                "rise_time_gain_pct": _gain(bang.rise_time, self.af_tuned_servo.rise_time),
+                "cycle_time_gain_pct": _gain(jerk.cycle_time, self.af_tuned.cycle_time),
+                "cycle_time_0p2mm_gain_pct": _gain(
+                    jerk.settling["load_0p2mm"]["from_start"],
+                    self.af_tuned.settling["load_0p2mm"]["from_start"]),
+                "af_initial_rise_time_gain_pct": _gain(bang.rise_time, self.af_initial.rise_time),
+                "af_fixed_initial_rise_time_gain_pct": None if self.af_fixed_initial is None
+                else _gain(bang.rise_time, self.af_fixed_initial.rise_time),
+            })
+            baselines[name] = row
+        radii = [r for run in self.trial_spectral_radius.values() for r in run]
         return {
             "schema_version": SCHEMA_VERSION,
             "seed": self.seed,
@@ -180,22 +309,40 @@ class Reproduction:
             "af_initial_bang_bang_overshoot_mm": 1e3 * self.af_initial.motor_overshoot,
             "af_tuned_bang_bang_overshoot_mm": 1e3 * self.af_tuned_servo.motor_overshoot,
             "move_duration": {k: r.move.duration for k, r in runs4.items()},
-            "runs": {r.label: {"move_duration": r.move.duration,
-                               "jerk": _json_float(r.move.j_max),
-                               "rise_time": _json_float(r.rise_time),
-                               "cycle_time": _json_float(r.cycle_time),
-                               "motor_overshoot_mm": 1e3 * r.motor_overshoot,
-                               "load_overshoot_mm": 1e3 * r.load_overshoot}
-                     for r in (self.cascade_bang_bang, self.cascade_jerk, self.af_initial,
-                               self.af_tuned_servo, self.af_initial_jerk, self.af_tuned)},
+            "runs": {r.label: _run_summary(r) for r in all_runs},
             "baseline_sensitivity": [
-                {"small_time_constant": t_sigma, "velocity_crossover_hz": crossover / (2 * math.pi),
+                {"small_time_constant": t_sigma,
+                 "velocity_crossover_hz": crossover / (2 * math.pi),
+                 "measured_velocity_crossover_hz": _json_float(loops.crossover_hz),
+                 "phase_margin_deg": _json_float(loops.phase_margin_deg),
+                 "gain_margin_db": _json_float(loops.gain_margin_db),
+                 "stable": loops.stable,
                  "rise_time": _json_float(run.rise_time),
                  "motor_overshoot_mm": 1e3 * run.motor_overshoot,
                  "af_rise_time_gain_pct": _gain(run.rise_time, self.af_tuned_servo.rise_time)}
-                for t_sigma, crossover, run in self.baseline_sensitivity],
+                for t_sigma, crossover, run, loops in self.baseline_sensitivity],
             "rise_time_gain_pct": _gain(rise["conventional"], rise["af_tuned"]),
             "cycle_time_gain_pct": _gain(self.cascade_jerk.cycle_time, self.af_tuned.cycle_time),
+            "baselines": baselines,
+            "af": None if self.af_figures is None else self.af_figures.summary(),
+            "af_fixed_gains": None if self.af_fixed_figures is None else dict(
+                self.af_fixed_figures.summary(), gain_mass=s.fixed_gain_mass),
+            "drive": _drive_summary(s.drive),
+            "margin_rule": {"phase_margin_deg": s.margin_rule.phase_margin_deg,
+                            "gain_margin_db": s.margin_rule.gain_margin_db,
+                            "position_gain": s.margin_rule.position_gain,
+                            "integral_ratio": s.margin_rule.integral_ratio,
+                            "velocity_filter": s.margin_rule.velocity_filter,
+                            "description": s.margin_rule.describe()},
+            "trial_spectral_radius": list(self.trial_spectral_radius.get("combined", [])),
+            "trial_spectral_radius_by_run": {k: list(v)
+                                             for k, v in self.trial_spectral_radius.items()},
+            "max_trial_spectral_radius": max(radii) if radii else None,
+            "unstable_trials": [{"learning": k, "iteration": i, "spectral_radius": r}
+                                for k, v in self.trial_spectral_radius.items()
+                                for i, r in enumerate(v) if r >= 1.0],
+            "refusals": {k: list(v) for k, v in self.refusals.items()},
+            "second_mode": None if self.second_mode is None else self.second_mode.summary(),
             "planners": None if self.planners is None else self.planners.summary(),
             "estimator_study": list(self.estimator_study),
             "direct_learning": self.direct_learning,
@@ -217,9 +364,31 @@ class Reproduction:
                             "force_noise": s.sensors.force_noise},
                 "estimator": {"prior_std": list(s.prior_std),
                               "measurement_std": s.measurement_std, "drift_std": s.drift_std},
+                "stability_guard": s.stability_guard,
                 "rise_tolerance": RISE_TOLERANCE, "cycle_tolerance": CYCLE_TOLERANCE,
+                "fine_tolerance": FINE_TOLERANCE,
             },
         }
+
+
+def _drive_summary(drive: Actuator) -> dict:
+    lag = drive.current_loop_time_constant
+    return {"ideal": drive.is_ideal,
+            "force_limit": _json_float(drive.force_limit),
+            "current_loop_time_constant": lag,
+            "current_loop_bandwidth_hz": None if lag == 0 else 1.0 / (2 * math.pi * lag),
+            "computation_delay": drive.computation_delay}
+
+
+def _run_summary(r: Run) -> dict:
+    return {"move_duration": r.move.duration,
+            "jerk": _json_float(r.move.j_max),
+            "rise_time": _json_float(r.rise_time),
+            "cycle_time": _json_float(r.cycle_time),
+            "motor_overshoot_mm": 1e3 * r.motor_overshoot,
+            "load_overshoot_mm": 1e3 * r.load_overshoot,
+            "settling": {band: {k: _json_float(v) for k, v in times.items()}
+                         for band, times in r.settling.items()}}
 
 
 def _json_float(x: float) -> float | None:
@@ -236,18 +405,67 @@ def _gain(baseline: float, new: float) -> float | None:
 def _run_shaped(s: PaperScenario, masses, reference, streams) -> tuple[Trial, object]:
     controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
     return simulate(s.chain, controller, reference, s.n_samples, period=s.period,
-                    friction=s.friction, sensors=s.sensors,
+                    friction=s.friction, sensors=s.sensors, actuator=s.drive,
                     rng=np.random.default_rng(next(streams))), reference
+
+
+SETTLING_BANDS = (("load_2mm", -1, CYCLE_TOLERANCE), ("load_0p2mm", -1, FINE_TOLERANCE),
+                  ("motor_0p2mm", 0, RISE_TOLERANCE))
 
 
 def measure(label: str, trial: Trial, move: Move) -> Run:
     t = trial.time
     motor, load = trial.positions[:, 0], trial.positions[:, -1]
+    settling = {}
+    for band, mass, tolerance in SETTLING_BANDS:
+        from_start = settling_time(t, trial.positions[:, mass], move.target, tolerance)
+        settling[band] = {"from_start": from_start,
+                          "after_move_end": from_start - move.duration}
     return Run(label=label, trial=trial, move=move,
                rise_time=settling_time(t, motor, move.target, RISE_TOLERANCE),
                cycle_time=settling_time(t, load, move.target, CYCLE_TOLERANCE),
                motor_overshoot=overshoot(motor, move.start, move.target),
-               load_overshoot=overshoot(load, move.start, move.target))
+               load_overshoot=overshoot(load, move.start, move.target),
+               settling=settling)
+
+
+def _guard(s: PaperScenario, chain: Chain) -> StabilityGuard | None:
+    if not s.stability_guard:
+        return None
+    return StabilityGuard(stiffnesses=chain.stiffnesses, dampings=chain.dampings,
+                          bandwidth=s.bandwidth, period=s.period, actuator=s.drive,
+                          points_per_mass=5 if chain.n_masses > 2 else 7)
+
+
+def trial_radius(s: PaperScenario, chain: Chain, masses) -> float:
+    """Spectral radius of the sampled loop that a learning trial ran: AF with these
+    masses on the true plant and the drive (viscous friction included, dry friction
+    and noise not)."""
+    controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
+    return spectral_radius(closed_loop_matrix(chain, controller, s.period, s.drive,
+                                              s.friction.viscous))
+
+
+def tune_baselines(s: PaperScenario, chain: Chain) -> tuple[TunedCascade, dict]:
+    """The margin rule on this plant and drive, and the family of baselines from it,
+    each with its loops measured."""
+    tuned = tune_for_margins(chain, s.period, s.drive, chain.total_mass, s.margin_rule,
+                             s.friction.viscous)
+    from ..control.baselines import BASELINE_DESCRIPTIONS
+
+    family = {}
+    for name in BASELINES:
+        controller = baseline(name, tuned)
+        family[name] = ControllerFigures(name, BASELINE_DESCRIPTIONS[name], controller,
+                                         tuned.loops)
+    return tuned, family
+
+
+def _af_figures(s: PaperScenario, chain: Chain, controller: AccelerationFeedback,
+                name: str, description: str) -> ControllerFigures:
+    return ControllerFigures(name, description, controller,
+                             loop_figures(chain, controller, s.period, s.drive,
+                                          s.friction.viscous))
 
 
 def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
@@ -256,50 +474,62 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
     which each trial gets its own generator, in a fixed order."""
     s = scenario
     streams = iter(np.random.SeedSequence(seed).spawn(
-        2 + len(s.baseline_slowdowns) + 3 * s.n_iterations))
+        2 + 2 * len(s.baseline_slowdowns) + 6 * len(BASELINES) + 6 * s.n_iterations + 8))
     step = progress or (lambda message: None)
 
-    def trial(controller, jerk: float) -> tuple[Trial, Move]:
+    def trial(controller, jerk: float, chain: Chain = s.chain) -> tuple[Trial, Move]:
         move = plan_move(s.distance, s.v_max, s.a_max, jerk)
-        return simulate(s.chain, controller, move, s.n_samples, period=s.period,
-                        friction=s.friction, sensors=s.sensors,
+        return simulate(chain, controller, move, s.n_samples, period=s.period,
+                        friction=s.friction, sensors=s.sensors, actuator=s.drive,
                         rng=np.random.default_rng(next(streams))), move
 
-    # The industrial baseline, tuned as a commissioning engineer would: the symmetric
-    # optimum on the identified rigid-body mass (the true total mass, the best it can know).
-    def cascade_with(slowdown: float) -> tuple[float, CascadeController]:
-        t_sigma = 1.5 * s.period * slowdown
-        return t_sigma, CascadeController.symmetric_optimum(
-            s.chain.total_mass, s.period, s.position_gain, small_time_constant=t_sigma)
+    step("tuning the baselines on the drive")
+    _, family = tune_baselines(s, s.chain)
+    baselines = {}
+    for name, figures in family.items():
+        step(f"baseline {name}")
+        baselines[name] = (figures,
+                           measure(f"{name}_bang_bang", *trial(figures.controller, math.inf)),
+                           measure(f"{name}_jerk", *trial(figures.controller, s.true_jerk)))
+    # continuity: "conventional" / "cascade_*" is the velocity-feed-forward baseline
+    cascade_bb = replace(baselines["pi-vff"][1], label="cascade_bang_bang")
+    cascade_j = replace(baselines["pi-vff"][2], label="cascade_jerk")
 
-    _, cascade = cascade_with(1.0)
-    step("cascade, bang-bang")
-    cascade_bb = measure("cascade_bang_bang", *trial(cascade, math.inf))
-    step("baseline sensitivity")
+    step("baseline sensitivity (symmetric optimum)")
     sensitivity = []
     for slowdown in s.baseline_slowdowns:
-        t_sigma, softer = cascade_with(slowdown)
-        run = cascade_bb if slowdown == 1.0 else measure(
-            f"cascade_bang_bang_x{slowdown:g}", *trial(softer, math.inf))
-        sensitivity.append((t_sigma, 1.0 / (2.0 * t_sigma), run))
-    step("cascade, eq. (6) jerk")
-    cascade_j = measure("cascade_jerk", *trial(cascade, s.true_jerk))
+        t_sigma = 1.5 * s.period * slowdown
+        softer = CascadeController.symmetric_optimum(
+            s.chain.total_mass, s.period, s.position_gain, small_time_constant=t_sigma)
+        loops = loop_figures(s.chain, softer, s.period, s.drive, s.friction.viscous)
+        if loops["force"].stable:
+            run = measure(f"cascade_so_bang_bang_x{slowdown:g}", *trial(softer, math.inf))
+        else:  # an unstable tuning is reported, not simulated
+            run = None
+        sensitivity.append((t_sigma, 1.0 / (2.0 * t_sigma), run, loops["velocity"]))
+    sensitivity = tuple((t, c, r, m) for t, c, r, m in sensitivity if r is not None)
 
     def af_trial(masses: tuple[float, ...], jerk: float) -> tuple[Trial, Move]:
         return trial(AccelerationFeedback.from_bandwidth(masses, s.bandwidth), jerk)
 
-    def estimator() -> ModalMassEstimator:
-        return ModalMassEstimator(s.initial_masses, s.prior_std, s.measurement_std,
-                                  s.drift_std, s.n_samples)
+    def estimator(initial=s.initial_masses, prior=s.prior_std) -> ModalMassEstimator:
+        return ModalMassEstimator(initial, prior, s.measurement_std, s.drift_std, s.n_samples)
 
+    guard = _guard(s, s.chain)
     step("servo learning (bang-bang)")
     servo = tuple(run_jerk_tuning(af_trial, estimator(), s.n_iterations,
                                   stiffnesses=s.chain.stiffnesses, a_max=s.a_max,
-                                  tune_jerk=False, fixed_jerk=math.inf))
+                                  tune_jerk=False, fixed_jerk=math.inf, guard=guard))
     step("servo and jerk learning")
     combined = tuple(run_jerk_tuning(af_trial, estimator(), s.n_iterations,
                                      stiffnesses=s.chain.stiffnesses, a_max=s.a_max,
-                                     tune_jerk=True))
+                                     tune_jerk=True, guard=guard))
+    step("AF with fixed gains")
+    fixed = AccelerationFeedback.from_bandwidth(
+        (s.fixed_gain_mass,) + tuple(s.initial_masses[1:]), s.bandwidth)
+    fixed = AccelerationFeedback(tuple(s.initial_masses), fixed.derivative_gain,
+                                 fixed.proportional_gain)
+    af_fixed_initial = measure("af_fixed_initial", *trial(fixed, math.inf))
 
     def as_run(label: str, record: IterationRecord) -> Run:
         return measure(label, record.trial, record.move)
@@ -314,9 +544,23 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
 
     shaper_runs = tuple(run_jerk_tuning(shaped_trial, estimator(), s.n_iterations,
                                         stiffnesses=s.chain.stiffnesses, a_max=s.a_max,
-                                        design=lambda m: closed_loop_shaper(s, m, "zv")))
+                                        design=lambda m: closed_loop_shaper(s, m, "zv"),
+                                        guard=guard))
+    learning = {"servo": servo, "combined": combined, "shaper": shaper_runs}
+    radii = {k: tuple(trial_radius(s, s.chain, r.masses) for r in v)
+             for k, v in learning.items()}
+    refusals = {k: tuple({"iteration": r.iteration, "refused": r.refused} for r in v
+                         if r.refused) for k, v in learning.items()}
+    tuned_masses = combined[s.tuned_iteration].masses
+    af_figures = _af_figures(s, s.chain, AccelerationFeedback.from_bandwidth(
+        tuned_masses, s.bandwidth), "af", f"AF, iteration {s.tuned_iteration} masses")
+    af_fixed_figures = _af_figures(s, s.chain, fixed, "af_fixed",
+                                   f"AF, initial masses, PD gains placed with m1 = "
+                                   f"{s.fixed_gain_mass:g} kg")
+    step("second mode: the three-mass axis")
+    second = run_second_mode(s, streams)
     step("planners against the physical limit")
-    planners = compare_planners(s, combined[s.tuned_iteration].masses, seed)
+    planners = compare_planners(s, tuned_masses, seed)
     step("estimators against each other")
     from .estimators import compare_estimators
 
@@ -324,7 +568,7 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
     step("indirect against direct learning")
     from .direct import compare_direct_indirect
 
-    direct = compare_direct_indirect(s, combined[s.tuned_iteration].masses, seed)
+    direct = compare_direct_indirect(s, tuned_masses, seed)
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,
@@ -334,5 +578,51 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         af_tuned_servo=as_run("af_tuned_servo", servo[s.tuned_iteration]),
         af_initial_jerk=as_run("af_initial_jerk", combined[0]),
         af_tuned=as_run("af_tuned", combined[s.tuned_iteration]),
-        baseline_sensitivity=tuple(sensitivity),
+        baseline_sensitivity=sensitivity, baselines=baselines, af_figures=af_figures,
+        af_fixed_initial=af_fixed_initial, af_fixed_figures=af_fixed_figures,
+        trial_spectral_radius=radii, refusals=refusals, second_mode=second,
     )
+
+
+def run_second_mode(s: PaperScenario, streams) -> SecondModeCheck:
+    """The same baselines (same rule, the three-mass plant's rigid-body mass) and AF
+    (the same learning, its masses from a first guess at half the truth) on the
+    three-mass axis; the moves as in Section V, the jerk from eq. (6) of the first
+    mode (the true masses for the baselines, the learned ones for AF)."""
+    chain = s.second_mode_chain
+    modes = tuple(float(w / (2 * math.pi)) for w in chain.natural_frequencies()[1:])
+
+    def trial(controller, jerk: float) -> tuple[Trial, Move]:
+        move = plan_move(s.distance, s.v_max, s.a_max, jerk)
+        return simulate(chain, controller, move, s.n_samples, period=s.period,
+                        friction=s.friction, sensors=s.sensors, actuator=s.drive,
+                        rng=np.random.default_rng(next(streams))), move
+
+    true_jerk = jerk_from_masses(chain.masses, chain.stiffnesses, s.a_max)
+    _, family = tune_baselines(s, chain)
+    controllers, bang_bang, jerk = dict(family), {}, {}
+    for name, figures in family.items():
+        bang_bang[name] = measure(f"{name}_bang_bang", *trial(figures.controller, math.inf))
+        jerk[name] = measure(f"{name}_jerk", *trial(figures.controller, true_jerk))
+
+    def af_trial(masses, plan):
+        return trial(AccelerationFeedback.from_bandwidth(masses, s.bandwidth), plan)
+
+    initial = tuple(0.5 * m for m in chain.masses)
+    # the axis's prior rule: the motor's spread on the motor, the load's on both others
+    prior = (s.prior_std[0], s.prior_std[-1], s.prior_std[-1])
+    estimator = ModalMassEstimator(initial, prior, s.measurement_std, s.drift_std,
+                                   s.n_samples)
+    learning = tuple(run_jerk_tuning(af_trial, estimator, s.n_iterations,
+                                     stiffnesses=chain.stiffnesses, a_max=s.a_max,
+                                     tune_jerk=True, guard=_guard(s, chain)))
+    record = learning[s.tuned_iteration]
+    af = AccelerationFeedback.from_bandwidth(record.masses, s.bandwidth)
+    controllers["af"] = _af_figures(s, chain, af, "af",
+                                    f"AF, iteration {s.tuned_iteration} masses")
+    bang_bang["af"] = measure("af_bang_bang", *trial(af, math.inf))
+    jerk["af"] = measure("af_jerk", record.trial, record.move)
+    radii = tuple(trial_radius(s, chain, r.masses) for r in learning)
+    return SecondModeCheck(chain=chain, modes_hz=modes, controllers=controllers,
+                           bang_bang=bang_bang, jerk=jerk, learning=learning,
+                           trial_spectral_radius=radii)

@@ -62,6 +62,7 @@ FIGURES = (
     ("fig6_motor_position.png", "Fig. 6: motor position at the stop"),
     ("fig7_cascade_load.png", "Fig. 7: load position, cascade with and without jerk"),
     ("fig8_jerk_and_servo.png", "Fig. 8: load position, AF after jerk and servo learning"),
+    ("fig9_planners.png", "Planners against the frequency error of the mode that rings"),
 )
 
 
@@ -73,89 +74,231 @@ def _pct(x: float | None) -> str:
     return "n/a" if x is None else f"{x:+.1f} %"
 
 
-def render_report(summary: dict) -> str:
-    s = summary
-    rise, cycle, ov = s["rise_time"], s["cycle_time"], s["overshoot_mm"]
-    true = s["true_masses"]
-    tuned = s["tuned_masses"]
-    it = s["tuned_iteration"]
-    moves = s["move_duration"]
-    c5, c2 = s["converged_iteration_5pct"], s["converged_iteration_2pct"]
-    load_err = abs(tuned[-1] - true[-1]) / true[-1] * 100.0
-    jerk_err = abs(s["tuned_jerk"] - 34.0) / 34.0 * 100.0
+# The paper's own numbers: a claim holds when the run reaches them, not nearly.
+PAPER_THRESHOLDS = {
+    "convergence_iterations": 3,      # "the masses converge in about 3 iterations"
+    "initial_jerk": 65.0,             # m/s^3
+    "learned_jerk": 34.0,             # m/s^3
+    "rise_time_gain_pct": 20.0,       # "improves the rise time by 20 %"
+    "overshoot_limit_mm": 0.2,        # the industrial limit the paper cites
+    "cycle_time_gain_pct": 10.0,      # "more than 10 % shorter"
+}
+CONVERGENCE_BAND = 0.05  # "converged": every mass within 5 % of the truth
+JERK_BAND_PCT = 5.0      # the learned jerk within 5 % of 34
 
+
+def _verdict(holds: bool | None, value: str) -> str:
+    if holds is None:
+        return f"n/a ({value})"
+    return f"{'yes' if holds else 'no'} ({value})"
+
+
+def _claims_section(s: dict) -> list[str]:
+    """The paper's claims, one column per baseline, judged at the paper's numbers."""
+    t = PAPER_THRESHOLDS
+    names = list(s["baselines"])
+    b = s["baselines"]
+    true, tuned, it = s["true_masses"], s["tuned_masses"], s["tuned_iteration"]
+    c5 = s["converged_iteration_5pct"]
     rows = []
 
-    def claim(text: str, measured: str, definition: str, holds: bool, why: str) -> None:
-        rows.append((text, measured, definition, "yes" if holds else "no", "" if holds else why))
+    def same(holds, value, why):
+        rows.append((claim_text, threshold, [_verdict(holds, value)] * len(names), why))
 
-    claim("Masses converge in about 3 iterations (Fig. 5)",
-          f"within 5 % of the truth at iteration {c5}, within 2 % at "
-          f"{'none of the runs' if c2 is None else 'iteration ' + str(c2)}; at iteration {it}: "
-          f"({', '.join(f'{m:.1f}' for m in tuned)}) kg vs true "
-          f"({', '.join(f'{m:.0f}' for m in true)}) kg, load mass off by {load_err:.1f} %",
-          "iteration k = trial run with the masses of k learning updates; "
-          "stop-stage mean of the per-sample estimates",
-          c5 is not None and c5 <= 3,
-          "the regression u = sum m_i a_i has no friction term (as in the paper): Coulomb "
-          "and viscous friction bias the stop-stage estimate")
-    claim("Jerk 65 -> 34 m/s^3 (Fig. 8)",
-          f"{s['initial_jerk']:.2f} -> {s['tuned_jerk']:.2f} m/s^3 at iteration {it} "
-          f"({jerk_err:.1f} % from 34; eq. (6) with the true masses: {s['true_jerk']:.2f})",
-          "eq. (6), J = A / T_m, with the two-mass frequency of the learned masses",
-          jerk_err <= 5.0 and abs(s["initial_jerk"] - 65.0) <= 0.5,
-          "the learned masses are biased by friction (see the first row)")
-    claim("AF with the initial masses is faster than the conventional control but "
-          "overshoots more (Fig. 6)",
-          f"rise {_s(rise['af_initial'])} vs {_s(rise['conventional'])}; motor overshoot "
-          f"{s['af_initial_bang_bang_overshoot_mm']:.3f} mm vs "
-          f"{ov['cascade_bang_bang']:.3f} mm",
-          "bang-bang move; rise time: the motor stays within 0.2 mm of its final reference "
-          "from then on",
-          rise["af_initial"] is not None and rise["conventional"] is not None
-          and rise["af_initial"] < rise["conventional"]
-          and s["af_initial_bang_bang_overshoot_mm"] > ov["cascade_bang_bang"],
-          "with m1 underestimated by half, the PD gains (scaled by the estimated m1) are "
-          "half as stiff and the load's reaction is not compensated, so the motor is "
-          "slower to settle, not faster; the paper's conventional loop was softer than "
-          "the symmetric-optimum cascade used here")
-    gain_r = s["rise_time_gain_pct"]
-    softer = [row["velocity_crossover_hz"] for row in s["baseline_sensitivity"]
-              if row["af_rise_time_gain_pct"] is not None and row["af_rise_time_gain_pct"] >= 20.0]
-    holds_below = max(softer) if softer else None
-    cascade_late = (rise["conventional"] - moves["cascade_bang_bang"]
-                    if rise["conventional"] is not None else None)
-    claim("Tuned AF improves the rise time by 20 % (Fig. 6)",
-          f"{_pct(gain_r)} ({_s(rise['conventional'])} -> {_s(rise['af_tuned'])})",
-          "same bang-bang move for both; gain = (conventional - tuned) / conventional",
-          gain_r is not None and gain_r >= 18.0,
-          "the baseline here is an industrial cascade tuned by the symmetric optimum with "
-          "velocity feed-forward: its motor is already within 0.2 mm "
-          + (f"{abs(cascade_late) * 1e3:.1f} ms {'after' if cascade_late >= 0 else 'before'} "
-             f"the end of the {moves['cascade_bang_bang']:.3f} s move"
-             if cascade_late is not None else "never")
-          + ", so no servo can gain 20 % on a rise time bounded below by the move itself; "
-          + (f"against the same rule with a velocity-loop crossover of {holds_below:.1f} Hz or "
-             "less the gain is 20 % or more (table below), which the paper's cascade "
-             "(kv = 2 A rd/s) presumably was"
-             if holds_below is not None else
-             "no softer cascade of the sensitivity table below loses 20 % either"))
-    claim("Tuned AF meets the industrial 0.2 mm overshoot limit",
-          f"motor overshoot {ov['af_tuned']:.3f} mm (jerk-tuned), "
-          f"{s['af_tuned_bang_bang_overshoot_mm']:.3f} mm (bang-bang)",
-          "largest motor excursion beyond the target",
-          ov["af_tuned"] <= 0.2 and s["af_tuned_bang_bang_overshoot_mm"] <= 0.2,
-          "the friction-biased masses leave a residual coupling to the load")
-    gain_c = s["cycle_time_gain_pct"]
-    claim("Cycle time more than 10 % shorter than the industrial jerk-limited cascade (Fig. 8)",
-          f"{_pct(gain_c)} ({_s(cycle['cascade_jerk'])} -> {_s(cycle['af_tuned'])})",
-          "cycle time: the load stays within 2 mm of the target from then on; the cascade "
-          "uses eq. (6) with the true masses, the AF its learned jerk",
-          gain_c is not None and gain_c >= 10.0,
-          f"both moves last about as long ({moves['cascade_jerk']:.3f} s and "
-          f"{moves['af_tuned']:.3f} s) and both loads enter the 2 mm band before the move "
-          "ends: the cycle time is set by the move, which both share, not by the servo")
+    claim_text, threshold = ("Masses converge in about 3 iterations (Fig. 5)",
+                             f"every mass within {CONVERGENCE_BAND:.0%} by iteration "
+                             f"{t['convergence_iterations']}")
+    load_err = abs(tuned[-1] - true[-1]) / true[-1] * 100.0
+    same(c5 is not None and c5 <= t["convergence_iterations"],
+         f"iteration {c5}" if c5 is not None else "never",
+         f"at iteration {it}: ({', '.join(f'{m:.1f}' for m in tuned)}) kg against "
+         f"({', '.join(f'{m:.0f}' for m in true)}) kg (load {load_err:.1f} % off); no "
+         "baseline enters this claim")
+    claim_text, threshold = ("Jerk 65 -> 34 m/s^3 (Fig. 8)",
+                             f"{t['initial_jerk']:g} -> {t['learned_jerk']:g} m/s^3 "
+                             f"(within {JERK_BAND_PCT:g} %)")
+    jerk_err = abs(s["tuned_jerk"] - t["learned_jerk"]) / t["learned_jerk"] * 100.0
+    same(jerk_err <= JERK_BAND_PCT and abs(s["initial_jerk"] - t["initial_jerk"]) <= 0.5,
+         f"{s['initial_jerk']:.2f} -> {s['tuned_jerk']:.2f} m/s^3",
+         "partly true by construction: the true masses (200, 40 kg) were chosen so that "
+         f"eq. (6) gives 34 ({s['true_jerk']:.2f}), and the first guess so that it gives 65; "
+         f"what the run shows is that the learning reaches eq. (6) of the true masses "
+         f"within {jerk_err:.1f} % of 34")
 
+    def per_baseline(key: str, compare) -> list[str]:
+        return [compare(b[n].get(key)) for n in names]
+
+    claim_text = "AF with the initial masses is faster than the conventional control but " \
+                 "overshoots more (Fig. 6)"
+    threshold = "rise time below the baseline's and motor overshoot above it (bang-bang)"
+    af_ov = s["af_initial_bang_bang_overshoot_mm"]
+    for variant, key, rise_key in (
+            ("PD gains scaled by the estimated m1 (the default)", "af_initial_rise_time_gain_pct",
+             "af_initial"),
+            (f"PD gains fixed, placed with m1 = {s['af_fixed_gains']['gain_mass']:g} kg",
+             "af_fixed_initial_rise_time_gain_pct", "af_fixed_initial")):
+        cells = []
+        overshoot = af_ov if rise_key == "af_initial" else \
+            s["runs"]["af_fixed_initial"]["motor_overshoot_mm"]
+        for n in names:
+            gain = b[n][key]
+            faster = gain is not None and gain > 0.0
+            more = overshoot > b[n]["overshoot_mm"]
+            cells.append(_verdict(faster and more, f"{_pct(gain)} faster, overshoot "
+                                  f"{overshoot:.3f} vs {b[n]['overshoot_mm']:.3f} mm"))
+        rows.append((f"{claim_text}: {variant}", threshold, cells,
+                     "the gain and overshoot are measured against each baseline; the PD "
+                     "design choice moves the verdict"))
+    claim_text = "Tuned AF improves the rise time by 20 % (Fig. 6)"
+    threshold = f">= {t['rise_time_gain_pct']:g} %"
+    cells = per_baseline("rise_time_gain_pct", lambda g: _verdict(
+        None if g is None else g >= t["rise_time_gain_pct"], _pct(g)))
+    late = {n: (b[n]["rise_time"] - s["runs"][f"{n}_bang_bang"]["move_duration"])
+            if b[n]["rise_time"] is not None else None for n in names}
+    why = ("rise time: the motor stays within 0.2 mm of the target from then on, bang-bang "
+           "move (" + f"{s['runs']['af_tuned_servo']['move_duration']:.3f} s" + "); the "
+           "baselines' motors are there " + ", ".join(
+               f"{n} {'never' if late[n] is None else f'{late[n] * 1e3:+.0f} ms'}"
+               for n in names) + " after the move ends, tuned AF "
+           f"{(s['rise_time']['af_tuned'] - s['runs']['af_tuned_servo']['move_duration']) * 1e3:+.0f} ms: "
+           "the gain against the baseline without feed-forward is mostly the feed-forward "
+           "that AF's m1 a^d gives and pi-paper lacks")
+    rows.append((claim_text, threshold, cells, why))
+    claim_text = "Tuned AF meets the industrial 0.2 mm overshoot limit"
+    threshold = f"motor overshoot <= {t['overshoot_limit_mm']:g} mm"
+    ov = s["overshoot_mm"]["af_tuned"]
+    ov_bb = s["af_tuned_bang_bang_overshoot_mm"]
+    same(ov <= t["overshoot_limit_mm"] and ov_bb <= t["overshoot_limit_mm"],
+         f"{ov:.3f} mm jerk-tuned, {ov_bb:.3f} mm bang-bang", "no baseline enters this claim")
+    claim_text = ("Cycle time more than 10 % shorter than the industrial jerk-limited "
+                  "cascade (Fig. 8)")
+    threshold = f"> {t['cycle_time_gain_pct']:g} %, load within 2 mm (the paper's band)"
+    cells = per_baseline("cycle_time_gain_pct", lambda g: _verdict(
+        None if g is None else g > t["cycle_time_gain_pct"], _pct(g)))
+    ends = ", ".join(f"{n} {b[n]['settle_after_move_end']['load_2mm'] * 1e3:+.0f} ms"
+                     if b[n]['settle_after_move_end']['load_2mm'] is not None else f"{n} never"
+                     for n in names)
+    rows.append((claim_text, threshold, cells,
+                 "cascades with eq. (6) of the true masses, AF with its learned jerk; loads "
+                 f"within 2 mm, from the move's end: {ends}, tuned AF "
+                 f"{s['runs']['af_tuned']['settling']['load_2mm']['after_move_end'] * 1e3:+.0f} "
+                 "ms. A negative time is inside the band before the move ends: the 2 mm band "
+                 "cannot tell servos with feed-forward apart"))
+    claim_text = "(added) the same cycle time in a 0.2 mm load band"
+    threshold = f"> {t['cycle_time_gain_pct']:g} %, load within 0.2 mm"
+    cells = per_baseline("cycle_time_0p2mm_gain_pct", lambda g: _verdict(
+        None if g is None else g > t["cycle_time_gain_pct"], _pct(g)))
+    rows.append((claim_text, threshold, cells,
+                 "not a claim of the paper: the band that separates servos; same runs"))
+
+    drive = s["drive"]
+    drive_text = ("the ideal drive of eq. (1) (no delay, no current loop, no force limit)"
+                  if drive["ideal"] else
+                  f"a drive with {'one sample of computation delay, ' if drive['computation_delay'] else ''}"
+                  + (f"a {drive['current_loop_bandwidth_hz']:.0f} Hz current loop, "
+                     if drive["current_loop_bandwidth_hz"] else "")
+                  + (f"a {drive['force_limit']:.0f} N force limit"
+                     if drive["force_limit"] is not None else "no force limit"))
+    lines = ["## The paper's claims, measured against each baseline", "",
+             f"Every controller runs on {drive_text}. The baselines share one feedback, "
+             f"tuned by the stated rule ({s['margin_rule']['description']}), and differ in "
+             "feed-forward only: " + "; ".join(
+                 f"`{n}`: {b[n]['description']}" for n in names) + ". A claim holds when the "
+             "run reaches the paper's number.", "",
+             "| claim (paper) | paper's threshold | " + " | ".join(f"against {n}" for n in names)
+             + " | what the runs show |",
+             "|---|---|" + "---|" * len(names) + "---|"]
+    lines += [f"| {c} | {th} | " + " | ".join(cells) + f" | {why} |"
+              for c, th, cells, why in rows]
+    lines += ["", "## The controllers' loops, measured on the drive", "",
+              "Sampled loops with the drive's delay and current loop, the motor's viscous "
+              "friction, the velocity filter (cmmsd.control.loops). Cascade: crossover of "
+              "the velocity loop; margins the least over the velocity, position and "
+              "force-command loops. AF: its PD loop (broken at the PD's output with the "
+              "acceleration feedback closed). Modulus margin and spectral radius: the loop "
+              "at the force command, the whole closed loop.", "",
+              "| controller | crossover [Hz] | phase margin [deg] | gain margin [dB] | "
+              "modulus margin [-] | spectral radius [-] |", "|---|---|---|---|---|---|"]
+    table = [(n, b[n]) for n in names]
+    if s.get("af"):
+        table.append((f"AF, iteration {it} masses", s["af"]))
+    if s.get("af_fixed_gains"):
+        table.append(("AF, initial masses, fixed gains", s["af_fixed_gains"]))
+    for n, row in table:
+        lines.append(f"| {n} | {_num(row['crossover_hz'], 1)} | {_num(row['phase_margin_deg'], 1)} "
+                     f"| {_num(row['gain_margin_db'], 1)} | {row['modulus_margin']:.3f} | "
+                     f"{row['spectral_radius']:.5f} |")
+    radii = s["trial_spectral_radius_by_run"]
+    worst = s["max_trial_spectral_radius"]
+    lines += ["", "## Stability through the learning", "",
+              "The spectral radius of every learning trial's sampled loop (AF with the "
+              "masses that trial ran, on the true plant and the drive): " + "; ".join(
+                  f"{k}: {', '.join(f'{r:.5f}' for r in v)}" for k, v in radii.items())
+              + f". Largest: {worst:.5f}. "
+              + ("No trial ran unstable." if not s["unstable_trials"] else
+                 "UNSTABLE trials: " + ", ".join(
+                     f"{u['learning']} iteration {u['iteration']} ({u['spectral_radius']:.5f})"
+                     for u in s["unstable_trials"]))
+              + f" Prior spread of the masses: {s['settings']['estimator']['prior_std']} kg "
+              "(the load's 3x its first guess, so that the first update approaches it from "
+              "below); stability guard "
+              + ("on" if s["settings"]["stability_guard"] else "off") + "."]
+    lines += ["", "## Settling, by band, from the move's start and after its end", "",
+              "Eq. (6) moves of the true masses for the baselines, the learned move for AF.", "",
+              "| run | move [s] | load 2 mm [s] | load 0.2 mm [s] | motor 0.2 mm [s] | "
+              "after the move's end: load 2 mm / load 0.2 mm / motor 0.2 mm [ms] |",
+              "|---|---|---|---|---|---|"]
+    for label in [f"{n}_jerk" for n in names] + ["af_tuned"]:
+        r = s["runs"][label]
+        st = r["settling"]
+        after = " / ".join("never" if st[k]["after_move_end"] is None
+                           else f"{st[k]['after_move_end'] * 1e3:+.0f}"
+                           for k in ("load_2mm", "load_0p2mm", "motor_0p2mm"))
+        lines.append(f"| {label} | {r['move_duration']:.4f} | {_s(st['load_2mm']['from_start'])} "
+                     f"| {_s(st['load_0p2mm']['from_start'])} | "
+                     f"{_s(st['motor_0p2mm']['from_start'])} | {after} |")
+    return lines
+
+
+def _num(x: float | None, digits: int) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+def _second_mode_section(m: dict, tuned_iteration: int) -> list[str]:
+    lines = ["", "## A second mode: the three-mass axis", "",
+             f"Masses {m['masses']} kg, stiffnesses {m['stiffnesses']} N/m, dampings "
+             f"{m['dampings']} N s/m: modes at {', '.join(f'{f:.1f}' for f in m['modes_hz'])} Hz. "
+             "The same margin rule tunes the baselines on this plant (its rigid-body mass); "
+             "AF learns its three masses from half the truth by the same learning, "
+             f"iteration {tuned_iteration} reported (learned "
+             f"{', '.join(f'{x:.1f}' for x in m['learned_masses'][tuned_iteration])} kg); "
+             "largest trial spectral radius "
+             f"{max(m['trial_spectral_radius']):.5f}.", "",
+             "| controller | crossover [Hz] | PM [deg] | GM [dB] | modulus margin | rise, "
+             "bang-bang [s] | load 2 mm, eq. (6) move [s] | load 0.2 mm, eq. (6) move [s] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for n, c in m["controllers"].items():
+        bb, jm = m["bang_bang"][n], m["jerk"][n]
+        lines.append(f"| {n} | {_num(c['crossover_hz'], 1)} | {_num(c['phase_margin_deg'], 1)} | "
+                     f"{_num(c['gain_margin_db'], 1)} | {c['modulus_margin']:.3f} | "
+                     f"{_s(bb['rise_time'])} | {_s(jm['settling']['load_2mm']['from_start'])} | "
+                     f"{_s(jm['settling']['load_0p2mm']['from_start'])} |")
+    af = m["jerk"]["af"]["settling"]["load_0p2mm"]["from_start"]
+    best = min(((n, m["jerk"][n]["settling"]["load_0p2mm"]["from_start"])
+                for n in m["controllers"] if n != "af"
+                and m["jerk"][n]["settling"]["load_0p2mm"]["from_start"] is not None),
+               key=lambda x: x[1], default=None)
+    if best is not None and af is not None:
+        lines += ["", f"In the 0.2 mm band, AF settles {100 * (best[1] - af) / best[1]:+.1f} % "
+                      f"faster than the best baseline ({best[0]})."]
+    return lines
+
+
+def render_report(summary: dict) -> str:
+    s = summary
+    true = s["true_masses"]
+    it = s["tuned_iteration"]
+    rise = s["rise_time"]
     lines = [
         "# cmmsd reproduce: the paper's Section V, simulated",
         "",
@@ -168,12 +311,8 @@ def render_report(summary: dict) -> str:
         f"{s['settings']['sensors']['accelerometer_noise']} m/s^2, force noise "
         f"{s['settings']['sensors']['force_noise']} N; sampling {s['settings']['period'] * 1e3:g} ms.",
         "",
-        "## The paper's claims, measured",
-        "",
-        "| claim (paper) | measured here | definition | holds | why not |",
-        "|---|---|---|---|---|",
     ]
-    lines += [f"| {a} | {b} | {c} | {d} | {e} |" for a, b, c, d, e in rows]
+    lines += _claims_section(s)
     lines += [
         "",
         "## Runs",
@@ -182,12 +321,15 @@ def render_report(summary: dict) -> str:
         "cycle time (load, 2 mm) | motor overshoot [mm] | load overshoot [mm] |",
         "|---|---|---|---|---|---|---|",
     ]
-    labels = {"cascade_bang_bang": "cascade, bang-bang",
-              "cascade_jerk": "cascade, eq. (6) jerk (true masses)",
+    labels = {f"{n}_{kind}": f"{n}, {text}" for n in s["baselines"]
+              for kind, text in (("bang_bang", "bang-bang"),
+                                 ("jerk", "eq. (6) jerk (true masses)"))}
+    labels.update({
               "af_initial": "AF, initial masses, bang-bang",
+              "af_fixed_initial": "AF, initial masses, fixed PD gains, bang-bang",
               "af_tuned_servo": f"AF, iteration {it} of servo learning, bang-bang",
               "af_initial_jerk": "AF, initial masses and jerk",
-              "af_tuned": f"AF, iteration {it} of servo and jerk learning"}
+              "af_tuned": f"AF, iteration {it} of servo and jerk learning"})
     for key, label in labels.items():
         r = s["runs"][key]
         jerk = "bang-bang" if r["jerk"] is None else f"{r['jerk']:.2f}"
@@ -196,21 +338,27 @@ def render_report(summary: dict) -> str:
                      f"{r['load_overshoot_mm']:.3f} |")
     lines += [
         "",
-        "## How the rise-time claim depends on the baseline",
+        "## How the rise-time claim depends on the cascade's tuning",
         "",
-        "The same cascade rule (symmetric optimum, k_p = 14 1/s, velocity feed-forward) with a "
-        "larger small time constant T_sigma, as a velocity filter or a slower current loop "
-        "gives; bang-bang move; AF gain against the tuned AF of the servo learning "
-        f"({_s(rise['af_tuned'])}).",
+        "The symmetric optimum (k_p = 14 1/s, velocity feed-forward, no filter) with a "
+        "larger small time constant T_sigma, on the same drive; bang-bang move; AF gain "
+        f"against the tuned AF of the servo learning ({_s(rise['af_tuned'])}). The design "
+        "crossover is the rule's 1 / (2 T_sigma) on a rigid mass; the measured one is the "
+        "sampled velocity loop's on the flexible plant with the drive. Tunings whose loop is "
+        "unstable on the drive are left out.",
         "",
-        "| T_sigma [ms] | velocity crossover [Hz] | cascade rise time | cascade motor overshoot [mm] "
-        "| AF rise-time gain |",
-        "|---|---|---|---|---|",
+        "| T_sigma [ms] | design crossover [Hz] | measured crossover [Hz] | PM [deg] | GM [dB] "
+        "| cascade rise time | cascade motor overshoot [mm] | AF rise-time gain |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in s["baseline_sensitivity"]:
         lines.append(f"| {row['small_time_constant'] * 1e3:.1f} | {row['velocity_crossover_hz']:.1f} | "
+                     f"{_num(row['measured_velocity_crossover_hz'], 1)} | "
+                     f"{_num(row['phase_margin_deg'], 1)} | {_num(row['gain_margin_db'], 1)} | "
                      f"{_s(row['rise_time'])} | {row['motor_overshoot_mm']:.3f} | "
                      f"{_pct(row['af_rise_time_gain_pct'])} |")
+    if s.get("second_mode"):
+        lines += _second_mode_section(s["second_mode"], it)
     if s.get("planners"):
         lines += _planner_section(s["planners"])
     if s.get("estimator_study"):

@@ -61,7 +61,7 @@ def plot_masses(records: list[IterationRecord], true_masses: tuple[float, ...], 
         line, = ax.plot(iterations, values[:, i], marker=marker, label=f"$m_{i + 1}$ estimate")
         ax.axhline(true_masses[i], color=line.get_color(), ls="--", lw=1,
                    label=f"$m_{i + 1}$ true")
-    ax.set_xlabel("learning updates")
+    ax.set_xlabel("learning updates [-]")
     ax.set_ylabel("mass [kg]")
     ax.legend(fontsize=8)
     ax.set_title(title)
@@ -160,13 +160,24 @@ def plot_planner_sensitivity(comparison, a_max: float, ax=None):
 
     ax = _axes(ax)
     ratios = np.linspace(0.6, 1.4, 321)
+    curves: list[tuple[list[str], np.ndarray]] = []
     for row in comparison.rows:
-        v = vibration_against_frequency(row.reference, ratios, comparison.closed_loop_mode, a_max)
-        ax.plot(ratios, 100 * v, label=row.name, lw=1.5 if row.name in ("ZVD", "EI") else 1)
+        v = 100 * vibration_against_frequency(row.reference, ratios,
+                                              comparison.closed_loop_mode, a_max)
+        for names, other in curves:  # identical planners: one curve, both labels
+            if np.allclose(v, other, rtol=1e-9, atol=1e-12):
+                names.append(row.name)
+                break
+        else:
+            curves.append(([row.name], v))
+    for names, v in curves:
+        ax.plot(ratios, v, label=" = ".join(names),
+                lw=1.5 if any(n in ("ZVD", "EI") for n in names) else 1)
+    top = max(float(np.max(v)) for _, v in curves)
     ax.set_yscale("log")
-    ax.set_ylim(1e-2, 300)
-    ax.set_xlabel("true / designed frequency of the mode that rings")
-    ax.set_ylabel("residual vibration [% of one step]")
+    ax.set_ylim(1e-2, 2.0 * top)  # every lobe shown
+    ax.set_xlabel("true / designed frequency of the mode that rings [-]")
+    ax.set_ylabel("residual vibration [% of an unshaped acceleration step's]")
     ax.legend(fontsize=7, ncol=2)
     ax.set_title("Planners against frequency error")
     return ax
