@@ -71,7 +71,11 @@ def closed_loop(n: int, n_samples: int, repeats: int, peers: bool) -> dict:
                          0.0, math.inf, PERIOD, FRICTION_LEVELS, nz)
     loop = NumpyLoop(chain, controller, FRICTION, phi, gamma, PERIOD,
                      SENSORS.encoder_resolution, FRICTION_LEVELS)
-    references = np.column_stack((trial.reference_position, trial.reference_velocity,
+    # the velocity the controller compares with the encoder's backward difference is the
+    # reference's own backward difference (see cmmsd.sim.kernels)
+    aligned_velocity = np.diff(trial.reference_position,
+                               prepend=trial.reference_position[0]) / PERIOD
+    references = np.column_stack((trial.reference_position, aligned_velocity,
                                   trial.reference_acceleration))
     noise = trial.accelerometers - trial.accelerations[:, 1:]  # the very noise cmmsd drew
     z0 = np.concatenate((np.zeros(n), np.zeros(n)))

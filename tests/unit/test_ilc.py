@@ -1,11 +1,15 @@
 """The direct-ILC baseline: its convergence condition and its convergence."""
 
+from dataclasses import replace
+
 import numpy as np
+import pytest
 
 from cmmsd import CascadeController
 from cmmsd.control import feedforward_loop
 from cmmsd.experiments.direct import compare_direct_indirect, ilc_response
 from cmmsd.experiments.paper import PaperScenario
+from cmmsd.model import Actuator
 from cmmsd.learning.ilc import InverseModelILC, PDLearningLaw, convergence_margin, loop_response
 
 
@@ -36,20 +40,23 @@ def test_pd_law_margin_is_evaluated_on_the_sampled_loop():
     assert np.all(margin > 0)
 
 
-def test_ilc_converges_and_indirect_learning_generalises():
-    s = PaperScenario()
+@pytest.mark.parametrize("drive", ["realistic", "ideal"])
+def test_ilc_converges_and_indirect_learning_generalises(drive):
+    s = PaperScenario() if drive == "realistic" else replace(PaperScenario(), drive=Actuator())
     result = compare_direct_indirect(s, s.chain.masses, seed=0, iterations=5)
     errors = [row["rms_tracking_error_um"] for row in result["direct_iterations"]]
     assert errors[-1] < errors[0] / 5
     assert all(b < a for a, b in zip(errors, errors[1:]))
     # on a move it did not learn, the learned feed-forward no longer fits (it loses more
-    # than 10x of its tracking on the learned move); the learned masses fit every move
-    # (within 1.5x). Which of the two is better there is a measurement, not a law: with
-    # the derivatives aligned the cascade tracks well enough that the stale feed-forward
-    # still edges out AF on this move (docs/results.md, report).
+    # than 5x of its tracking on the learned move); the learned masses fit every move
+    # (within 1.5x), and AF tracks the other move better than the cascade with the stale
+    # feed-forward on either drive (14 against 104 um realistic, 51 um ideal). This is
+    # the margin-rule baseline's result: the stiffer symmetric-optimum cascade (72 Hz, no
+    # velocity filter) on the ideal drive edged out AF there (12 against 14 um).
     learned_direct = errors[-1]
     other = {k: result[k]["rms_tracking_error_um"]
              for k in ("direct_on_other_move", "indirect_on_other_move")}
-    assert other["direct_on_other_move"] > 10 * learned_direct
+    assert other["direct_on_other_move"] > 5 * learned_direct
     indirect = result["indirect"]["rms_tracking_error_um"]
     assert other["indirect_on_other_move"] < 1.5 * indirect
+    assert other["indirect_on_other_move"] < other["direct_on_other_move"]

@@ -39,7 +39,7 @@ def compare_estimators(scenario, seed: int = 0, tolerance: float = 0.02) -> list
                 move = plan_move(s.distance, s.v_max, s.a_max, jerk)
                 controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
                 return simulate(s.chain, controller, move, s.n_samples, period=s.period,
-                                friction=s.friction, sensors=s.sensors,
+                                friction=s.friction, sensors=s.sensors, actuator=s.drive,
                                 rng=np.random.default_rng(next(streams))), move
 
             records = run_jerk_tuning(run, make(), s.n_iterations,

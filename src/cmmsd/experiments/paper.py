@@ -568,7 +568,8 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
     step("indirect against direct learning")
     from .direct import compare_direct_indirect
 
-    direct = compare_direct_indirect(s, tuned_masses, seed)
+    direct = compare_direct_indirect(s, tuned_masses, seed,
+                                     cascade=baselines["pi-vff"][0].controller)
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,

@@ -68,7 +68,7 @@ def closed_loop_shaper(scenario, masses: tuple[float, ...], kind: str = "zv"):
     s = scenario
     model = Chain(tuple(masses), s.chain.stiffnesses, (0.0,) * len(s.chain.stiffnesses))
     controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
-    w_cl, _ = closed_loop_mode(closed_loop_matrix(model, controller, s.period), s.period)
+    w_cl, _ = closed_loop_mode(closed_loop_matrix(model, controller, s.period, s.drive), s.period)
     return design_shaper(kind, w_cl / (2 * math.pi), 0.0)
 
 
@@ -79,7 +79,7 @@ def plan_all(scenario, masses: tuple[float, ...]):
     free = two_mass_frequency(stiffness[0], load_mass=masses[1], motor_mass=masses[0])
     model = Chain(masses, stiffness, (0.0,) * len(stiffness))  # damping is not learned
     controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
-    w_cl, _ = closed_loop_mode(closed_loop_matrix(model, controller, s.period), s.period)
+    w_cl, _ = closed_loop_mode(closed_loop_matrix(model, controller, s.period, s.drive), s.period)
     bang = plan_move(s.distance, s.v_max, s.a_max)
     f_cl = w_cl / (2 * math.pi)
     references = {
@@ -100,7 +100,7 @@ def compare_planners(scenario, masses: tuple[float, ...], seed: int = 0) -> Plan
     references, free, w_cl = plan_all(s, masses)
     controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
     true_controller = AccelerationFeedback.from_bandwidth(s.chain.masses, s.bandwidth)
-    w_true, z_true = closed_loop_mode(closed_loop_matrix(s.chain, true_controller, s.period),
+    w_true, z_true = closed_loop_mode(closed_loop_matrix(s.chain, true_controller, s.period, s.drive),
                                       s.period)
     limit = minimum_time_move(s.distance, s.a_max, w_true, z_true).duration
     heavier = Chain(tuple(1.2 * m for m in masses), s.chain.stiffnesses, s.chain.dampings)
@@ -111,7 +111,7 @@ def compare_planners(scenario, masses: tuple[float, ...], seed: int = 0) -> Plan
         results = []
         for chain in (s.chain, heavier):
             trial = simulate(chain, controller, reference, s.n_samples, period=s.period,
-                             friction=s.friction, sensors=s.sensors,
+                             friction=s.friction, sensors=s.sensors, actuator=s.drive,
                              rng=np.random.default_rng(next(streams)))
             load = trial.positions[:, -1]
             after = trial.time >= reference.duration

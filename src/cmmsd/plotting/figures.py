@@ -77,18 +77,27 @@ def _plot_positions(runs: list[tuple[Run, str, str]], mass: int, tolerance: floa
     ax.axhspan(-tolerance * 1e3, tolerance * 1e3, color="0.85", zorder=0,
                label=f"$\\pm${tolerance * 1e3:g} mm")
     ax.set_xlim(end - window, end + 2 * window)
-    ax.set_ylim(-6 * tolerance * 1e3, 6 * tolerance * 1e3)
+    # at least 6 bands each way, and every overshoot the runs make (the point of Fig. 6)
+    peak = max(float(np.max(np.abs(run.trial.positions[run.trial.time >= end - window, mass]
+                                   - run.move.target))) for run, _, _ in runs)
+    limit = max(6 * tolerance, min(1.1 * max(run_overshoot(run, mass) for run, _, _ in runs)
+                                   + tolerance, peak)) * 1e3
+    ax.set_ylim(-limit, limit)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position - target [mm]")
     ax.legend(fontsize=8)
     return ax
 
 
+def run_overshoot(run: Run, mass: int) -> float:
+    return run.motor_overshoot if mass == 0 else run.load_overshoot
+
+
 def plot_motor_position(conventional: Run, initial: Run, tuned: Run, tuned_iteration: int,
                         ax=None):
     """Fig. 6: motor position at the stop: conventional, AF initial, AF tuned."""
     ax = _axes(ax)
-    _plot_positions([(conventional, "conventional (cascade)", ":"),
+    _plot_positions([(conventional, "conventional (pi-vff baseline)", ":"),
                      (initial, "AF, initial parameters", "--"),
                      (tuned, f"AF tuned after {tuned_iteration} iterations", "-")],
                     0, RISE_TOLERANCE, ax)
@@ -99,8 +108,8 @@ def plot_motor_position(conventional: Run, initial: Run, tuned: Run, tuned_itera
 def plot_cascade_load(bang_bang: Run, jerk: Run, ax=None):
     """Fig. 7: load position under the cascade, without and with the eq. (6) jerk."""
     ax = _axes(ax)
-    _plot_positions([(bang_bang, "cascade, bang-bang", ":"),
-                     (jerk, f"cascade, {_jerk_label(jerk.move.j_max)}", "-")],
+    _plot_positions([(bang_bang, "pi-vff baseline, bang-bang", ":"),
+                     (jerk, f"pi-vff baseline, {_jerk_label(jerk.move.j_max)}", "-")],
                     -1, CYCLE_TOLERANCE, ax)
     ax.set_title("Load position, cascaded loops (Fig. 7)")
     return ax

@@ -1,0 +1,50 @@
+"""The reproduction's figures show what they exist to show, with units on every axis."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from cmmsd.experiments import PaperScenario, run_reproduction  # noqa: E402
+from cmmsd.plotting.figures import (plot_jerk_and_servo, plot_motor_position,  # noqa: E402
+                                    plot_planner_sensitivity)
+
+
+@pytest.fixture(scope="module")
+def result():
+    return run_reproduction(PaperScenario(n_iterations=4), seed=0)
+
+
+def test_fig6_shows_the_overshoot_it_exists_to_show(result):
+    fig, ax = plt.subplots()
+    plot_motor_position(result.cascade_bang_bang, result.af_initial, result.af_tuned_servo, 3, ax)
+    low, high = ax.get_ylim()
+    assert high >= 1e3 * result.af_initial.motor_overshoot > 1.2  # the 1.3 mm of AF initial
+    assert low <= -high + 1e-9
+    assert "[mm]" in ax.get_ylabel() and "[s]" in ax.get_xlabel()
+    plt.close(fig)
+
+
+def test_fig9_draws_identical_planners_once_and_clips_no_lobe(result):
+    fig, ax = plt.subplots()
+    plot_planner_sensitivity(result.planners, result.scenario.a_max, ax)
+    curves = [line.get_ydata() for line in ax.get_lines()]
+    for i in range(len(curves)):
+        for j in range(i):
+            assert not np.allclose(curves[i], curves[j], rtol=1e-9, atol=1e-12)
+    labels = [line.get_label() for line in ax.get_lines()]
+    names = [row.name for row in result.planners.rows]
+    assert sorted(n for label in labels for n in label.split(" = ")) == sorted(names)
+    assert ax.get_ylim()[1] > max(float(np.max(c)) for c in curves)
+    assert "[-]" in ax.get_xlabel() and "%" in ax.get_ylabel()
+    plt.close(fig)
+
+
+def test_fig8_axes_carry_units(result):
+    fig, ax = plt.subplots()
+    plot_jerk_and_servo(result.af_initial_jerk, result.af_tuned, ax)
+    assert "[mm]" in ax.get_ylabel() and "[s]" in ax.get_xlabel()
+    plt.close(fig)
