@@ -4,7 +4,6 @@ reference's own backward difference (both estimate the velocity half a sample ba
 import math
 
 import numpy as np
-import pytest
 
 from cmmsd import AccelerationFeedback, Chain, plan_move, simulate
 from cmmsd.io.report import PAPER_THRESHOLDS

@@ -22,7 +22,8 @@ import numpy as np
 
 from ..analysis import CYCLE_TOLERANCE, RISE_TOLERANCE, overshoot, settling_time
 from ..control import AccelerationFeedback, CascadeController, closed_loop_matrix, loop_figures
-from ..control.baselines import BASELINES, MarginRule, TunedCascade, baseline, tune_for_margins
+from ..control.baselines import (BASELINE_DESCRIPTIONS, BASELINES, MarginRule, TunedCascade,
+                                 baseline, tune_for_margins)
 from ..control.loops import spectral_radius
 from ..errors import ExperimentError
 from ..learning import (IterationRecord, ModalMassEstimator, StabilityGuard, jerk_from_masses,
@@ -451,8 +452,6 @@ def tune_baselines(s: PaperScenario, chain: Chain) -> tuple[TunedCascade, dict]:
     each with its loops measured."""
     tuned = tune_for_margins(chain, s.period, s.drive, chain.total_mass, s.margin_rule,
                              s.friction.viscous)
-    from ..control.baselines import BASELINE_DESCRIPTIONS
-
     family = {}
     for name in BASELINES:
         controller = baseline(name, tuned)
@@ -473,8 +472,8 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
     """Run every trial of Section V and measure it. ``seed`` seeds one SeedSequence from
     which each trial gets its own generator, in a fixed order."""
     s = scenario
-    streams = iter(np.random.SeedSequence(seed).spawn(
-        2 + 2 * len(s.baseline_slowdowns) + 6 * len(BASELINES) + 6 * s.n_iterations + 8))
+    root = np.random.SeedSequence(seed)
+    streams = iter(lambda: root.spawn(1)[0], None)  # child i, however many trials there are
     step = progress or (lambda message: None)
 
     def trial(controller, jerk: float, chain: Chain = s.chain) -> tuple[Trial, Move]:

@@ -239,7 +239,8 @@ def move_settle_times(trial: Trial, path: Path, move_starts, move_ends) -> tuple
 
 def run_paper_axis(scenario=None, seed: int = 0) -> RobotRun:
     """The Section V axis alone, once: acceleration feedback with the true masses and the
-    eq. (6) jerk of the true masses, over the paper's 900 mm move."""
+    eq. (6) jerk of the true masses, over the paper's 900 mm move, on the scenario's
+    drive."""
     from .paper import PaperScenario
 
     s = scenario or PaperScenario()
@@ -250,7 +251,7 @@ def run_paper_axis(scenario=None, seed: int = 0) -> RobotRun:
     path = Path((move,), (0.0,))
     controller = AccelerationFeedback.from_bandwidth(s.chain.masses, s.bandwidth)
     trial = simulate(s.chain, controller, path, s.n_samples, period=s.period,
-                     friction=s.friction, sensors=s.sensors,
+                     friction=s.friction, sensors=s.sensors, actuator=s.drive,
                      rng=np.random.default_rng(np.random.SeedSequence(seed)))
     run = AxisRun(axis="x", path=path, trial=trial, jerk=jerk, masses=s.chain.masses,
                   move_settle_times=move_settle_times(trial, path, (0.0,), (move.duration,)))
