@@ -202,7 +202,8 @@ def _learn(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from .io.session import SessionSettings, ingest, open_session, write_parameters
+    from .io.locking import exclusive
+    from .sessions import SessionSettings, ingest, open_session, write_parameters
 
     import math
 
@@ -218,13 +219,15 @@ def _learn(args: argparse.Namespace) -> int:
             bandwidth=2 * math.pi * args.bandwidth_hz, a_max=args.a_max,
             stiffnesses=tuple(args.stiffness or ()), dampings=tuple(args.damping or ()))
     console = Console()
-    session = open_session(args.session, settings)
-    for warning in session.warnings:
-        console.print(f"[yellow]warning:[/yellow] {warning}")
-    for log in args.logs:
-        added = ingest(session, log)
-        console.print(f"{'ingested' if added else 'already ingested, skipped'}: {log}")
-    parameters = write_parameters(session)
+    with exclusive(Path(args.session), "session"):  # one writer: a second is refused
+        session = open_session(args.session, settings)
+        for warning in session.warnings:
+            console.print(f"[yellow]warning:[/yellow] {warning}")
+        for log in args.logs:
+            added = ingest(session, log)
+            console.print(f"{'ingested' if added else 'already ingested, skipped'}: {log}")
+        parameters = write_parameters(session)
+        _write_learning_report(session)
     table = Table(title=f"Session {args.session} ({len(session.history)} logs)")
     table.add_column("parameter")
     table.add_column("estimate", justify="right")
@@ -242,7 +245,6 @@ def _learn(args: argparse.Namespace) -> int:
     if applied is not None and applied.get("refused"):
         console.print(f"[red]refused:[/red] {applied['refused']}; the controller above is "
                       "the last one that passed")
-    _write_learning_report(session)
     console.print(f"wrote {parameters} and {Path(args.session) / 'report.md'}")
     return 0
 
@@ -343,6 +345,8 @@ def _sweep(args: argparse.Namespace) -> int:
         shown.add_row(str(row["value"]), *["-" if not row[m]["n"] else f"{row[m]['mean']:.4g}"
                                            for m in metrics])
     Console().print(shown)
+    for warning in outcome.warnings:
+        Console(stderr=True).print(f"warning: {warning}", markup=False)
     Console().print(f"wrote {out / 'results.parquet'}, summary.json, report.md and sweep.png")
     return 0
 

@@ -6,8 +6,8 @@ import subprocess
 
 import pytest
 
-from cmmsd.io import session as sessions
-from cmmsd.io.session import SessionError, SessionSettings, ingest, open_session
+from cmmsd.sessions import session as sessions
+from cmmsd.sessions import SessionError, SessionSettings, ingest, open_session
 
 from ..shared_data import data_file
 from .test_cli import cmmsd_command

@@ -24,7 +24,7 @@ from .scenario_files import (ScenarioFileError, dumps_toml, file_seed, from_plai
 def kind_types() -> dict[str, type]:
     from ..experiments import PaperScenario, RobotScenario, WorkspaceStudy
     from ..experiments.learning_run import LearningRun
-    from .session import SessionSettings
+    from ..sessions import SessionSettings
 
     return {"reproduce": PaperScenario, "simulate-paper": PaperScenario,
             "simulate-robot": RobotScenario, "workspace": WorkspaceStudy,
@@ -61,7 +61,7 @@ def robustness_sweep(quick: bool = False) -> dict:
 def builtin_scenarios() -> dict[str, dict]:
     """Every built-in scenario as the plain data of its file."""
     from ..experiments import PaperScenario, RobotScenario, WorkspaceStudy
-    from .session import SessionSettings
+    from ..sessions import SessionSettings
 
     def document(kind: str, obj) -> dict:
         return {"kind": kind, "seed": 0, "scenario": to_plain(obj)}

@@ -3,7 +3,8 @@
 The points not yet in the results folder are grouped into tasks (``points_per_task``,
 or about 4 tasks per worker) and submitted; each task's rows are written as soon as it
 comes back, so a sweep killed at any moment keeps every finished task, and rerunning it
-skips them. Local runs use a process pool started with "spawn" (numba's threads and
+skips them. One sweep writes to a folder at a time (an OS lock; a second is refused,
+naming the first). Local runs use a process pool started with "spawn" (numba's threads and
 fork do not mix); a pool whose worker died is restarted and the unfinished tasks are
 resubmitted. On Dask (``scheduler="tcp://host:port"``), tasks are submitted with
 ``pure=False``: Dask would otherwise take two identical calls for one and run it once,
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from ..io.locking import exclusive
 from ..io.scenario_files import to_plain
 from .spec import Sweep, SweepSpecError, chunks, task_size
 from .store import ResultStore
@@ -39,6 +41,7 @@ class SweepOutcome:
     failed: int
     folder: Path
     seconds: float
+    warnings: tuple[str, ...] = ()  # parts found damaged or foreign and set aside
 
 
 def connect(scheduler: str, timeout: float = 10.0):
@@ -72,7 +75,8 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike[str], *, scheduler: str | Non
     if own_client:
         client = connect(scheduler, connect_timeout)  # before any work: an unreachable scheduler fails here
     try:
-        return _run(sweep, out, client, workers, progress, started)
+        with exclusive(out, "sweep folder"):  # a second sweep on the folder is refused
+            return _run(sweep, out, client, workers, progress, started)
     finally:
         if own_client:
             client.close()
@@ -115,7 +119,7 @@ def _run(sweep, out, client, workers, progress, started) -> SweepOutcome:
         store.consolidate()
     return SweepOutcome(computed=finished, skipped=len(sweep.points) - len(todo),
                         failed=failed, folder=store.folder,
-                        seconds=time.perf_counter() - started)
+                        seconds=time.perf_counter() - started, warnings=tuple(store.warnings))
 
 
 # one thread per worker for the BLAS and OpenMP pools: each worker process is one

@@ -1,15 +1,20 @@
 """Where a sweep's rows go: Parquet, written as they arrive, readable after any kill.
 
-Each batch of rows that comes back is one Parquet file ``points/part-NNNNNN.parquet``,
-written to a temporary file, fsynced and renamed: a sweep killed at any moment leaves
-only whole parts, and the folder reads as one table (``pyarrow.dataset`` or
-``pandas.read_parquet(folder / "points")``). ``sweep.json`` records the sweep's digest:
-a folder of another sweep's results is refused rather than mixed. When the sweep ends,
-``results.parquet`` holds every row once, sorted by point.
+Each batch of rows that comes back is one Parquet file
+``points/part-<first point>-<rows>-<digest of its points>.parquet``, written to a
+temporary file, fsynced and renamed: a sweep killed at any moment leaves only whole
+parts, two batches never share a name, and the folder reads as one table
+(``pyarrow.dataset`` or ``pandas.read_parquet(folder / "points")``). ``sweep.json``
+records the sweep's digest: a folder of another sweep's results is refused rather than
+mixed. On every read each part is verified (it parses with the sweep's schema, holds the
+rows its name says, of this sweep's digest); a damaged or foreign part is moved to
+``points/quarantine/`` with a warning, and its points are computed again. When the sweep
+ends, ``results.parquet`` holds every row once, sorted by point.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -63,10 +68,35 @@ class ResultStore:
             write_text(marker, json.dumps({"name": sweep.name, "digest": sweep.digest,
                                            "points": len(sweep.points)}, indent=1) + "\n")
         self.parts.mkdir(parents=True, exist_ok=True)
-        self._next = 1 + max((int(p.stem.split("-")[1]) for p in self._part_files()), default=0)
+        self.warnings: list[str] = []
 
     def _part_files(self) -> list[Path]:
         return sorted(self.parts.glob("part-*.parquet"))
+
+    def _read_part(self, path: Path):
+        """The part's table, or None after moving a damaged or foreign part aside."""
+        import pyarrow.parquet as pq
+
+        problem = None
+        table = None
+        try:
+            table = pq.read_table(path, schema=self.schema)
+            fields = path.stem.split("-")
+            expected = int(fields[2]) if len(fields) == 4 else None
+            if expected is not None and table.num_rows != expected:
+                problem = f"holds {table.num_rows} rows, its name says {expected}"
+            elif set(table.column("digest").to_pylist()) - {self.sweep.digest}:
+                problem = "holds rows of another sweep"
+        except Exception as error:  # pyarrow raises many types for a damaged file
+            problem = f"cannot be read ({type(error).__name__}: {str(error)[:120]})"
+        if problem is None:
+            return table
+        quarantine = self.parts / "quarantine"
+        quarantine.mkdir(exist_ok=True)
+        os.replace(path, quarantine / path.name)
+        self.warnings.append(f"{path.name} {problem}; moved to points/quarantine/, its "
+                             "points are computed again")
+        return None
 
     def append(self, rows: list[dict]) -> Path:
         """Write one batch of rows as a new part, atomically."""
@@ -84,8 +114,9 @@ class ResultStore:
                  **{key: cell(key, value) for key, value in
                     self.sweep.points[row["point"]].values.items()}} for row in rows]
         table = pa.Table.from_pylist(rows, schema=self.schema)
-        target = self.parts / f"part-{self._next:06d}.parquet"
-        self._next += 1
+        points = sorted(row["point"] for row in rows)
+        key = hashlib.sha256(f"{self.sweep.digest}:{points}".encode()).hexdigest()[:16]
+        target = self.parts / f"part-{points[0]:09d}-{len(rows)}-{key}.parquet"
         with atomic_path(target) as temporary:
             pq.write_table(table, temporary)
         return target
@@ -93,9 +124,8 @@ class ResultStore:
     def table(self):
         """Every row written so far, each point once (the first written), by point."""
         import pyarrow as pa
-        import pyarrow.parquet as pq
 
-        tables = [pq.read_table(p, schema=self.schema) for p in self._part_files()]
+        tables = [t for t in (self._read_part(p) for p in self._part_files()) if t is not None]
         if not tables:
             return self.schema.empty_table()
         table = pa.concat_tables(tables)

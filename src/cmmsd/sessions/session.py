@@ -14,6 +14,11 @@ A crash at any point leaves either the new or the previous state readable. On lo
 state whose checksum fails is set aside (``state.corrupt-N.json``) and the previous good
 state is used, with a warning; a state of another schema version is refused with a
 clear error and left untouched.
+
+One writer at a time: every save holds the folder's OS lock (``cmmsd.io.locking``; the
+command line holds it for the whole call, so a second ``cmmsd learn`` on the folder is
+refused at once, naming the first), and a save refuses to replace a state that another
+writer saved after this session was loaded: no log reported as ingested is ever lost.
 """
 
 from __future__ import annotations
@@ -31,8 +36,9 @@ import math
 from ..errors import CmmsdError, ParameterError
 from ..learning import (FrictionTerms, MassMapLearner, PooledEstimator, PooledLearner,
                         PooledState, StabilityGuard, identification_signals, jerk_from_masses)
-from .atomic import _fsync_directory, atomic_path
-from .logs import LogSchema, builtin_schema, read_log
+from ..io.atomic import _fsync_directory, atomic_path
+from ..io.locking import exclusive
+from ..io.logs import LogSchema, builtin_schema, read_log
 
 SCHEMA_VERSION = 1
 STATE = "state.json"
@@ -190,6 +196,7 @@ class Session:
     warnings: list[str] = field(default_factory=list)
     learner: PooledLearner | MassMapLearner | None = None
     applied: dict | None = None  # the last controller that passed the stability check
+    seen: str | None = None  # SHA-256 of the state this session loaded or last saved
 
     def ingested(self, digest: str) -> bool:
         return any(entry["sha256"] == digest for entry in self.history)
@@ -209,18 +216,35 @@ def _digest(payload: dict) -> str:
 
 
 def save(session: Session) -> Path:
-    """Write the state atomically, keeping the previous good one as state.prev.json."""
+    """Write the state atomically, keeping the previous good one as state.prev.json,
+    under the folder's lock; refused when another writer saved since this session was
+    loaded (its work would be lost)."""
     payload = _payload(session)
-    document = {"payload": payload, "sha256": _digest(payload)}
+    digest = _digest(payload)
+    document = {"payload": payload, "sha256": digest}
     target = session.folder / STATE
-    with atomic_path(target.with_name(".state.next.json")) as temporary:
-        temporary.write_text(json.dumps(document, indent=1), encoding="utf-8")
-    staged = target.with_name(".state.next.json")
-    if target.exists():
-        os.replace(target, session.folder / PREVIOUS)
-    os.replace(staged, target)
-    _fsync_directory(session.folder)
+    with exclusive(session.folder, "session"):
+        on_disk = _recorded_digest(target)
+        if on_disk is not None and session.seen is not None and on_disk != session.seen:
+            raise SessionError("session", str(session.folder),
+                               "was changed by another writer since it was opened; nothing "
+                               "of this call was saved: open the session again and repeat it")
+        with atomic_path(target.with_name(".state.next.json")) as temporary:
+            temporary.write_text(json.dumps(document, indent=1), encoding="utf-8")
+        staged = target.with_name(".state.next.json")
+        if target.exists():
+            os.replace(target, session.folder / PREVIOUS)
+        os.replace(staged, target)
+        _fsync_directory(session.folder)
+    session.seen = digest
     return target
+
+
+def _recorded_digest(path: Path) -> str | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8")).get("sha256")
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+        return None
 
 
 def _parse(path: Path) -> dict:
@@ -254,7 +278,7 @@ def _restore(folder: Path, payload: dict, warnings: list[str]) -> Session:
                                   n_equations=payload["n_equations"],
                                   iterations=payload["iterations"])
     return Session(folder, settings, estimator, list(payload["history"]), warnings,
-                   learner=learner, applied=payload.get("applied"))
+                   learner=learner, applied=payload.get("applied"), seen=_digest(payload))
 
 
 def open_session(folder: str | os.PathLike[str],
@@ -390,6 +414,6 @@ def write_parameters(session: Session) -> Path:
         data["map"] = {"coordinates": list(learner.coordinates),
                        "grid": [g.tolist() for g in learner.grid],
                        "node_masses": learner.node_masses.tolist(), "node_std": std.tolist()}
-    from .atomic import write_text
+    from ..io.atomic import write_text
 
     return write_text(session.folder / "parameters.json", json.dumps(data, indent=2) + "\n")

@@ -1,0 +1,76 @@
+"""One writer per folder: an OS file lock (``filelock``: ``fcntl.flock`` on POSIX,
+``msvcrt.locking`` on Windows) on ``FOLDER/.cmmsd.lock``, held for as long as a command
+writes there. The lock dies with its process, so a killed writer never leaves a folder
+locked; the last holder's process id and command are noted beside it
+(``.cmmsd.lock.owner``, written just after the lock is taken), only to name the holder
+in the second writer's error."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Iterator
+
+from ..errors import ParameterError
+
+LOCK = ".cmmsd.lock"
+OWNER = ".cmmsd.lock.owner"
+
+
+class FolderLockedError(ParameterError):
+    """Another process writes to this folder."""
+
+
+def _owner(folder: Path, patience: float = 1.0) -> str:
+    """Who holds the lock, from the note it leaves; the holder writes the note just
+    after taking the lock, so a contender that came in between waits for it a little."""
+    deadline = time.monotonic() + patience
+    while True:
+        try:
+            data = json.loads((folder / OWNER).read_text(encoding="utf-8"))
+            return (f"process {int(data['pid'])} ({data.get('command', '?')}, since "
+                    f"{data.get('since', '?')})")
+        except (OSError, ValueError, KeyError, TypeError):
+            if time.monotonic() > deadline:
+                return "another process (it left no note of its process id)"
+            time.sleep(0.02)
+
+
+_LOCKS: dict[str, object] = {}  # one lock object per folder and process: re-entrant
+
+
+@contextlib.contextmanager
+def exclusive(folder: str | os.PathLike[str], what: str) -> Iterator[Path]:
+    """Hold ``folder``'s lock; a second writer gets :class:`FolderLockedError` at once,
+    naming the holder. Re-entrant within a process (a command that holds it may call
+    functions that take it again). ``what`` names the folder's role in the error."""
+    from filelock import FileLock, Timeout
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    key = str(folder.resolve())
+    lock = _LOCKS.get(key)
+    if lock is None:
+        lock = _LOCKS[key] = FileLock(str(folder / LOCK))
+    outermost = not lock.is_locked
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise FolderLockedError(what, str(folder),
+                                f"is being written by {_owner(folder)}; wait for it to "
+                                "finish (two writers would lose each other's work)") from None
+    try:
+        if outermost:
+            owner = {"pid": os.getpid(), "command": " ".join(
+                        [Path(sys.argv[0]).name] + sys.argv[1:3]),
+                     "since": time.strftime("%Y-%m-%dT%H:%M:%S")}
+            note = folder / f"{OWNER}.{os.getpid()}"
+            note.write_text(json.dumps(owner), encoding="utf-8")
+            os.replace(note, folder / OWNER)
+        yield folder
+    finally:
+        lock.release()  # the note stays: the next holder overwrites it
