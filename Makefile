@@ -26,6 +26,7 @@ test: $(VENV)/.installed-test
 bench: $(VENV)/.installed-test
 	$(BIN)/python bench/run.py
 	$(BIN)/python bench/sweep.py
+	$(BIN)/python bench/guard.py
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info

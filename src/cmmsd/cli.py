@@ -224,7 +224,7 @@ def _learn(args: argparse.Namespace) -> int:
         for warning in session.warnings:
             console.print(f"[yellow]warning:[/yellow] {warning}")
         for log in args.logs:
-            added = ingest(session, log)
+            added = ingest(session, log, accept_change=args.accept_change)
             console.print(f"{'ingested' if added else 'already ingested, skipped'}: {log}")
         parameters = write_parameters(session)
         _write_learning_report(session)
@@ -359,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce", help="simulate the paper's Section V experiment; write figures, "
                           "results.json and report.md")
     reproduce.add_argument("--out", default="results", help="output folder (default: results)")
-    reproduce.add_argument("--seed", type=int, default=None,
+    reproduce.add_argument("--seed", type=_seed, default=None,
                            help="seed of the noise (default: the scenario file's, or 0)")
     reproduce.add_argument("--scenario", default=None,
                            help="a scenario file (.toml, kind reproduce) or built-in name")
@@ -379,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
                                "masses and schedules moves it never learned; or a scenario "
                                "file (.toml, kind simulate-paper, simulate-robot or workspace)")
     simulate.add_argument("--out", default="simulation", help="output folder")
-    simulate.add_argument("--seed", type=int, default=None,
+    simulate.add_argument("--seed", type=_seed, default=None,
                           help="seed of the noise (default: the scenario file's, or 0)")
     simulate.set_defaults(handler=_simulate)
     shaper = commands.add_parser("shaper", help="design an input shaper: print its impulses "
@@ -425,6 +425,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="known spring stiffnesses [N/m] (N-1 values)")
     learn.add_argument("--damping", type=float, nargs="+", default=None,
                        help="known dampers [N s/m], for the stability check")
+    learn.add_argument("--accept-change", action="store_true",
+                       help="the machine really changed: let the masses move beyond the "
+                            "session's change budget from its anchor (recorded; the new "
+                            "estimate becomes the anchor)")
     learn.add_argument("--settings", default=None,
                        help="session settings from a scenario file (.toml, kind learn) or "
                             "built-in name, instead of the options above")
@@ -434,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", default=None, help="results folder (default: sweep-NAME)")
     sweep.add_argument("--scheduler", default=None,
                        help="Dask scheduler address (tcp://host:port); default: local processes")
-    sweep.add_argument("--workers", type=int, default=None,
+    sweep.add_argument("--workers", type=_positive_int, default=None,
                        help="local worker processes (default: the CPUs)")
     sweep.set_defaults(handler=_sweep)
     scenario = commands.add_parser("scenario", help="the built-in scenarios as TOML files")
@@ -451,13 +455,49 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _seed(text: str) -> int:
+    """A seed for numpy's SeedSequence: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Every failure the user can cause ends here as one line ``cmmsd: error: ...`` and
+    exit status 2: the project's typed errors, and the operating system's (a folder
+    that is a file, a read-only or full disk, a permission); Ctrl-C exits with 130."""
     args = build_parser().parse_args(argv)
     try:
         return args.handler(args)
     except CmmsdError as error:
         print(f"cmmsd: error: {error}", file=sys.stderr)
         return 2
+    except OSError as error:
+        where = f"{error.filename}: " if getattr(error, "filename", None) else ""
+        reason = error.strerror or str(error)
+        hint = {28: " (the disk is full; what was written before is intact)",
+                30: " (the file system is read-only)", 13: " (permission denied)",
+                17: " (a file of that name is in the way)",
+                20: " (a path component is a file, not a folder)"}.get(error.errno, "")
+        print(f"cmmsd: error: {where}{reason}{hint}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("cmmsd: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

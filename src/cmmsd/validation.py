@@ -16,10 +16,14 @@ from .errors import ParameterError
 
 def finite_float(name: str, value: object, error: type[ParameterError]) -> float:
     """Return ``value`` as a float, refusing NaN, inf and non-numbers."""
+    if isinstance(value, (bool, str, bytes)):  # float("1") and float(True) would pass
+        raise error(name, value, "must be a real number")
     try:
         number = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise error(name, value, "must be a real number") from None
+    except OverflowError:  # an integer beyond the float range
+        raise error(name, value, "must be finite (it is beyond the float range)") from None
     if not math.isfinite(number):
         raise error(name, value, "must be finite (no NaN or inf)")
     return number

@@ -181,23 +181,30 @@ def test_a_session_writes_the_controller_and_jerk_and_refuses_an_unstable_one(tm
     session = open_session(tmp_path / "s", settings)
     ingest(session, section_v_log(tmp_path, "good.csv", 1))
     applied = session.applied
-    assert applied["refused"] is None and "stable on every plant" in applied["stability"]
+    assert applied["refused"] is None and "spectral radius < 1" in applied["stability"]
+    assert "within 3 standard deviations" in applied["stability"]
     np.testing.assert_allclose(applied["masses"], s.chain.masses, rtol=0.02)
     assert applied["jerk"] == pytest.approx(s.true_jerk, rel=0.02)
     assert applied["proportional_gain"] == pytest.approx(s.bandwidth**2 * applied["masses"][0])
-    # the axis now carries a 110 kg load: the pooled estimate of the load mass rises until
-    # AF with it would be unstable on the axis as it was when the last controller was
-    # applied; that controller is refused and the last one kept (it stays stable on both:
-    # an underestimated load mass is the safe side)
+    # the axis now carries a 110 kg load: the pooled estimate of the load mass rises
+    # beyond the change budget from the anchor (the first trusted estimate), and AF with
+    # it would be unstable on the axis as it was: that controller is refused and the
+    # last one kept (it stays stable on both: an underestimated load mass is the safe
+    # side)
     for k in range(4):
         ingest(session, section_v_log(tmp_path, f"heavy{k}.csv", 10 + k, load=110.0))
     learned = session.estimator.state.mean[:2]
     guard = StabilityGuard(s.chain.stiffnesses, s.chain.dampings, s.bandwidth, s.period)
     assert guard.spectral_radius(learned, s.chain.masses) > 1.0
     reopened = open_session(tmp_path / "s")
-    assert "unstable" in reopened.applied["refused"]
+    assert "beyond the change budget of 25%" in reopened.applied["refused"]
+    assert "--accept-change" in reopened.applied["refused"]
     assert reopened.applied["masses"] == pytest.approx(applied["masses"])  # the good one kept
     assert guard.spectral_radius(applied["masses"], (200.0, 110.0)) < 1.0
+    # accepting the change does not accept instability: the candidate is still checked
+    # on the masses last applied, and AF with the heavy estimate is unstable there
+    ingest(reopened, section_v_log(tmp_path, "heavy4.csv", 14, load=110.0), accept_change=True)
+    assert "unstable" in reopened.applied["refused"]
     sessions.write_parameters(reopened)
     written = json.loads((tmp_path / "s" / "parameters.json").read_text())
     assert "unstable" in written["controller"]["refused"]

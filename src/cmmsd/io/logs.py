@@ -37,6 +37,17 @@ class SignalSpec:
     scale: float = 1.0
     scale_by: str | None = None
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise LogFormatError("schema signal name", self.name, "must be a column name")
+        if isinstance(self.scale, bool) or not isinstance(self.scale, (int, float)) \
+                or not math.isfinite(self.scale) or self.scale == 0.0:
+            raise LogFormatError(f"schema.signals.{self.name}.scale", self.scale,
+                                 "must be a finite number other than 0")
+        if self.scale_by is not None and (not isinstance(self.scale_by, str) or not self.scale_by):
+            raise LogFormatError(f"schema.signals.{self.name}.scale_by", self.scale_by,
+                                 "must name a scalar variable of the file")
+
 
 @dataclass(frozen=True)
 class LogSchema:
@@ -95,17 +106,56 @@ def builtin_schema(name: str) -> LogSchema:
     return LogSchema.from_file(path)
 
 
-def _read_columns(path: Path) -> dict[str, np.ndarray]:
-    suffix = path.suffix.lower()
-    if not path.is_file():
-        raise LogFormatError("log", str(path), "does not exist")
-    if path.stat().st_size == 0:
+MAX_LOG_BYTES = 1 << 30  # a log file is at most 1 GiB
+MAX_ELEMENTS = 50_000_000  # one mapped variable holds at most 5e7 numbers (400 MB)
+
+
+def check_log_file(path: Path) -> int:
+    """Refuse what is not a regular file of a bounded size before any byte is read (a
+    device or a FIFO given as a log would be read forever); returns the size [bytes]."""
+    try:
+        status = path.stat()
+    except OSError:
+        raise LogFormatError("log", str(path), "does not exist") from None
+    import stat
+
+    if not stat.S_ISREG(status.st_mode):
+        raise LogFormatError("log", str(path), "is not a regular file (a folder, device or "
+                             "FIFO); give the log file itself")
+    if status.st_size == 0:
         raise LogFormatError("log", str(path), "is empty")
+    if status.st_size > MAX_LOG_BYTES:
+        raise LogFormatError("log", str(path), f"is {status.st_size / 2**30:.1f} GiB; logs are "
+                             f"read whole and may be at most {MAX_LOG_BYTES / 2**30:g} GiB "
+                             "(split the record)")
+    return status.st_size
+
+
+def _check_elements(path: Path, name: str, shape: tuple[int, ...]) -> None:
+    count = int(np.prod(shape, dtype=np.float64)) if shape else 1
+    if count > MAX_ELEMENTS:
+        raise LogFormatError(f"{path.name}: variable {name}", f"shape {tuple(shape)}",
+                             f"holds {count:.3g} numbers, more than the {MAX_ELEMENTS:.0e} a "
+                             "log variable may hold (checked before anything is loaded)")
+
+
+def _read_columns(path: Path, wanted: set[str] | None = None) -> dict[str, np.ndarray]:
+    """The file's columns; for MAT and HDF5 only the ``wanted`` variables are read, each
+    checked for its size before it is loaded (a small file may declare a huge or
+    compressed variable)."""
+    suffix = path.suffix.lower()
+    check_log_file(path)
     if suffix == ".csv":
         import csv
 
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = list(csv.reader(handle))
+        try:
+            with open(path, newline="", encoding="utf-8") as handle:
+                rows = list(csv.reader(handle))
+        except UnicodeDecodeError as error:
+            raise LogFormatError("log", str(path), f"is not UTF-8 text ({error.reason} at byte "
+                                 f"{error.start})") from None
+        except csv.Error as error:
+            raise LogFormatError("log", str(path), f"is not a CSV table ({error})") from None
         if len(rows) < 2:
             raise LogFormatError("log", str(path), "has no data rows under its header")
         header = [h.strip() for h in rows[0]]
@@ -120,28 +170,54 @@ def _read_columns(path: Path) -> dict[str, np.ndarray]:
         import scipy.io
 
         try:
-            raw = scipy.io.loadmat(path)
+            listing = scipy.io.whosmat(path)
         except NotImplementedError:  # MAT v7.3 is HDF5
-            return _read_hdf5(path)
+            return _read_hdf5(path, wanted)
         except Exception as error:  # scipy raises many kinds on a foreign file
             raise LogFormatError("log", str(path), f"is not a MAT file "
                                  f"({type(error).__name__}: {error})") from None
+        names = [name for name, _, _ in listing if wanted is None or name in wanted]
+        for name, shape, kind in listing:
+            if name in names:
+                if kind not in ("double", "single", "int8", "uint8", "int16", "uint16",
+                                "int32", "uint32", "int64", "uint64", "logical"):
+                    raise LogFormatError(f"{path.name}: variable {name}", f"a MATLAB {kind}",
+                                         "must be a numeric array")
+                _check_elements(path, name, shape)
+        if not names:
+            return {}
+        try:
+            raw = scipy.io.loadmat(path, variable_names=names)
+        except Exception as error:  # a damaged stream after a good header
+            raise LogFormatError("log", str(path), f"is a damaged MAT file "
+                                 f"({type(error).__name__}: {error})") from None
         return {k: np.asarray(v) for k, v in raw.items() if not k.startswith("__")}
     if suffix in (".h5", ".hdf5"):
-        return _read_hdf5(path)
+        return _read_hdf5(path, wanted)
     raise LogFormatError("log", str(path), "must be .csv, .mat or .h5/.hdf5")
 
 
-def _read_hdf5(path: Path) -> dict[str, np.ndarray]:
+def _read_hdf5(path: Path, wanted: set[str] | None = None) -> dict[str, np.ndarray]:
     try:
         import h5py
     except ImportError:  # pragma: no cover - h5py is a dependency
         raise LogFormatError("log", str(path), "needs h5py for HDF5 / MAT v7.3") from None
     try:
         with h5py.File(path, "r") as handle:
-            out = {}
-            handle.visititems(lambda name, obj: out.__setitem__(name, np.asarray(obj))
+            found = {}
+            handle.visititems(lambda name, obj: found.__setitem__(name, obj)
                               if isinstance(obj, h5py.Dataset) else None)
+            out = {}
+            for name, dataset in found.items():
+                if wanted is not None and name not in wanted:
+                    continue  # never read what the schema does not map
+                if dataset.dtype.kind not in "fiub":
+                    raise LogFormatError(f"{path.name}: dataset {name}", str(dataset.dtype),
+                                         "must be numeric")
+                _check_elements(path, name, dataset.shape)
+                out[name] = np.asarray(dataset)
+            for name in list(found):  # the names, for the missing-column message
+                out.setdefault(name, None)
             return out
     except OSError as error:
         raise LogFormatError("log", str(path), f"is not an HDF5 file ({error})") from None
@@ -150,14 +226,26 @@ def _read_hdf5(path: Path) -> dict[str, np.ndarray]:
 def read_log(path: str | os.PathLike[str], schema: LogSchema) -> Trial:
     """Read one trial log into a :class:`Trial` (measured signals only)."""
     path = Path(path)
-    columns = _read_columns(path)
+    wanted = {spec.name for spec in schema.signals.values()}
+    wanted |= {spec.scale_by for spec in schema.signals.values() if spec.scale_by}
+    if schema.time is not None:
+        wanted.add(schema.time)
+    columns = _read_columns(path, wanted)
 
     def column(spec: SignalSpec, canonical: str) -> np.ndarray:
-        if spec.name not in columns:
+        if columns.get(spec.name) is None:
             raise LogFormatError(f"{path.name}: column", spec.name,
                                  f"is missing (needed for '{canonical}'); the file has "
                                  f"{sorted(columns)[:20]}")
-        values = np.asarray(columns[spec.name], dtype=float).reshape(-1)
+        raw = np.asarray(columns[spec.name])
+        if sum(size > 1 for size in raw.shape) > 1:
+            raise LogFormatError(f"{path.name}: column {spec.name}", f"shape {raw.shape}",
+                                 "must be one signal (a vector, or an N x 1 / 1 x N matrix); "
+                                 "map each column of a matrix on its own")
+        if raw.dtype.kind not in "fiub":
+            raise LogFormatError(f"{path.name}: column {spec.name}", str(raw.dtype),
+                                 "must be numeric")
+        values = raw.astype(float).reshape(-1)
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             raise LogFormatError(f"{path.name}: column {spec.name}", f"NaN or inf at row {bad[0]}",
@@ -167,10 +255,13 @@ def read_log(path: str | os.PathLike[str], schema: LogSchema) -> Trial:
             if spec.scale_by not in columns:
                 raise LogFormatError(f"{path.name}: column", spec.scale_by,
                                      f"is missing (the scale of '{canonical}')")
+            if columns.get(spec.scale_by) is None:
+                raise LogFormatError(f"{path.name}: column", spec.scale_by,
+                                     f"is missing (the scale of '{canonical}')")
             factor = np.asarray(columns[spec.scale_by], dtype=float).reshape(-1)
-            if factor.size != 1 or not math.isfinite(factor[0]):
+            if factor.size != 1 or not math.isfinite(factor[0]) or factor[0] == 0.0:
                 raise LogFormatError(f"{path.name}: column {spec.scale_by}", factor.shape,
-                                     "must be one finite number (a scale)")
+                                     "must be one finite number other than 0 (a scale)")
             scale *= float(factor[0])
         return values * scale
 

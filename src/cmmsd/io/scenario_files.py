@@ -256,6 +256,12 @@ def read_toml(path: str | os.PathLike[str]) -> dict:
         raise ScenarioFileError("scenario file", str(path), "does not exist") from None
     except tomllib.TOMLDecodeError as error:
         raise ScenarioFileError(str(path), "TOML", f"does not parse ({error})") from None
+    except UnicodeDecodeError as error:
+        raise ScenarioFileError(str(path), "TOML", f"is not UTF-8 text ({error.reason} at "
+                                f"byte {error.start})") from None
+    except RecursionError:
+        raise ScenarioFileError(str(path), "TOML", "is nested too deeply to be a scenario "
+                                "file") from None
     except OSError as error:
         raise ScenarioFileError("scenario file", str(path), f"cannot be read ({error})") from None
 

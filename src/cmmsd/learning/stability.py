@@ -29,6 +29,10 @@ from ..model import Actuator, Chain
 from ..validation import float_tuple, non_negative, positive
 
 
+FULL_GRID_LIMIT = 343  # plants of the full grid (7 points on 3 masses)
+CORNER_LIMIT = 64  # corners of the box checked, beyond which they are sampled
+
+
 @dataclass(frozen=True)
 class StabilityGuard:
     """Checks candidate masses before they are applied.
@@ -87,23 +91,49 @@ class StabilityGuard:
         return float(np.max(np.abs(np.linalg.eigvals(
             closed_loop_matrix(plant, controller, self.period, self.actuator, self.viscous)))))
 
-    def refusal(self, candidate, std=None, accepted=None) -> str | None:
+    def box_plants(self, candidate: np.ndarray, std: np.ndarray) -> list[np.ndarray]:
+        """The plants of the box candidate +- spread * std that are checked, by a stated
+        rule whose cost is polynomial in N: the full grid of ``points_per_mass`` points
+        per mass while it has at most ``FULL_GRID_LIMIT`` plants (N <= 3 at 7 points);
+        beyond that, every mass's own line through the candidate (``points_per_mass``
+        points, the others at the candidate) and the box's corners, all of them up to
+        ``CORNER_LIMIT``, else that many drawn by a fixed-seed generator."""
+        plants = []
+        if not np.any(std > 0):
+            return plants
+        offsets = np.linspace(-self.spread, self.spread, self.points_per_mass)
+        n = candidate.size
+        if self.points_per_mass ** n <= FULL_GRID_LIMIT:
+            # a grid over the box, not only its corners: the loop's stability is not
+            # monotonic in the plant's masses (a lighter load shifts its mode as well)
+            steps = itertools.product(offsets, repeat=n)
+        else:
+            lines = [np.where(np.arange(n) == i, o, 0.0) for i in range(n) for o in offsets]
+            if 2 ** n <= CORNER_LIMIT:
+                corners = [np.array(c) for c in itertools.product((-self.spread, self.spread),
+                                                                  repeat=n)]
+            else:
+                draws = np.random.default_rng(0).integers(0, 2, size=(CORNER_LIMIT, n))
+                corners = list(np.where(draws == 1, self.spread, -self.spread))
+            steps = lines + corners
+        for step in steps:
+            plants.append(np.maximum(candidate + np.asarray(step) * std, 1e-3 * candidate))
+        return plants
+
+    def refusal(self, candidate, std=None, accepted=None, references=()) -> str | None:
         """Why ``candidate`` must not be applied, or None when every plant it may meet
-        (candidate +- spread * std, and the ``accepted`` masses) gives a stable loop."""
+        (the box of :meth:`box_plants`, the ``accepted`` masses and every mass set in
+        ``references``, such as a commissioning model drift cannot move) gives a stable
+        loop."""
         candidate = np.asarray(candidate, dtype=float)
         if candidate.size != len(self.stiffnesses) + 1:
             raise LearningError("candidate", candidate.tolist(),
                                 f"must have {len(self.stiffnesses) + 1} masses")
         std = np.zeros_like(candidate) if std is None else np.asarray(std, dtype=float)
-        plants = [candidate]
-        if np.any(std > 0):
-            # a grid over the box, not only its corners: the loop's stability is not
-            # monotonic in the plant's masses (a lighter load shifts its mode as well)
-            offsets = np.linspace(-self.spread, self.spread, self.points_per_mass)
-            for steps in itertools.product(offsets, repeat=candidate.size):
-                plants.append(np.maximum(candidate + np.array(steps) * std, 1e-3 * candidate))
+        plants = [candidate] + self.box_plants(candidate, std)
         if accepted is not None:
             plants.append(np.asarray(accepted, dtype=float))
+        plants += [np.asarray(r, dtype=float) for r in references]
         limit = 1.0 - self.margin
         for plant in plants:
             radius = self.spectral_radius(candidate, plant)
@@ -112,3 +142,13 @@ class StabilityGuard:
                         f"unstable on a plant of masses {np.round(plant, 2).tolist()} "
                         f"(spectral radius {radius:.6f} >= {limit})")
         return None
+
+    def describe(self, n_masses: int) -> str:
+        """What :meth:`refusal` checks, in words."""
+        n_box = len(self.box_plants(np.ones(n_masses), np.ones(n_masses)))
+        return (f"spectral radius < {1.0 - self.margin:g} of the sampled loop (period "
+                f"{self.period:g} s, bandwidth {self.bandwidth:g} rad/s, stiffnesses "
+                f"{list(self.stiffnesses)} N/m, dampings {list(self.dampings)} N s/m, "
+                f"{'ideal drive' if self.actuator.is_ideal else 'drive ' + repr(self.actuator)}) "
+                f"on the candidate masses and {n_box} plants within {self.spread:g} "
+                "standard deviations of them")

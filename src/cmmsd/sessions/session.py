@@ -38,7 +38,7 @@ from ..learning import (FrictionTerms, MassMapLearner, PooledEstimator, PooledLe
                         PooledState, StabilityGuard, identification_signals, jerk_from_masses)
 from ..io.atomic import _fsync_directory, atomic_path
 from ..io.locking import exclusive
-from ..io.logs import LogSchema, builtin_schema, read_log
+from ..io.logs import LogSchema, builtin_schema, check_log_file, read_log
 
 SCHEMA_VERSION = 1
 STATE = "state.json"
@@ -74,6 +74,10 @@ class SessionSettings:
             and reports each in the history) or "idim" (the EMPS authors' IDIM-LS
             preparation with ``decimation``, nothing left out). A session saved before
             this setting existed keeps "idim".
+        change_budget: how far, relative, any mass may move from the session's anchor
+            (its first trusted estimate, or the last change the user accepted) before a
+            new controller needs ``accept_change``; a slow drift, a creeping sensor gain,
+            adds up against it however small each step is.
     """
 
     log_schema: str = "emps"
@@ -93,6 +97,7 @@ class SessionSettings:
     own_coordinate: str | None = None
     curvature_std: float = 150.0
     estimator: str = "robust"
+    change_budget: float = 0.25
 
     def __post_init__(self) -> None:
         if self.estimator not in ("robust", "idim"):
@@ -117,6 +122,24 @@ class SessionSettings:
             raise SessionError("settings.bandwidth", self.bandwidth, "must be > 0 rad/s")
         if self.a_max is not None and not (math.isfinite(self.a_max) and self.a_max > 0):
             raise SessionError("settings.a_max", self.a_max, "must be > 0 m/s^2 or None")
+        if not (isinstance(self.change_budget, (int, float)) and 0 < self.change_budget < 10):
+            raise SessionError("settings.change_budget", self.change_budget,
+                               "must be a fraction > 0 (0.25: any mass may move 25 % from "
+                               "the anchor)")
+        for i, m in enumerate(self.prior_masses):
+            if not (isinstance(m, (int, float)) and math.isfinite(m) and m > 0):
+                raise SessionError(f"settings.prior_masses[{i}]", m, "must be a finite mass > 0 kg")
+        for name in ("prior_std", "measurement_std", "cutoff", "curvature_std"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise SessionError(f"settings.{name}", value, "must be finite and > 0")
+        for name in ("stiffnesses", "dampings"):
+            for i, value in enumerate(getattr(self, name)):
+                low = 0.0 if name == "dampings" else None
+                if not (isinstance(value, (int, float)) and math.isfinite(value)
+                        and (value >= 0 if low == 0.0 else value > 0)):
+                    raise SessionError(f"settings.{name}[{i}]", value,
+                                       "must be finite and " + (">= 0" if low == 0.0 else "> 0"))
 
     @property
     def has_map(self) -> bool:
@@ -132,7 +155,7 @@ class SessionSettings:
                 "map_coordinates": list(self.map_coordinates),
                 "map_grid": [list(g) for g in self.map_grid],
                 "own_coordinate": self.own_coordinate, "curvature_std": self.curvature_std,
-                "estimator": self.estimator}
+                "estimator": self.estimator, "change_budget": self.change_budget}
 
     @classmethod
     def from_dict(cls, data: dict) -> "SessionSettings":
@@ -197,6 +220,7 @@ class Session:
     learner: PooledLearner | MassMapLearner | None = None
     applied: dict | None = None  # the last controller that passed the stability check
     seen: str | None = None  # SHA-256 of the state this session loaded or last saved
+    anchor: dict | None = None  # masses drift cannot move: the first trusted estimate
 
     def ingested(self, digest: str) -> bool:
         return any(entry["sha256"] == digest for entry in self.history)
@@ -208,7 +232,7 @@ def _payload(session: Session) -> dict:
             "names": list(state.names), "mean": state.mean.tolist(),
             "information": state.information.tolist(), "n_equations": state.n_equations,
             "iterations": state.iterations, "history": session.history,
-            "applied": session.applied}
+            "applied": session.applied, "anchor": session.anchor}
 
 
 def _digest(payload: dict) -> str:
@@ -278,7 +302,8 @@ def _restore(folder: Path, payload: dict, warnings: list[str]) -> Session:
                                   n_equations=payload["n_equations"],
                                   iterations=payload["iterations"])
     return Session(folder, settings, estimator, list(payload["history"]), warnings,
-                   learner=learner, applied=payload.get("applied"), seen=_digest(payload))
+                   learner=learner, applied=payload.get("applied"), seen=_digest(payload),
+                   anchor=payload.get("anchor"))
 
 
 def open_session(folder: str | os.PathLike[str],
@@ -298,7 +323,7 @@ def open_session(folder: str | os.PathLike[str],
             staged.unlink()
     if current.exists():
         try:
-            return _restore(folder, _parse(current), warnings)
+            session = _restore(folder, _parse(current), warnings)
         except SessionError as error:
             if "schema_version" in str(error.value) or not previous.exists():
                 raise
@@ -311,6 +336,8 @@ def open_session(folder: str | os.PathLike[str],
             session = _restore(folder, _parse(previous), warnings)
             save(session)
             return session
+        _check_fallback(session, previous)
+        return session
     if previous.exists():
         warnings.append(f"{STATE} was missing; the previous good state is used")
         return _restore(folder, _parse(previous), warnings)
@@ -324,11 +351,29 @@ def open_session(folder: str | os.PathLike[str],
     return session
 
 
-def ingest(session: Session, log: str | os.PathLike[str]) -> bool:
-    """Update the session with one log; False when that log was ingested before."""
+def _check_fallback(session: Session, previous: Path) -> None:
+    """The previous good state is what a damaged state.json falls back on: verify it on
+    every open, and say so when it is gone or damaged (the next save restores it)."""
+    if previous.exists():
+        try:
+            _parse(previous)
+        except SessionError as error:
+            session.warnings.append(f"{PREVIOUS} is damaged ({error.allowed}): a damaged "
+                                    f"{STATE} would have no fallback until the next save")
+    elif session.history:
+        session.warnings.append(f"{PREVIOUS} is missing: a damaged {STATE} would have no "
+                                "fallback until the next save")
+
+
+def ingest(session: Session, log: str | os.PathLike[str], accept_change: bool = False) -> bool:
+    """Update the session with one log; False when that log was ingested before.
+    ``accept_change``: the machine really changed, so a total change of the masses
+    beyond the change budget may be applied (it becomes the new anchor, recorded)."""
     path = Path(log)
+    check_log_file(path)  # a device, FIFO or huge file is refused before it is read
     try:
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        with open(path, "rb") as handle:  # the checksum kept in the history, streamed
+            digest = hashlib.file_digest(handle, "sha256").hexdigest()
     except OSError as error:
         raise SessionError("log", str(path), f"could not be read ({error})") from None
     if session.ingested(digest):
@@ -355,16 +400,31 @@ def ingest(session: Session, log: str | os.PathLike[str]) -> bool:
             decimation=session.settings.decimation)
         state = session.estimator.update(observation, force)
         entry["equations"] = int(force.size)
+    if entry["equations"] == 0:
+        # nothing was learned: recording the log as ingested would hide it for good
+        raise SessionError(path.name, "0 equations", "taught the session nothing (every "
+                           "sample was left out: see the events above, the schema's "
+                           "signals and scales); it is not recorded as ingested")
     entry["parameters"] = state.as_dict()
     session.history.append(entry)
-    session.applied = _controller(session)
+    if accept_change:
+        entry["accept_change"] = True
+    session.applied = _controller(session, accept_change)
     save(session)
     return True
 
 
-def _controller(session: Session) -> dict | None:
+def _controller(session: Session, accept_change: bool = False) -> dict | None:
     """The controller (and jerk) to apply from what is learned, if it passes the
-    stability check; otherwise the last one that passed (with the refusal recorded)."""
+    stability check and the change budget; otherwise the last one that passed (with the
+    refusal recorded).
+
+    The check is made on plants that drift cannot move: besides the candidate's own
+    spread and the masses last applied, the session's anchor (its first trusted
+    estimate, or the last change the user accepted). A sensor gain creeping a little per
+    log moves the candidate and the last applied masses together, never the anchor; and
+    the total change from the anchor is held to ``settings.change_budget`` however
+    gradual it is, unless ``accept_change`` moves the anchor (recorded)."""
     settings = session.settings
     if settings.has_map:
         return session.applied  # a map schedules per move: see cmmsd.learning.schedule_move
@@ -382,17 +442,48 @@ def _controller(session: Session) -> dict | None:
                  "(give the session stiffnesses and dampings)", "refused": None}
     if settings.stiffnesses and settings.a_max is not None and n >= 2:
         candidate["jerk"] = jerk_from_masses(masses, settings.stiffnesses, settings.a_max)
+
+    def refuse(reason: str) -> dict:
+        previous = dict(session.applied) if session.applied else {}
+        previous["refused"] = reason
+        return previous
+
+    anchor = session.anchor
+    change = None
+    if anchor is not None:
+        reference = np.asarray(anchor["masses"])
+        change = float(np.max(np.abs(masses / reference - 1.0)))
+        if change > settings.change_budget and not accept_change:
+            return refuse(
+                f"the masses {np.round(masses, 2).tolist()} moved {change:.1%} from the "
+                f"anchor {np.round(reference, 2).tolist()} ({anchor['source']}), beyond the "
+                f"change budget of {settings.change_budget:.0%}, however gradually; if the "
+                "machine really changed, run again with --accept-change (recorded), or "
+                "commission a new session")
     if n == 1 or (settings.stiffnesses and settings.dampings):
         guard = StabilityGuard(settings.stiffnesses, settings.dampings, settings.bandwidth,
                                session.history[-1]["period"])
         accepted = None if session.applied is None else session.applied.get("masses")
-        reason = guard.refusal(masses, state.std[:n], accepted)
+        references = [] if anchor is None or accept_change else [anchor["masses"]]
+        reason = guard.refusal(masses, state.std[:n], accepted, references)
         if reason is not None:
-            previous = dict(session.applied) if session.applied else {}
-            previous["refused"] = reason
-            return previous
-        candidate["stability"] = (f"stable on every plant within {guard.spread:g} standard "
-                                  "deviations of the masses and on the last applied masses")
+            return refuse(reason)
+        checked = [guard.describe(n)]
+        if accepted is not None:
+            checked.append(f"the last applied masses {np.round(accepted, 2).tolist()}")
+        if references:
+            checked.append(f"the anchor {np.round(anchor['masses'], 2).tolist()} "
+                           f"({anchor['source']})")
+        candidate["stability"] = "checked: " + "; ".join(checked) + (
+            "" if change is None else
+            f"; total change from the anchor {change:.1%}, within the budget of "
+            f"{settings.change_budget:.0%}" if not accept_change else
+            f"; change of {change:.1%} from the previous anchor accepted by the user")
+        if anchor is None or accept_change:
+            log = session.history[-1]["log"]
+            session.anchor = {"masses": masses.tolist(),
+                              "source": ("first trusted estimate, after " if anchor is None
+                                         else "change accepted by the user at ") + log}
     return candidate
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import re
 import json
 import math
 import typing
@@ -171,6 +172,10 @@ class Sweep:
         return np.random.SeedSequence(self.seed, spawn_key=(index,))
 
 
+MAX_POINTS = 100_000  # every point is built and validated before any work starts
+SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}")
+
+
 def parse_sweep(data: dict, source: str = "sweep") -> Sweep:
     """A sweep from the plain data of a sweep file."""
     if data.get("kind") != "sweep":
@@ -180,6 +185,19 @@ def parse_sweep(data: dict, source: str = "sweep") -> Sweep:
         spec = from_plain(SweepSpec, data.get("sweep", {}), source, "sweep")
     except ScenarioFileError as error:
         raise SweepSpecError(error.name, error.value, error.allowed) from None
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
+        raise SweepSpecError(f"{source}: name", name,
+                             "must be 1-64 letters, digits, '.', '_' or '-', not starting "
+                             "with '.' (it names the default output folder sweep-NAME)")
+    # the size before anything is drawn or built: a 1e8-point grid is refused at once
+    counts = [len(axis.values) if axis.values else int((axis.grid or axis.random)[2])
+              for axis in spec.axes]
+    total = math.prod(counts) * spec.replicates
+    if total > MAX_POINTS:
+        raise SweepSpecError(f"{source}: sweep", f"{total:.3g} points ({' x '.join(map(str, counts))}"
+                             f" x {spec.replicates} replicates)",
+                             f"must have at most {MAX_POINTS:,} points; split the sweep")
     base = from_plain(LearningRun, data.get("scenario", {}), source, "scenario")
     rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))  # the random axes' draws
     axis_values = {axis.key: axis.draw(rng) for axis in spec.axes}
@@ -190,7 +208,7 @@ def parse_sweep(data: dict, source: str = "sweep") -> Sweep:
         run = replace_point(base, values, source)
         for replicate in range(spec.replicates):
             points.append(Point(len(points), replicate, values, run))
-    return Sweep(name=str(data.get("name", Path(source).stem)), spec=spec, base=base,
+    return Sweep(name=name, spec=spec, base=base,
                  seed=seed, points=tuple(points), axis_values=axis_values)
 
 
