@@ -37,6 +37,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
         scenario = dataclasses.replace(scenario, drive=Actuator())
     out = Path(args.out)
+    writable_folder(out)  # before the minutes of work, not after
     with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                   console=console, transient=False) as progress:
         task = progress.add_task("starting", total=None)
@@ -166,6 +167,9 @@ def _resonance(args: argparse.Namespace) -> int:
     from .plotting import save_spectrum_figure
 
     path = Path(args.log)
+    from .io.logs import check_log_file
+
+    check_log_file(path)  # a device or FIFO would be read forever
     try:
         data = np.loadtxt(path, delimiter="," if path.suffix.lower() == ".csv" else None,
                           ndmin=2)
@@ -453,6 +457,16 @@ def build_parser() -> argparse.ArgumentParser:
     check.set_defaults(handler=_scenario_check)
     learn.set_defaults(handler=_learn)
     return parser
+
+
+def writable_folder(folder: Path) -> Path:
+    """Create the output folder and prove it writable before any long computation."""
+    import tempfile
+
+    folder.mkdir(parents=True, exist_ok=True)  # OSError: reported in one line by main()
+    with tempfile.NamedTemporaryFile(dir=folder, prefix=".cmmsd-probe-"):
+        pass
+    return folder
 
 
 def _seed(text: str) -> int:

@@ -14,16 +14,24 @@ import numpy as np
 from .errors import ParameterError
 
 
-def finite_float(name: str, value: object, error: type[ParameterError]) -> float:
-    """Return ``value`` as a float, refusing NaN, inf and non-numbers."""
-    if isinstance(value, (bool, str, bytes)):  # float("1") and float(True) would pass
+def real_number(name: str, value: object, error: type[ParameterError]) -> float:
+    """``value`` as a float (inf and NaN included), refusing what is not a real number:
+    strings and booleans (which ``float`` would take), arrays, complex numbers, and
+    integers beyond the float range."""
+    if isinstance(value, (bool, str, bytes, np.bool_)) or (
+            isinstance(value, np.ndarray) and value.ndim > 0):
         raise error(name, value, "must be a real number")
     try:
-        number = float(value)  # type: ignore[arg-type]
+        return float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise error(name, value, "must be a real number") from None
     except OverflowError:  # an integer beyond the float range
         raise error(name, value, "must be finite (it is beyond the float range)") from None
+
+
+def finite_float(name: str, value: object, error: type[ParameterError]) -> float:
+    """Return ``value`` as a float, refusing NaN, inf and non-numbers."""
+    number = real_number(name, value, error)
     if not math.isfinite(number):
         raise error(name, value, "must be finite (no NaN or inf)")
     return number
@@ -45,10 +53,7 @@ def non_negative(name: str, value: object, error: type[ParameterError]) -> float
 
 def positive_or_inf(name: str, value: object, error: type[ParameterError]) -> float:
     """A positive limit where ``inf`` means "unlimited" (NaN is refused)."""
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise error(name, value, "must be a real number > 0 or inf") from None
+    number = real_number(name, value, error)
     if math.isnan(number) or number <= 0.0:
         raise error(name, value, "must be > 0 (inf allowed)")
     return number
@@ -62,6 +67,8 @@ def float_tuple(
     length: int | None = None,
     min_length: int = 0,
 ) -> tuple[float, ...]:
+    if isinstance(values, (str, bytes, dict)):
+        raise error(name, values, "must be a sequence of numbers")
     try:
         items = tuple(values)
     except TypeError:

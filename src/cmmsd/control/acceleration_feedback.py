@@ -57,8 +57,8 @@ class AccelerationFeedback:
         [rad/s] with ``damping_ratio``, using the estimated ``m_1``:
         ``k_1 = 2 zeta w m_1``, ``k_2 = w^2 m_1``. Theorem 1 asks for a bandwidth below the
         noise and the neglected modes."""
-        masses = float_tuple("masses", tuple(np.asarray(masses, dtype=float)), ControlError,
-                             min_length=1)
+        masses = float_tuple("masses", masses.tolist() if isinstance(masses, np.ndarray)
+                             and masses.ndim == 1 else masses, ControlError, min_length=1)
         w = positive("bandwidth", bandwidth, ControlError)
         zeta = positive("damping_ratio", damping_ratio, ControlError)
         m1 = masses[0]

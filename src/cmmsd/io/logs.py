@@ -221,6 +221,9 @@ def _read_hdf5(path: Path, wanted: set[str] | None = None) -> dict[str, np.ndarr
             return out
     except OSError as error:
         raise LogFormatError("log", str(path), f"is not an HDF5 file ({error})") from None
+    except (KeyError, RuntimeError, ValueError, TypeError) as error:  # h5py on damage
+        raise LogFormatError("log", str(path), f"is a damaged HDF5 file "
+                             f"({type(error).__name__}: {str(error)[:200]})") from None
 
 
 def read_log(path: str | os.PathLike[str], schema: LogSchema) -> Trial:

@@ -23,6 +23,7 @@ writer saved after this session was loaded: no log reported as ingested is ever 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -34,10 +35,11 @@ import numpy as np
 import math
 
 from ..errors import CmmsdError, ParameterError
+from ..validation import float_tuple
 from ..learning import (FrictionTerms, MassMapLearner, PooledEstimator, PooledLearner,
                         PooledState, StabilityGuard, identification_signals, jerk_from_masses)
 from ..io.atomic import _fsync_directory, atomic_path
-from ..io.locking import exclusive
+from ..io.locking import FolderLockedError, exclusive
 from ..io.logs import LogSchema, builtin_schema, check_log_file, read_log
 
 SCHEMA_VERSION = 1
@@ -105,6 +107,11 @@ class SessionSettings:
         if isinstance(self.n_masses, bool) or not isinstance(self.n_masses, int) \
                 or self.n_masses < 1:
             raise SessionError("settings.n_masses", self.n_masses, "must be an integer >= 1")
+        object.__setattr__(self, "prior_masses", float_tuple(
+            "settings.prior_masses", self.prior_masses, SessionError, min_length=1))
+        for name in ("stiffnesses", "dampings"):
+            object.__setattr__(self, name, float_tuple(f"settings.{name}", getattr(self, name),
+                                                       SessionError))
         if len(self.prior_masses) != self.n_masses:
             raise SessionError("settings.prior_masses", self.prior_masses,
                                f"must hold {self.n_masses} masses")
@@ -308,8 +315,35 @@ def _restore(folder: Path, payload: dict, warnings: list[str]) -> Session:
 
 def open_session(folder: str | os.PathLike[str],
                  settings: SessionSettings | None = None) -> Session:
-    """Load the session in ``folder``, or create it with ``settings`` if there is none."""
-    folder = Path(folder)
+    """Load the session in ``folder``, or create it with ``settings`` if there is none;
+    then, unless another process is writing there, tidy what a killed writer left:
+    temporary files, and a parameters.json older than the state."""
+    session = _open_session(Path(folder), settings)
+    try:
+        with exclusive(session.folder, "session"):
+            _tidy(session)
+    except FolderLockedError:
+        pass  # its writer tidies after itself
+    return session
+
+
+def _tidy(session: Session) -> None:
+    for leftover in session.folder.glob(".*.tmp"):  # atomic writes a kill interrupted
+        with contextlib.suppress(OSError):
+            leftover.unlink()
+    parameters = session.folder / "parameters.json"
+    if parameters.exists():
+        try:
+            recorded = json.loads(parameters.read_text(encoding="utf-8")).get("state_sha256")
+        except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+            recorded = None
+        if recorded != session.seen:
+            write_parameters(session)
+            session.warnings.append("parameters.json did not belong to the saved state (a "
+                                    "writer was stopped between the two); it was written anew")
+
+
+def _open_session(folder: Path, settings: SessionSettings | None) -> Session:
     current, previous = folder / STATE, folder / PREVIOUS
     staged = folder / ".state.next.json"
     warnings: list[str] = []
@@ -496,6 +530,7 @@ def write_parameters(session: Session) -> Path:
             "std": dict(zip(state.names, (float(x) for x in state.std))),
             "condition_number": session.estimator.condition_number(),
             "controller": session.applied,
+            "state_sha256": session.seen,  # the state these numbers come from
             "logs": [entry["log"] for entry in session.history]}
     if session.settings.has_map:
         learner = session.learner
@@ -507,4 +542,5 @@ def write_parameters(session: Session) -> Path:
                        "node_masses": learner.node_masses.tolist(), "node_std": std.tolist()}
     from ..io.atomic import write_text
 
-    return write_text(session.folder / "parameters.json", json.dumps(data, indent=2) + "\n")
+    with exclusive(session.folder, "session"):
+        return write_text(session.folder / "parameters.json", json.dumps(data, indent=2) + "\n")

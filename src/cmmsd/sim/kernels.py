@@ -573,9 +573,15 @@ def run_trial(z0, direction0, n_samples, period, segments, open_loop_force, feed
                 for i in range(nz):
                     z[i] = trial[i]
             drive = z[2 * n] if has_lag else applied
+        # diverged: a mass farther from the start than the move and the plant allow
+        # (divergence_limit [m], derived from them by the caller), or any state beyond
+        # 1e9 times that bound (velocities, forces), or not finite
         diverged = False
         for i in range(nz):
-            if not math.isfinite(z[i]) or abs(z[i]) > divergence_limit:
+            if not math.isfinite(z[i]) or abs(z[i]) > 1e9 * divergence_limit:
+                diverged = True
+        for i in range(n):
+            if abs(z[i] - start) > divergence_limit:
                 diverged = True
         if diverged:
             status = STATUS_DIVERGED

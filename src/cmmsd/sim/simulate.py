@@ -255,7 +255,9 @@ def simulate(
     metrics = np.empty(kernels.N_METRICS)
     target = float(segments[-1, 1])
     start = float(segments[0, 1])
-    scale = max(1.0, float(np.max(np.abs(segments[:, 1]))), float(np.max(np.abs(z0))))
+    # an open-loop force may push the plant anywhere by design: only the loose bound
+    bound = 1e9 * max(1.0, float(np.max(np.abs(z0)))) if open_loop is not None else \
+        excursion_bound(segments, z0[:n], start)
     loop = _engine(engine).run_trial
     status, stop = loop(
         z0, direction0, n_samples, ts, segments,
@@ -268,7 +270,7 @@ def simulate(
         actuator.current_loop_time_constant, _filter_rate(sensors), actuator.force_limit,
         actuator.computation_delay, sensors.encoder_resolution, sensors.accelerometer_bias,
         FRICTION_LEVELS, 1 if chain.is_linear else NONLINEAR_SUBSTEPS, *map_args,
-        target, start, RISE_TOLERANCE, CYCLE_TOLERANCE, 1e9 * scale,
+        target, start, RISE_TOLERANCE, CYCLE_TOLERANCE, bound,
         True, positions, velocities, accelerations, encoder, accelerometers, force,
         motor_force, force_measured, stuck, reference_signals, metrics)
     _raise_for_status(status, stop, ts, controller, parameter_map, map_coordinate)
@@ -283,14 +285,29 @@ def simulate(
     )
 
 
+EXCURSION_FACTOR = 100.0  # a mass 100 spans (plus 1 m) from the start has diverged
+
+
+def excursion_bound(segments: np.ndarray, positions0: np.ndarray, start: float) -> float:
+    """How far [m] a mass may get from the reference's start before the trial is called
+    diverged: 1 m plus 100 times the span of the reference and of the initial
+    positions. No stable loop on a machine axis gets there; an unstable one would
+    otherwise return positions kilometres off a millimetre move as if they were data."""
+    references = segments[..., 1]
+    span = max(float(np.max(references) - np.min(references)),
+               float(np.max(np.abs(positions0 - start))) if positions0.size else 0.0)
+    return 1.0 + EXCURSION_FACTOR * span
+
+
 def _raise_for_status(status: int, stop: int, period: float, controller, parameter_map,
                       map_coordinate) -> None:
     if status == kernels.STATUS_DIVERGED:
         raise SimulationError(
             "controller", controller,
-            f"the closed loop diverged: the state left 1e9 x the problem's scale at sample "
-            f"{stop} (t = {stop * period:.6g} s); the gains are unstable for this chain "
-            f"and period")
+            f"the closed loop diverged: a mass left the bound the move and the plant allow "
+            f"(1 m plus 100 times the move's span from its start; see excursion_bound) at "
+            f"sample {stop} (t = {stop * period:.6g} s); the gains are unstable for this "
+            f"chain and period")
     if status == kernels.STATUS_OUTSIDE_MAP:
         low, high = parameter_map.bounds(map_coordinate)
         raise SimulationError(
@@ -499,7 +516,8 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
             segments[index, :table.shape[0]] = table
             segments[index, table.shape[0]:] = table[-1]
             segments[index, table.shape[0]:, 0] = np.inf  # padding is never reached
-        scale = max(1.0, float(np.max(np.abs(segments[..., 1]))), float(np.max(np.abs(z0))))
+        bound = max(excursion_bound(segments[i], z0[j, :n], starts[j])
+                    for j, i in enumerate(segment_index))
         status = np.empty(m, dtype=np.int64)
         stop = np.empty(m, dtype=np.int64)
         loop(z0, direction0, n_samples, ts, segments, segment_index, acc_noise, force_noise,
@@ -508,7 +526,7 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
              _filter_rate(sensors), actuator.force_limit, actuator.computation_delay,
              sensors.encoder_resolution, sensors.accelerometer_bias, FRICTION_LEVELS,
              n_sub, targets, starts, RISE_TOLERANCE,
-             CYCLE_TOLERANCE, 1e9 * scale, all_metrics[first:first + m], status, stop)
+             CYCLE_TOLERANCE, bound, all_metrics[first:first + m], status, stop)
         for j in range(m):
             if status[j] != kernels.STATUS_OK:
                 _raise_for_status(int(status[j]), int(stop[j]), ts,

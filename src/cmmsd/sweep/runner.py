@@ -50,11 +50,31 @@ def connect(scheduler: str, timeout: float = 10.0):
         from distributed import Client
     except ImportError:  # pragma: no cover - dask[distributed] is a dependency
         raise SweepSpecError("scheduler", scheduler, "needs dask.distributed") from None
+    # probe the address first: a Client whose construction fails still closes itself
+    # from its finaliser, which waits 20 s and prints a traceback
+    host, port = _scheduler_address(scheduler)
+    import socket
+
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as error:
+        raise SweepSpecError("scheduler", scheduler,
+                             f"cannot be reached ({type(error).__name__}: {error})") from None
     try:
         return Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as error:
         raise SweepSpecError("scheduler", scheduler,
                              f"cannot be reached ({type(error).__name__}: {error})") from None
+
+
+def _scheduler_address(scheduler: str) -> tuple[str, int]:
+    """``tcp://host:port`` or ``host:port``, checked before anything connects."""
+    text = scheduler[len("tcp://"):] if scheduler.startswith("tcp://") else scheduler
+    host, _, port = text.rpartition(":")
+    if "://" in text or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise SweepSpecError("scheduler", scheduler,
+                             "must be a Dask scheduler address tcp://HOST:PORT (or HOST:PORT)")
+    return host.strip("[]"), int(port)
 
 
 def run_sweep(sweep: Sweep, out: str | os.PathLike[str], *, scheduler: str | None = None,
@@ -84,6 +104,7 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike[str], *, scheduler: str | Non
 
 def _run(sweep, out, client, workers, progress, started) -> SweepOutcome:
     store = ResultStore(out, sweep)
+    store.tidy()  # the caller holds the folder's lock
     done = store.done()
     todo = [p for p in sweep.points if p.index not in done]
     base = to_plain(sweep.base)

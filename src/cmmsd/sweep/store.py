@@ -70,6 +70,12 @@ class ResultStore:
         self.parts.mkdir(parents=True, exist_ok=True)
         self.warnings: list[str] = []
 
+    def tidy(self) -> None:
+        """Remove the temporary files of writes a kill interrupted (only by the folder's
+        lock holder: another writer's would be in flight)."""
+        for leftover in list(self.parts.glob(".*.tmp")) + list(self.folder.glob(".*.tmp")):
+            leftover.unlink(missing_ok=True)
+
     def _part_files(self) -> list[Path]:
         return sorted(self.parts.glob("part-*.parquet"))
 

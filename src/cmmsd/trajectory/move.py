@@ -153,6 +153,14 @@ def plan_move(distance: float, v_max: float, a_max: float, j_max: float = math.i
         j_max: jerk limit [m/s^3], > 0; ``inf`` gives the bang-bang acceleration profile.
         start: initial position [m].
     """
+    try:
+        return _plan_move(distance, v_max, a_max, j_max, start)
+    except (OverflowError, ZeroDivisionError):  # limits so extreme the phases overflow
+        raise PlanningError("(distance, v_max, a_max, j_max)", (distance, v_max, a_max, j_max),
+                            "are too far apart in scale for a move (a phase overflows)") from None
+
+
+def _plan_move(distance, v_max, a_max, j_max, start) -> Move:
     d = finite_float("distance", distance, PlanningError)
     if d == 0.0:
         raise PlanningError("distance", distance, "must be non-zero")

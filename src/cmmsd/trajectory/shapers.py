@@ -183,6 +183,10 @@ def design_shaper(kind: ShaperKind | str, frequency: float, damping: float = 0.0
             raise PlanningError("tolerance", tolerance, f"cannot be met by a {kind.value} "
                                 f"shaper at damping {z}; use a smaller tolerance")
         low, high = high, min(0.49, 2.0 * high)
+    if not excess(low) < 0.0:  # damping should lower the humps; hostile values may not
+        raise PlanningError("(frequency, damping, tolerance)", (frequency, damping, tolerance),
+                            f"do not bracket the {kind.value} shaper's tolerance; use a "
+                            "frequency and damping of a real mode")
     v_undamped = scipy.optimize.brentq(excess, low, high, xtol=1e-15, rtol=1e-14)
     return damped(v_undamped)
 
