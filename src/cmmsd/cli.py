@@ -81,7 +81,7 @@ def _simulate_workspace(args: argparse.Namespace, study) -> int:
     from .io import render_workspace_report, write_results, write_text
     from .plotting import save_workspace_figure
 
-    out = Path(args.out)
+    out = writable_folder(Path(args.out))
     with Console(stderr=True).status("learning the X axis over the workspace"):
         summary = run_workspace_study(study, seed=args.seed)
         save_workspace_figure(summary, out / "workspace_map.png")
@@ -118,7 +118,7 @@ def _simulate(args: argparse.Namespace) -> int:
     if kind == "workspace":
         return _simulate_workspace(args, scenario)
     console = Console(stderr=True)
-    out = Path(args.out)
+    out = writable_folder(Path(args.out))
     with console.status(f"simulating the {args.scenario} scenario"):
         run = (run_robot_cycle if kind == "simulate-robot" else run_paper_axis)(
             scenario, seed=args.seed)
@@ -246,11 +246,14 @@ def _learn(args: argparse.Namespace) -> int:
         console.print(f"controller: k1 {applied['derivative_gain']:.6g} N s/m, "
                       f"k2 {applied['proportional_gain']:.6g} N/m; jerk {jerk}; "
                       f"stability: {applied.get('stability')}")
-    if applied is not None and applied.get("refused"):
-        console.print(f"[red]refused:[/red] {applied['refused']}; the controller above is "
-                      "the last one that passed")
+    refused = applied is not None and applied.get("refused")
+    if refused:
+        has_previous = "derivative_gain" in applied
+        console.print(f"[red]refused:[/red] {applied['refused']}; " + (
+            "the controller above is the last one that passed" if has_previous else
+            "no controller has passed yet: parameters.json holds none"), markup=True)
     console.print(f"wrote {parameters} and {Path(args.session) / 'report.md'}")
-    return 0
+    return LEARN_REFUSED if refused else 0
 
 
 def _write_learning_report(session) -> None:
@@ -322,6 +325,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
     _, sweep, _ = load_scenario(args.spec, ("sweep",))  # every point validated here
     out = Path(args.out or f"sweep-{sweep.name}")
+    if out.exists() and not out.is_dir():  # before any worker starts
+        raise OSError(17, "File exists", str(out))
     console = Console(stderr=True)
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
@@ -410,7 +415,12 @@ def build_parser() -> argparse.ArgumentParser:
     resonance.add_argument("--out", default=".", help="folder of the spectrum plot")
     resonance.set_defaults(handler=_resonance)
     learn = commands.add_parser("learn", help="ingest trial logs into a persistent learning "
-                                              "session; write the learned parameters")
+                                              "session; write the learned parameters",
+                                epilog="exit status: 0 learned and the controller written; 2 "
+                                       "an error (nothing of the failing log recorded); 3 the "
+                                       "logs were learned but the new controller was refused "
+                                       "(unstable, or beyond the change budget): "
+                                       "parameters.json keeps the last one that passed")
     learn.add_argument("session", help="session folder (created on first use)")
     learn.add_argument("logs", nargs="+", help="trial logs (.mat, .csv, .h5)")
     learn.add_argument("--schema", default="emps",
@@ -459,6 +469,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+LEARN_REFUSED = 3  # cmmsd learn: the logs were learned, but the new controller was refused
+
+
 def writable_folder(folder: Path) -> Path:
     """Create the output folder and prove it writable before any long computation."""
     import tempfile
@@ -469,25 +482,21 @@ def writable_folder(folder: Path) -> Path:
     return folder
 
 
-def _seed(text: str) -> int:
-    """A seed for numpy's SeedSequence: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
-    return value
+def _integer_at_least(low: int):
+    """An argparse type: an integer >= ``low``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value} must be >= {low}")
+        return value
+    return parse
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
+_seed = _integer_at_least(0)  # numpy's SeedSequence takes integers >= 0
+_positive_int = _integer_at_least(1)
 
 
 def main(argv: list[str] | None = None) -> int:

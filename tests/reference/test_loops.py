@@ -89,12 +89,17 @@ CONTROLLERS = {
 }
 
 
+def both_loops(name, drive):
+    """Ours and python-control's loop at the force command, with viscous friction."""
+    controller = CONTROLLERS[name]
+    return (loop_at_force(AXIS, controller, PERIOD, DRIVES[drive], viscous=5.0),
+            control_loop(AXIS, controller, PERIOD, DRIVES[drive], viscous=5.0))
+
+
 @pytest.mark.parametrize("drive", DRIVES)
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_frequency_response_equals_python_control(name, drive):
-    controller = CONTROLLERS[name]
-    loop = loop_at_force(AXIS, controller, PERIOD, DRIVES[drive], viscous=5.0)
-    oracle = control_loop(AXIS, controller, PERIOD, DRIVES[drive], viscous=5.0)
+    loop, oracle = both_loops(name, drive)
     omega = analysis_grid(loop)
     ours = loop.frequency_response(omega)[:, 0, 0]
     theirs = control.frequency_response(oracle, omega).complex.ravel()
@@ -105,8 +110,7 @@ def test_frequency_response_equals_python_control(name, drive):
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_margins_equal_python_control(name, drive):
     controller = CONTROLLERS[name]
-    loop = loop_at_force(AXIS, controller, PERIOD, DRIVES[drive], viscous=5.0)
-    oracle = control_loop(AXIS, controller, PERIOD, DRIVES[drive], viscous=5.0)
+    loop, oracle = both_loops(name, drive)
     # python-control's own dense grid (its FRD stops short of Nyquist)
     omega = frequency_grid(PERIOD, 20000)[:-1]
     gm, pm, sm, w_180, w_c, _ = control.stability_margins(

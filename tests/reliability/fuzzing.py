@@ -40,7 +40,7 @@ hostile_tuples = st.one_of(
     st.sampled_from([(), None, "abc", (200.0,) * 40, ((1.0,),), 5.0]))
 
 
-class _Alarm(Exception):
+class _Alarm(BaseException):  # not caught by a library's "except Exception"
     pass
 
 

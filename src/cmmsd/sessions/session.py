@@ -35,7 +35,7 @@ import numpy as np
 import math
 
 from ..errors import CmmsdError, ParameterError
-from ..validation import float_tuple
+from ..validation import float_tuple, non_negative, positive
 from ..learning import (FrictionTerms, MassMapLearner, PooledEstimator, PooledLearner,
                         PooledState, StabilityGuard, identification_signals, jerk_from_masses)
 from ..io.atomic import _fsync_directory, atomic_path
@@ -129,24 +129,19 @@ class SessionSettings:
             raise SessionError("settings.bandwidth", self.bandwidth, "must be > 0 rad/s")
         if self.a_max is not None and not (math.isfinite(self.a_max) and self.a_max > 0):
             raise SessionError("settings.a_max", self.a_max, "must be > 0 m/s^2 or None")
-        if not (isinstance(self.change_budget, (int, float)) and 0 < self.change_budget < 10):
+        if not positive("settings.change_budget", self.change_budget, SessionError) < 10:
             raise SessionError("settings.change_budget", self.change_budget,
                                "must be a fraction > 0 (0.25: any mass may move 25 % from "
                                "the anchor)")
-        for i, m in enumerate(self.prior_masses):
-            if not (isinstance(m, (int, float)) and math.isfinite(m) and m > 0):
-                raise SessionError(f"settings.prior_masses[{i}]", m, "must be a finite mass > 0 kg")
+        for i, m in enumerate(self.prior_masses):  # finite floats already
+            if m <= 0:
+                raise SessionError(f"settings.prior_masses[{i}]", m, "must be a mass > 0 kg")
         for name in ("prior_std", "measurement_std", "cutoff", "curvature_std"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise SessionError(f"settings.{name}", value, "must be finite and > 0")
-        for name in ("stiffnesses", "dampings"):
-            for i, value in enumerate(getattr(self, name)):
-                low = 0.0 if name == "dampings" else None
-                if not (isinstance(value, (int, float)) and math.isfinite(value)
-                        and (value >= 0 if low == 0.0 else value > 0)):
-                    raise SessionError(f"settings.{name}[{i}]", value,
-                                       "must be finite and " + (">= 0" if low == 0.0 else "> 0"))
+            positive(f"settings.{name}", getattr(self, name), SessionError)
+        for i, value in enumerate(self.stiffnesses):
+            positive(f"settings.stiffnesses[{i}]", value, SessionError)
+        for i, value in enumerate(self.dampings):
+            non_negative(f"settings.dampings[{i}]", value, SessionError)
 
     @property
     def has_map(self) -> bool:
