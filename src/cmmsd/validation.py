@@ -88,7 +88,12 @@ def finite_array(
     shape: tuple[int | None, ...],
 ) -> np.ndarray:
     """Return a float64 array of the given shape (``None`` = any length), all finite."""
-    array = np.asarray(values, dtype=float)
+    if isinstance(values, (str, bytes)):
+        raise error(name, values, "must be an array of numbers")
+    try:
+        array = np.asarray(values, dtype=float)
+    except (TypeError, ValueError, OverflowError) as problem:
+        raise error(name, values, f"must be an array of numbers ({problem})") from None
     if array.ndim != len(shape) or any(
         want is not None and have != want for have, want in zip(array.shape, shape)
     ):

@@ -120,11 +120,28 @@ def api_cases():
          lambda g: True),
         ("MarginRule", st.builds(lambda a, b, c, d: (lambda: MarginRule(a, b, c, d)), n, n, n, n),
          finite_fields),
+        ("simulate", st.builds(
+            lambda k, ts, x0: (lambda: _simulate_axis(k, ts, x0)), n, n, t),
+         lambda trial: bool(np.all(np.isfinite(trial.positions)))),
         ("SessionSettings", st.builds(
             lambda m, s, r, b: (lambda: SessionSettings(prior_masses=m, prior_std=s,
                                                         measurement_std=r, change_budget=b)),
             t, n, n, n), lambda s: True),
     ]
+
+
+def _simulate_axis(n_samples, period, initial_state):
+    """The Section V axis under AF, with hostile sample counts, periods and states."""
+    from cmmsd import AccelerationFeedback, Chain, plan_move, simulate
+
+    chain = Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    move = plan_move(0.01, 2.0, 4.0, 34.0)
+    controller = AccelerationFeedback.from_bandwidth((200.0, 40.0), 62.8)
+    if isinstance(n_samples, (int, float)) and not isinstance(n_samples, bool) \
+            and abs(n_samples) > 20_000:
+        n_samples = 20_000  # hostile in kind, not in run time
+    return simulate(chain, controller, move, n_samples, period=period,
+                    initial_state=None if initial_state == () else initial_state)
 
 
 GOOD_CSV = "t,x,u\n" + "".join(f"{k * 1e-3:.3f},{1e-4 * k:.6f},{np.sin(k):.4f}\n"

@@ -67,7 +67,9 @@ def test_an_unused_huge_hdf5_dataset_is_never_read(tmp_path):
     assert out.returncode == 0, out.stderr
     samples, peak_kib = map(int, out.stdout.split())
     assert samples == 100
-    assert peak_kib < 600_000  # the interpreter with numpy, scipy and h5py, not 16 GiB
+    # the interpreter with numpy, scipy, h5py (and numba compiling its kernels on a fresh
+    # clone: 0.61 GB measured there), not the 16 GiB a read of every dataset would take
+    assert peak_kib < 2_000_000
 
 
 def test_a_mapped_variable_too_large_is_refused_before_it_is_loaded(tmp_path, monkeypatch):
