@@ -30,12 +30,13 @@ def _reproduce(args: argparse.Namespace) -> int:
         scenario = PaperScenario(n_iterations=4) if args.quick else PaperScenario()
     if args.seed is None:
         args.seed = 0
-    if args.drive == "ideal":
+    if args.drive is not None:  # otherwise the scenario's own (realistic by default)
         import dataclasses
 
         from .model import Actuator
 
-        scenario = dataclasses.replace(scenario, drive=Actuator())
+        scenario = dataclasses.replace(scenario, drive=Actuator() if args.drive == "ideal"
+                                       else Actuator.realistic())
     out = Path(args.out)
     writable_folder(out)  # before the minutes of work, not after
     with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
@@ -372,10 +373,11 @@ def build_parser() -> argparse.ArgumentParser:
                            help="seed of the noise (default: the scenario file's, or 0)")
     reproduce.add_argument("--scenario", default=None,
                            help="a scenario file (.toml, kind reproduce) or built-in name")
-    reproduce.add_argument("--drive", choices=("realistic", "ideal"), default="realistic",
-                           help="realistic (default): one sample of computation delay, a "
-                                "1.5 kHz current loop, a 2.5 kN force limit; ideal: the "
-                                "drive of eq. (1), for comparison")
+    reproduce.add_argument("--drive", choices=("realistic", "ideal"), default=None,
+                           help="realistic (the default scenario's): one sample of "
+                                "computation delay, a 1.5 kHz current loop, a 2.5 kN force "
+                                "limit; ideal: the drive of eq. (1), for comparison "
+                                "(default: the scenario's own drive)")
     reproduce.add_argument("--quick", action="store_true",
                            help="fewer learning iterations (for tests)")
     reproduce.set_defaults(handler=_reproduce)
