@@ -358,10 +358,8 @@ def _crossings(f, omega: np.ndarray, values: np.ndarray) -> list[float]:
     return found
 
 
-def crossover_frequencies(loop: DiscreteSystem) -> tuple[np.ndarray, np.ndarray]:
-    """``(gain crossovers, phase crossovers)`` [rad/s] of a SISO return ratio: where
-    ``|L| = 1``, and where ``L`` is on the negative real axis (the Nyquist frequency
-    included when ``L`` is negative there)."""
+def _sweep(loop: DiscreteSystem):
+    """The loop's response on its analysis grid, and the gain and phase crossovers."""
     if loop.b.shape[1] != 1 or loop.c.shape[0] != 1:
         raise ControlError("loop", f"{loop.c.shape[0]} x {loop.b.shape[1]}", "must be SISO")
     omega = analysis_grid(loop)
@@ -375,20 +373,21 @@ def crossover_frequencies(loop: DiscreteSystem) -> tuple[np.ndarray, np.ndarray]
               if response(w)[0].real < 0.0]
     if values[-1].real < 0.0:
         phases.append(omega[-1])
-    return np.array(gains), np.array(phases)
+    return omega, values, response, np.array(gains), np.array(phases)
+
+
+def crossover_frequencies(loop: DiscreteSystem) -> tuple[np.ndarray, np.ndarray]:
+    """``(gain crossovers, phase crossovers)`` [rad/s] of a SISO return ratio: where
+    ``|L| = 1``, and where ``L`` is on the negative real axis (the Nyquist frequency
+    included when ``L`` is negative there)."""
+    return _sweep(loop)[3:]
 
 
 def margins(loop: DiscreteSystem, free_positions: int = 0) -> LoopMargins:
     """Margins of a SISO return ratio ``L`` (closed as ``u = u_in - L u``).
     ``free_positions``: eigenvalues at z = 1 that the loop leaves alone by design (a
     velocity loop does not hold the position), left out of the spectral radius."""
-    gains, candidates = crossover_frequencies(loop)
-    omega = analysis_grid(loop)
-
-    def response(w):
-        return loop.frequency_response(np.atleast_1d(w))[:, 0, 0]
-
-    values = response(omega)
+    omega, values, response, gains, candidates = _sweep(loop)
     # the phase margin at a crossover: how far L is from -1 along the unit circle,
     # lead or lag (a flexible plant's resonance crosses |L| = 1 far from -1 too)
     phases = [abs(((math.degrees(np.angle(response(w)[0])) + 360.0) % 360.0) - 180.0)
@@ -396,9 +395,8 @@ def margins(loop: DiscreteSystem, free_positions: int = 0) -> LoopMargins:
     if phases:
         worst = int(np.argmin(phases))
         crossover, pm, pm_w = float(np.max(gains)), phases[worst], gains[worst]
-    else:
-        crossover = pm = pm_w = math.nan
-        pm = math.inf
+    else:  # |L| never reaches 1: no crossover, and no phase to lose
+        crossover, pm, pm_w = math.nan, math.inf, math.nan
     increase, reduction = (math.inf, math.nan), (-math.inf, math.nan)
     for w in candidates:
         magnitude = abs(response(w)[0])

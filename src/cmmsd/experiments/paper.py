@@ -22,8 +22,8 @@ import numpy as np
 
 from ..analysis import CYCLE_TOLERANCE, RISE_TOLERANCE, overshoot, settling_time
 from ..control import AccelerationFeedback, CascadeController, closed_loop_matrix, loop_figures
-from ..control.baselines import (BASELINE_DESCRIPTIONS, BASELINES, MarginRule, TunedCascade,
-                                 baseline, tune_for_margins)
+from ..control.baselines import (BASELINE_DESCRIPTIONS, BASELINES, MarginRule, baseline,
+                                 tune_for_margins)
 from ..control.loops import spectral_radius
 from ..errors import ExperimentError
 from ..learning import (IterationRecord, ModalMassEstimator, StabilityGuard, jerk_from_masses,
@@ -434,8 +434,7 @@ def _guard(s: PaperScenario, chain: Chain) -> StabilityGuard | None:
     if not s.stability_guard:
         return None
     return StabilityGuard(stiffnesses=chain.stiffnesses, dampings=chain.dampings,
-                          bandwidth=s.bandwidth, period=s.period, actuator=s.drive,
-                          points_per_mass=5 if chain.n_masses > 2 else 7)
+                          bandwidth=s.bandwidth, period=s.period, actuator=s.drive)
 
 
 def trial_radius(s: PaperScenario, chain: Chain, masses) -> float:
@@ -447,7 +446,7 @@ def trial_radius(s: PaperScenario, chain: Chain, masses) -> float:
                                               s.friction.viscous))
 
 
-def tune_baselines(s: PaperScenario, chain: Chain) -> tuple[TunedCascade, dict]:
+def tune_baselines(s: PaperScenario, chain: Chain) -> dict:
     """The margin rule on this plant and drive, and the family of baselines from it,
     each with its loops measured."""
     tuned = tune_for_margins(chain, s.period, s.drive, chain.total_mass, s.margin_rule,
@@ -457,7 +456,7 @@ def tune_baselines(s: PaperScenario, chain: Chain) -> tuple[TunedCascade, dict]:
         controller = baseline(name, tuned)
         family[name] = ControllerFigures(name, BASELINE_DESCRIPTIONS[name], controller,
                                          tuned.loops)
-    return tuned, family
+    return family
 
 
 def _af_figures(s: PaperScenario, chain: Chain, controller: AccelerationFeedback,
@@ -483,7 +482,7 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
                         rng=np.random.default_rng(next(streams))), move
 
     step("tuning the baselines on the drive")
-    _, family = tune_baselines(s, s.chain)
+    family = tune_baselines(s, s.chain)
     baselines = {}
     for name, figures in family.items():
         step(f"baseline {name}")
@@ -599,7 +598,7 @@ def run_second_mode(s: PaperScenario, streams) -> SecondModeCheck:
                         rng=np.random.default_rng(next(streams))), move
 
     true_jerk = jerk_from_masses(chain.masses, chain.stiffnesses, s.a_max)
-    _, family = tune_baselines(s, chain)
+    family = tune_baselines(s, chain)
     controllers, bang_bang, jerk = dict(family), {}, {}
     for name, figures in family.items():
         bang_bang[name] = measure(f"{name}_bang_bang", *trial(figures.controller, math.inf))

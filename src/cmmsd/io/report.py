@@ -160,9 +160,8 @@ def _claims_section(s: dict) -> list[str]:
            "baselines' motors are there " + ", ".join(
                f"{n} {'never' if late[n] is None else f'{late[n] * 1e3:+.0f} ms'}"
                for n in names) + " after the move ends, tuned AF "
-           f"{(s['rise_time']['af_tuned'] - s['runs']['af_tuned_servo']['move_duration']) * 1e3:+.0f} ms: "
-           "the gain against the baseline without feed-forward is mostly the feed-forward "
-           "that AF's m1 a^d gives and pi-paper lacks")
+           f"{(s['rise_time']['af_tuned'] - s['runs']['af_tuned_servo']['move_duration']) * 1e3:+.0f} ms"
+           + _feedforward_spread(b, "rise_time_gain_pct"))
     rows.append((claim_text, threshold, cells, why))
     claim_text = "Tuned AF meets the industrial 0.2 mm overshoot limit"
     threshold = f"motor overshoot <= {t['overshoot_limit_mm']:g} mm"
@@ -258,6 +257,18 @@ def _claims_section(s: dict) -> list[str]:
                      f"| {_s(st['load_0p2mm']['from_start'])} | "
                      f"{_s(st['motor_0p2mm']['from_start'])} | {after} |")
     return lines
+
+
+def _feedforward_spread(baselines: dict, key: str) -> str:
+    """The baselines share their feedback: the spread of AF's gain over them is what
+    their feed-forward is worth, measured."""
+    gains = {n: row[key] for n, row in baselines.items() if row[key] is not None}
+    if len(gains) < 2:
+        return ""
+    most, least = max(gains, key=gains.get), min(gains, key=gains.get)
+    return (f"; the baselines share one feedback, so the spread of the gain from {most} "
+            f"({gains[most]:+.1f} %) to {least} ({gains[least]:+.1f} %) is what their "
+            "feed-forward is worth")
 
 
 def _num(x: float | None, digits: int) -> str:

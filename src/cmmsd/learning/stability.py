@@ -24,6 +24,7 @@ import numpy as np
 
 from ..control import AccelerationFeedback
 from ..control.closed_loop import closed_loop_matrix
+from ..control.loops import spectral_radius
 from ..errors import LearningError
 from ..model import Actuator, Chain
 from ..validation import float_tuple, non_negative, positive
@@ -88,8 +89,8 @@ class StabilityGuard:
         controller = AccelerationFeedback.from_bandwidth(controller_masses, self.bandwidth,
                                                          self.damping_ratio)
         plant = Chain(tuple(float(m) for m in plant_masses), self.stiffnesses, self.dampings)
-        return float(np.max(np.abs(np.linalg.eigvals(
-            closed_loop_matrix(plant, controller, self.period, self.actuator, self.viscous)))))
+        return spectral_radius(closed_loop_matrix(plant, controller, self.period,
+                                                  self.actuator, self.viscous))
 
     def box_plants(self, candidate: np.ndarray, std: np.ndarray) -> list[np.ndarray]:
         """The plants of the box candidate +- spread * std that are checked, by a stated

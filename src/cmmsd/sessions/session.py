@@ -503,11 +503,13 @@ def _controller(session: Session, accept_change: bool = False) -> dict | None:
         if references:
             checked.append(f"the anchor {np.round(anchor['masses'], 2).tolist()} "
                            f"({anchor['source']})")
-        candidate["stability"] = "checked: " + "; ".join(checked) + (
-            "" if change is None else
-            f"; total change from the anchor {change:.1%}, within the budget of "
-            f"{settings.change_budget:.0%}" if not accept_change else
-            f"; change of {change:.1%} from the previous anchor accepted by the user")
+        if change is not None and accept_change:
+            checked.append(f"change of {change:.1%} from the previous anchor accepted by "
+                           "the user")
+        elif change is not None:
+            checked.append(f"total change from the anchor {change:.1%}, within the budget "
+                           f"of {settings.change_budget:.0%}")
+        candidate["stability"] = "checked: " + "; ".join(checked)
         if anchor is None or accept_change:
             log = session.history[-1]["log"]
             session.anchor = {"masses": masses.tolist(),
