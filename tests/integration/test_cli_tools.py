@@ -3,6 +3,7 @@
 import subprocess
 
 from .test_cli import cmmsd_command
+from ..shared_data import needs_shared_data
 from ..reference.test_resonance import DAISY
 
 
@@ -23,6 +24,7 @@ def test_shaper_refuses_bad_damping(tmp_path):
     assert "damping=1.5: must be in [0, 1)" in completed.stderr
 
 
+@needs_shared_data
 def test_resonance_on_the_measured_arm(tmp_path):
     completed = subprocess.run(cmmsd_command() + [
         "resonance", str(DAISY), "--period", "0.01", "--column", "1", "--input-column", "0",
@@ -33,6 +35,7 @@ def test_resonance_on_the_measured_arm(tmp_path):
     assert (tmp_path / "spectrum_robot_arm.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@needs_shared_data
 def test_resonance_refuses_a_missing_column(tmp_path):
     completed = subprocess.run(cmmsd_command() + ["resonance", str(DAISY), "--period", "0.01",
                                                   "--column", "5"], capture_output=True,

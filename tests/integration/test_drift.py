@@ -11,7 +11,7 @@ import pytest
 from cmmsd.learning import StabilityGuard
 from cmmsd.sessions import SessionSettings, ingest, open_session, write_parameters
 
-from ..shared_data import data_file
+from ..shared_data import data_file, needs_shared_data
 from .test_sessions import section_v_log, two_mass_schema
 
 
@@ -52,6 +52,7 @@ def test_an_accelerometer_gain_drifting_12_percent_per_log_stops_at_the_budget(t
     assert "the anchor" in written[-1]["stability"]
 
 
+@needs_shared_data
 def test_a_force_gain_creeping_2_5x_per_log_on_emps_stops_at_the_budget(tmp_path):
     import scipy.io
 

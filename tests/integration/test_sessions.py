@@ -9,7 +9,7 @@ import pytest
 from cmmsd.sessions import session as sessions
 from cmmsd.sessions import SessionError, SessionSettings, ingest, open_session
 
-from ..shared_data import data_file
+from ..shared_data import data_file, needs_shared_data, require_shared_data
 from .test_cli import cmmsd_command
 
 EMPS = data_file("emps", "DATA_EMPS.mat")
@@ -18,6 +18,7 @@ PULSES = data_file("emps", "DATA_EMPS_PULSES.mat")
 
 @pytest.fixture
 def session_with_one_log(tmp_path):
+    require_shared_data(EMPS, PULSES)
     session = open_session(tmp_path / "s", SessionSettings())
     ingest(session, EMPS)
     return tmp_path / "s", session.estimator.state.as_dict()
@@ -116,6 +117,7 @@ def test_other_schema_version_is_refused_untouched(session_with_one_log):
     assert state.read_bytes() == before
 
 
+@needs_shared_data
 def test_cli_learn_on_the_emps_logs(tmp_path):
     folder = tmp_path / "emps"
     for _ in range(2):  # the second run skips the log
@@ -245,6 +247,7 @@ def test_a_map_session_learns_where_each_log_was_taken(tmp_path):
         ingest(reopened, plain)
 
 
+@needs_shared_data
 def test_sessions_learn_robustly_and_older_sessions_keep_how_they_learned(tmp_path):
     session = open_session(tmp_path / "new", SessionSettings())
     assert session.settings.estimator == "robust" and session.learner is not None

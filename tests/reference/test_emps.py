@@ -7,13 +7,14 @@ import pytest
 from cmmsd.io import builtin_schema, read_log
 from cmmsd.learning import FrictionTerms, PooledEstimator, identification_signals, relative_error
 
-from ..shared_data import data_file
+from ..shared_data import data_file, require_shared_data
 
 PUBLISHED = {"m1": 95.1089, "viscous": 203.5034, "coulomb": 20.3935, "offset": -3.1648}
 
 
 @pytest.fixture(scope="module")
 def estimate():
+    require_shared_data()
     trial = read_log(data_file("emps", "DATA_EMPS.mat"), builtin_schema("emps"))
     observation, names, force = identification_signals(trial, FrictionTerms())
     estimator = PooledEstimator(names, [0.0] * 4, [1e6] * 4, measurement_std=2.0)

@@ -7,7 +7,7 @@ import pytest
 from cmmsd import Chain, OpenLoopForce, simulate
 from cmmsd.analysis import ResonanceError, identify_resonances
 
-from ..shared_data import data_file
+from ..shared_data import data_file, needs_shared_data
 
 DAISY = data_file("daisy-robot-arm", "robot_arm.dat")
 
@@ -59,6 +59,7 @@ def test_two_separated_modes_are_both_found():
     np.testing.assert_allclose(found, chain.natural_frequencies()[1:] / (2 * np.pi), rtol=0.01)
 
 
+@needs_shared_data
 def test_measured_flexible_arm_resonances():
     # DaISy 96-009 publishes no values; the data README's survey found peaks of |Y/U| at
     # about 0.059 and 0.127 cycles/sample (DFT of the whole record, lightly smoothed)
