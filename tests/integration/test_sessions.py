@@ -98,7 +98,7 @@ def test_flipped_byte_is_detected_and_the_previous_state_used(session_with_one_l
 
 def test_corrupt_state_without_a_previous_one_is_a_clear_error(tmp_path):
     folder = tmp_path / "s"
-    open_session(folder, SessionSettings())
+    sessions.save(open_session(folder, SessionSettings()))
     (folder / "state.json").write_text("{not json")
     with pytest.raises(SessionError, match=r"state.json=.*is not a session state"):
         open_session(folder)

@@ -145,7 +145,8 @@ def test_a_log_that_teaches_nothing_is_not_recorded_as_ingested(tmp_path):
     session = open_session(tmp_path / "s", SessionSettings(log_schema=str(schema)))
     with pytest.raises(SessionError, match="not recorded as ingested"):
         ingest(session, log)
-    assert session.history == [] and open_session(tmp_path / "s").history == []
+    assert session.history == []
+    assert not (tmp_path / "s").exists()  # a session whose first log failed leaves nothing
 
 
 def test_a_killed_writers_leftovers_are_tidied_and_stale_parameters_rewritten(tmp_path):

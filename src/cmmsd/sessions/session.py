@@ -24,6 +24,7 @@ writer saved after this session was loaded: no log reported as ingested is ever 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import os
@@ -49,6 +50,18 @@ PREVIOUS = "state.prev.json"
 
 class SessionError(ParameterError):
     """A session folder or state that cannot be used as asked."""
+
+
+class SettingsDifferError(SessionError):
+    """Settings asked of an existing session differ from those it was created with."""
+
+    def __init__(self, folder: Path, changes: list[tuple[str, object, object]]) -> None:
+        self.changes = changes
+        shown = "; ".join(f"{name}: stored {_short(old)}, asked {_short(new)}"
+                          for name, old, new in changes)
+        super().__init__("session", str(folder), f"was created with other settings ({shown}); "
+                         "nothing was changed. Drop the options to use the stored settings, "
+                         "or pass --reconfigure to change them (recorded in its journal)")
 
 
 @dataclass(frozen=True)
@@ -100,6 +113,7 @@ class SessionSettings:
     curvature_std: float = 150.0
     estimator: str = "robust"
     change_budget: float = 0.25
+    schema_document: dict | None = None  # the schema file's content, copied at creation
 
     def __post_init__(self) -> None:
         if self.estimator not in ("robust", "idim"):
@@ -157,7 +171,8 @@ class SessionSettings:
                 "map_coordinates": list(self.map_coordinates),
                 "map_grid": [list(g) for g in self.map_grid],
                 "own_coordinate": self.own_coordinate, "curvature_std": self.curvature_std,
-                "estimator": self.estimator, "change_budget": self.change_budget}
+                "estimator": self.estimator, "change_budget": self.change_budget,
+                "schema_document": self.schema_document}
 
     @classmethod
     def from_dict(cls, data: dict) -> "SessionSettings":
@@ -182,9 +197,34 @@ class SessionSettings:
                               cutoff=self.cutoff, own_coordinate=self.own_coordinate)
 
     def schema(self) -> LogSchema:
+        if self.schema_document is not None:  # the copy: the session reads its logs the
+            return LogSchema.from_dict(self.schema_document, self.log_schema)  # same anywhere
         path = Path(self.log_schema)
         return LogSchema.from_file(path) if path.suffix == ".json" else builtin_schema(
             self.log_schema)
+
+    def with_schema_copied(self) -> "SessionSettings":
+        """These settings with a schema file's content copied in (validated), so the
+        session does not depend on the file, nor on the folder it is run from."""
+        if self.schema_document is not None or Path(self.log_schema).suffix != ".json":
+            if self.schema_document is None:
+                builtin_schema(self.log_schema)  # a typo is refused before any folder exists
+            return self
+        return dataclasses.replace(self, schema_document=read_schema_document(self.log_schema))
+
+    def difference(self, other: "SessionSettings") -> list[tuple[str, object, object]]:
+        """(setting, self's value, other's value) for every setting that differs."""
+        mine, theirs = self.comparable(), other.comparable()
+        return [(key, mine[key], theirs[key]) for key in mine if mine[key] != theirs[key]]
+
+    def comparable(self) -> dict:
+        """The settings as compared: a schema by its content, not by its file's name."""
+        data = self.to_dict()
+        if data["schema_document"] is not None:
+            data["log_schema"] = data.pop("schema_document")
+        else:
+            del data["schema_document"]
+        return data
 
     def terms(self) -> FrictionTerms | None:
         return FrictionTerms() if self.friction else None
@@ -212,6 +252,24 @@ class SessionSettings:
                                self.measurement_std)
 
 
+# what a session may change after its creation (``cmmsd learn --reconfigure``): how new
+# logs are read, and the controller written from what is learned. The others define what
+# the estimator's state means (its parameters and their prior); changing them needs a new
+# session (``cmmsd session reset``).
+RECONFIGURABLE = frozenset({"log_schema", "schema_document", "bandwidth", "a_max",
+                            "stiffnesses", "dampings", "change_budget"})
+
+
+def read_schema_document(path: str | os.PathLike[str]) -> dict:
+    """A log schema file's content, validated (:class:`LogSchema`)."""
+    try:
+        document = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise SessionError("schema", str(path), f"could not be read ({error})") from None
+    LogSchema.from_dict(document, str(path))
+    return document
+
+
 @dataclass
 class Session:
     folder: Path
@@ -223,6 +281,12 @@ class Session:
     applied: dict | None = None  # the last controller that passed the stability check
     seen: str | None = None  # SHA-256 of the state this session loaded or last saved
     anchor: dict | None = None  # masses drift cannot move: the first trusted estimate
+    journal: list[dict] = field(default_factory=list)  # creation, reconfigurations, flags
+
+    @property
+    def saved(self) -> bool:
+        """False for a new session not yet written (its folder is made by its first log)."""
+        return self.seen is not None
 
     def ingested(self, digest: str) -> bool:
         return any(entry["sha256"] == digest for entry in self.history)
@@ -234,7 +298,8 @@ def _payload(session: Session) -> dict:
             "names": list(state.names), "mean": state.mean.tolist(),
             "information": state.information.tolist(), "n_equations": state.n_equations,
             "iterations": state.iterations, "history": session.history,
-            "applied": session.applied, "anchor": session.anchor}
+            "applied": session.applied, "anchor": session.anchor,
+            "journal": session.journal}
 
 
 def _digest(payload: dict) -> str:
@@ -251,7 +316,7 @@ def save(session: Session) -> Path:
     target = session.folder / STATE
     with exclusive(session.folder, "session"):
         on_disk = _recorded_digest(target)
-        if on_disk is not None and session.seen is not None and on_disk != session.seen:
+        if on_disk is not None and on_disk != session.seen:  # seen None: created meanwhile
             raise SessionError("session", str(session.folder),
                                "was changed by another writer since it was opened; nothing "
                                "of this call was saved: open the session again and repeat it")
@@ -305,15 +370,29 @@ def _restore(folder: Path, payload: dict, warnings: list[str]) -> Session:
                                   iterations=payload["iterations"])
     return Session(folder, settings, estimator, list(payload["history"]), warnings,
                    learner=learner, applied=payload.get("applied"), seen=_digest(payload),
-                   anchor=payload.get("anchor"))
+                   anchor=payload.get("anchor"), journal=list(payload.get("journal", [])))
+
+
+def has_state(folder: str | os.PathLike[str]) -> bool:
+    """Whether ``folder`` holds a session (a state, its previous one, or a staged save)."""
+    folder = Path(folder)
+    return any((folder / name).exists() for name in (STATE, PREVIOUS, ".state.next.json"))
 
 
 def open_session(folder: str | os.PathLike[str],
                  settings: SessionSettings | None = None) -> Session:
-    """Load the session in ``folder``, or create it with ``settings`` if there is none;
-    then, unless another process is writing there, tidy what a killed writer left:
-    temporary files, and a parameters.json older than the state."""
+    """Load the session in ``folder``, or begin one with ``settings`` if there is none
+    (kept in memory: the folder and its state are written by the first log ingested, so
+    a call that fails before leaves nothing behind); then, unless another process is
+    writing there, tidy what a killed writer left: temporary files, and a
+    parameters.json older than the state."""
     session = _open_session(Path(folder), settings)
+    if not session.saved:
+        return session
+    if settings is not None:
+        changes = session.settings.difference(settings.with_schema_copied())
+        if changes:
+            raise SettingsDifferError(session.folder, changes)
     try:
         with exclusive(session.folder, "session"):
             _tidy(session)
@@ -372,12 +451,62 @@ def _open_session(folder: Path, settings: SessionSettings | None) -> Session:
         return _restore(folder, _parse(previous), warnings)
     if settings is None:
         raise SessionError("session", str(folder), "has no state; create it with settings")
-    folder.mkdir(parents=True, exist_ok=True)
+    if folder.exists() and not folder.is_dir():
+        raise OSError(17, "File exists", str(folder))
+    if folder.is_dir():
+        from ..io.outputs import _user_entries
+
+        entries = _user_entries(folder)
+        if entries:
+            raise SessionError("session", str(folder), f"is not a session folder and not "
+                               f"empty ({', '.join(entries[:5])}); give a new or empty folder")
+    settings = settings.with_schema_copied()
     learner = settings.new_learner()
     session = Session(folder, settings, learner.estimator if learner else settings.new_estimator(),
                       [], warnings, learner=learner)
-    save(session)
+    session.journal.append({"time": _now(), "action": "created",
+                            "detail": "settings fixed: " + _describe(settings.comparable())})
     return session
+
+
+def _now() -> str:
+    import time
+
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
+def _describe(settings: dict) -> str:
+    return ", ".join(f"{key} {value}" for key, value in settings.items()
+                     if key != "log_schema" or not isinstance(value, dict)) + (
+        "" if not isinstance(settings.get("log_schema"), dict) else ", log_schema (copied)")
+
+
+def reconfigure(session: Session, settings: SessionSettings) -> list[tuple[str, object, object]]:
+    """Change the session's settings to ``settings`` (``cmmsd learn --reconfigure``):
+    only what :data:`RECONFIGURABLE` allows; recorded in the journal; the controller is
+    written anew from what is learned. Returns the changes."""
+    settings = settings.with_schema_copied()
+    changes = session.settings.difference(settings)
+    fixed = [c for c in changes if c[0] not in RECONFIGURABLE]
+    if fixed:
+        raise SessionError("--reconfigure", ", ".join(name for name, _, _ in fixed),
+                           "cannot change on an existing session: they define what its "
+                           "learned state means (stored " + "; ".join(
+                               f"{n} {a}" for n, a, _ in fixed) + "); start a new session "
+                           "(another folder, or `cmmsd session reset`)")
+    if not changes:
+        return []
+    session.settings = settings
+    session.journal.append({"time": _now(), "action": "reconfigured", "detail": "; ".join(
+        f"{name}: {_short(old)} -> {_short(new)}" for name, old, new in changes)})
+    if session.history:
+        session.applied = _controller(session)
+    save(session)
+    return changes
+
+
+def _short(value) -> str:
+    return "(schema content)" if isinstance(value, dict) else str(value)
 
 
 def _check_fallback(session: Session, previous: Path) -> None:

@@ -19,6 +19,7 @@ import contextlib
 import math
 import multiprocessing
 import os
+import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -132,8 +133,12 @@ def _run(sweep, out, client, workers, progress, started) -> SweepOutcome:
         from distributed import as_completed
 
         futures = [client.submit(run_task, *arguments, task, pure=False) for task in tasks]
-        for future in as_completed(futures, loop=client.loop):
-            record(future.result())
+        try:
+            for future in as_completed(futures, loop=client.loop):
+                record(future.result())
+        except BaseException:  # stopped: the cluster must not go on computing for nobody
+            client.cancel(futures)
+            raise
     elif tasks:
         _run_local(tasks, arguments, workers, record)
     if todo or not (store.folder / "results.parquet").exists():
@@ -170,13 +175,38 @@ def _run_local(tasks, arguments, workers, record, restarts: int = 2) -> None:
         _run_pool(tasks, arguments, workers, record, restarts)
 
 
+def _ignore_interrupts() -> None:
+    """Worker initializer: Ctrl-C reaches the whole process group, but only the parent
+    acts on it (it terminates the workers); a worker would print a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Terminate the pool's processes now, instead of letting the running tasks finish
+    (which ``shutdown`` waits for: 13-21 s on a default sweep). The executor has no
+    public way to do this before Python 3.14 (``terminate_workers``), hence its
+    ``_processes``; the finished tasks' rows are already written."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        with contextlib.suppress(OSError, ValueError, AttributeError, AssertionError):
+            process.join(timeout=1.0)
+            if process.is_alive():
+                process.kill()
+
+
 def _run_pool(tasks, arguments, workers, record, restarts: int) -> None:
     workers = workers or os.cpu_count() or 1
     pending = list(tasks)
     context = multiprocessing.get_context("spawn")
     for attempt in range(restarts + 1):
-        with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(pending)),
-                                                    mp_context=context) as pool:
+        pool = concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(pending)),
+                                                      mp_context=context,
+                                                      initializer=_ignore_interrupts)
+        try:
             futures = {pool.submit(run_task, *arguments, task): task for task in pending}
             lost, finished = [], 0
             for future in concurrent.futures.as_completed(futures):
@@ -185,6 +215,10 @@ def _run_pool(tasks, arguments, workers, record, restarts: int) -> None:
                     finished += 1
                 except concurrent.futures.process.BrokenProcessPool:
                     lost.append(futures[future])
+        except BaseException:  # Ctrl-C, SIGTERM (see cmmsd.cli), an error in record
+            _stop_workers(pool)
+            raise
+        pool.shutdown(wait=True)
         if not lost:
             return
         if finished == 0 and attempt == 0:

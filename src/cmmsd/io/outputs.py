@@ -1,0 +1,122 @@
+"""Output folders that never mix: each folder a command writes carries a manifest.
+
+``FOLDER/.cmmsd-output.json`` records the kind of output (``reproduce``, ``simulate
+robot``, ``sweep NAME``, ``resonance``, ...), the command line, the cmmsd version, when it
+was created and last written, and the files the last run wrote. A later command may
+write into the folder only if it is of the same kind; a folder of another kind, or a
+non-empty folder with no manifest (the user's own files), is refused unless ``force``.
+With ``force``, the files the previous manifest lists are removed first (never a file
+it does not list), so the folder never holds one run's report beside another's figure.
+
+The folder is locked for the whole write (``cmmsd.io.locking``): a second command into
+it is refused at once. The manifest is written atomically, after the outputs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+from ..errors import ParameterError
+from .atomic import write_text
+from .locking import LOCK, OWNER, exclusive
+
+MANIFEST = ".cmmsd-output.json"
+_BOOKKEEPING = {MANIFEST, LOCK, OWNER}
+
+
+class OutputFolderError(ParameterError):
+    """An output folder that holds something else."""
+
+
+@dataclass
+class OutputFolder:
+    """A folder being written by one command (see :func:`output_folder`)."""
+
+    path: Path
+    kind: str
+    files: list[str] = field(default_factory=list)
+
+    def file(self, name: str) -> Path:
+        """The path of an output file, recorded in the manifest."""
+        if name not in self.files:
+            self.files.append(name)
+        return self.path / name
+
+
+def read_manifest(folder: str | os.PathLike[str]) -> dict | None:
+    """The folder's manifest, or None when it has none (or an unreadable one)."""
+    try:
+        data = json.loads((Path(folder) / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    return data if isinstance(data, dict) and isinstance(data.get("kind"), str) else None
+
+
+def _user_entries(folder: Path) -> list[str]:
+    return sorted(entry.name for entry in folder.iterdir()
+                  if entry.name not in _BOOKKEEPING and not entry.name.startswith(".cmmsd-probe-")
+                  and not entry.name.startswith(f"{OWNER}."))
+
+
+def check_output_folder(folder: Path, kind: str, force: bool,
+                        accepts: tuple[str, ...] = ()) -> dict | None:
+    """Refuse a folder of another kind, or a non-empty one without a manifest; return
+    its manifest (None when new). ``accepts``: files that mark a folder of this kind
+    written before manifests existed (a sweep's ``parts``, a session's ``state.json``)."""
+    if folder.exists() and not folder.is_dir():
+        raise OSError(17, "File exists", str(folder))
+    if not folder.exists():
+        return None
+    manifest = read_manifest(folder)
+    hint = "; choose another --out, or pass --force to replace what it holds"
+    if manifest is not None:
+        if manifest["kind"] != kind and not force:
+            raise OutputFolderError(
+                "--out", str(folder), f"holds the output of `{manifest.get('command', '?')}` "
+                f"(kind {manifest['kind']!r}), not of kind {kind!r}: the two would mix" + hint)
+        return manifest
+    entries = _user_entries(folder)
+    if entries and not force and not any(name in entries for name in accepts):
+        shown = ", ".join(entries[:5]) + (", ..." if len(entries) > 5 else "")
+        raise OutputFolderError("--out", str(folder), f"is not empty ({shown}) and was not "
+                                "written by cmmsd (no " + MANIFEST + ")" + hint)
+    return None
+
+
+@contextlib.contextmanager
+def output_folder(folder: str | os.PathLike[str], kind: str, *, force: bool = False,
+                  accepts: tuple[str, ...] = ()) -> Iterator[OutputFolder]:
+    """Check, lock and prove writable ``folder`` for output of ``kind``, before any
+    long computation; yield it; on success write its manifest. With ``force`` a folder
+    of another kind is taken over: the files its manifest lists are removed first."""
+    folder = Path(folder)
+    manifest = check_output_folder(folder, kind, force, accepts)  # before creating anything
+    with exclusive(folder, "output folder"):
+        manifest = check_output_folder(folder, kind, force, accepts)  # now under the lock
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".cmmsd-probe-"):
+            pass  # writable: an OSError here is reported in one line by the CLI
+        if manifest is not None and manifest["kind"] != kind:
+            for name in manifest.get("files", []):
+                target = folder / str(name)
+                if target.parent == folder and target.is_file():
+                    target.unlink()
+        out = OutputFolder(folder, kind)
+        yield out
+        from .. import __version__
+
+        now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        same = manifest is not None and manifest["kind"] == kind
+        files = sorted(set(out.files) | set(manifest.get("files", []) if same else []))
+        record = {"kind": kind, "command": " ".join(["cmmsd", *sys.argv[1:]]),
+                  "cmmsd_version": __version__,
+                  "created": manifest.get("created", now) if same else now, "updated": now,
+                  "files": files}
+        write_text(folder / MANIFEST, json.dumps(record, indent=1) + "\n")
