@@ -24,8 +24,14 @@ _LAZY = {
     "plan_move": "trajectory", "residual_vibration_amplitude": "trajectory",
 }
 
-__all__ = sorted([*_LAZY, "CmmsdError", "ControlError", "ExperimentError", "LearningError",
-                  "ModelError", "ParameterError", "PlanningError", "SimulationError"])
+__all__ = [
+    "AccelerationFeedback", "Actuator", "BatchResult", "CascadeController", "Chain",
+    "CmmsdError", "ControlError", "ExperimentError", "LearningError", "ModelError", "Move",
+    "MotorFriction", "OpenLoopForce", "ParameterError", "ParameterMap", "Path",
+    "PlanningError", "Sensors", "SimulationError", "Trial", "TrialSpec", "jerk_for_mode",
+    "plan_move", "residual_vibration_amplitude", "simulate", "simulate_batch",
+    "two_mass_frequency",
+]
 
 
 def __getattr__(name: str):

@@ -1,25 +1,55 @@
-"""The command line: thin; it calls experiments, io and plotting."""
+"""The command line: thin; it calls experiments, io and plotting.
+
+Only argparse is imported at start (``cmmsd --help`` answers in well under 0.3 s); each
+command imports what it needs. Every command that prints results takes ``--json``: the
+same numbers, as JSON on stdout (progress and tables go to stderr or are left out).
+Every command that writes an output folder records a manifest there and refuses a folder
+holding something else unless ``--force`` (``cmmsd.io.outputs``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
 from .errors import CmmsdError
 
 
-def _reproduce(args: argparse.Namespace) -> int:
+def _consoles(args: argparse.Namespace):
+    """(results console, progress console): with --json the results are JSON on stdout,
+    so every human-readable line goes to stderr."""
     from rich.console import Console
+
+    as_json = getattr(args, "json", False)
+    return Console(stderr=as_json, quiet=as_json), Console(stderr=True)
+
+
+def _print_json(data: dict) -> None:
+    from .io.results import json_text
+
+    sys.stdout.write(json_text(data))
+    sys.stdout.flush()
+
+
+def _label(text: str) -> str:
+    """A table label with rich markup escaped: ``[kg]`` is a unit, not a style."""
+    from rich.markup import escape
+
+    return escape(text)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
     from .experiments import PaperScenario, run_reproduction
     from .io import render_report, write_results, write_text
+    from .io.outputs import output_folder
     from .plotting import save_reproduction_figures
-    from .io.report import FIGURES as FIGURE_NAMES
 
-    console = Console(stderr=True)
+    console, progress_console = _consoles(args)
     if args.scenario is not None:
         from .io.catalog import load_scenario
 
@@ -37,139 +67,161 @@ def _reproduce(args: argparse.Namespace) -> int:
 
         scenario = dataclasses.replace(scenario, drive=Actuator() if args.drive == "ideal"
                                        else Actuator.realistic())
-    out = Path(args.out)
-    writable_folder(out)  # before the minutes of work, not after
-    with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
-                  console=console, transient=False) as progress:
+    # checked, locked and proven writable before the minutes of work, not after
+    with output_folder(args.out, "reproduce", force=args.force) as out, \
+            Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
+                     console=progress_console, transient=False) as progress:
         task = progress.add_task("starting", total=None)
         result = run_reproduction(scenario, seed=args.seed,
                                   progress=lambda m: progress.update(task, description=m))
         progress.update(task, description="figures and report")
         summary = result.summary()
-        save_reproduction_figures(result, out)
-        write_results(out / "results.json", summary)
-        write_text(out / "report.md", render_report(summary))
+        figures = save_reproduction_figures(result, out.path)
+        for figure in figures:
+            out.file(figure.name)
+        write_results(out.file("results.json"), summary)
+        write_text(out.file("report.md"), render_report(summary))
         progress.update(task, description="done")
-
+    if args.json:
+        _print_json(summary)
+        return 0
     table = Table(title="cmmsd reproduce (Section V)")
     table.add_column("quantity")
     table.add_column("value", justify="right")
     table.add_row("drive", "ideal (eq. 1)" if summary["drive"]["ideal"] else "realistic")
-    table.add_row("jerk initial -> learned \\[m/s^3]",
+    table.add_row(_label("jerk initial -> learned [m/s^3]"),
                   f"{summary['initial_jerk']:.2f} -> {summary['tuned_jerk']:.2f}")
-    table.add_row(f"masses at iteration {summary['tuned_iteration']} \\[kg]",
+    table.add_row(_label(f"masses at iteration {summary['tuned_iteration']} [kg]"),
                   ", ".join(f"{m:.1f}" for m in summary["tuned_masses"]))
     for name, row in summary["baselines"].items():
         for key, label in (("rise_time_gain_pct", "rise-time gain of tuned AF"),
                            ("cycle_time_gain_pct", "cycle-time gain (2 mm)"),
                            ("cycle_time_0p2mm_gain_pct", "cycle-time gain (0.2 mm)")):
             value = row[key]
-            table.add_row(f"{label} vs {name} \\[%]", "n/a" if value is None else f"{value:+.1f}")
-    table.add_row("largest trial spectral radius", f"{summary['max_trial_spectral_radius']:.5f}")
-    Console().print(table)
-    Console().print(f"wrote {out / 'report.md'}, {out / 'results.json'} and "
-                    f"{len(FIGURE_NAMES)} figures")
+            table.add_row(_label(f"{label} vs {name} [%]"),
+                          "n/a" if value is None else f"{value:+.1f}")
+    table.add_row(_label("largest trial spectral radius [-]"),
+                  f"{summary['max_trial_spectral_radius']:.5f}")
+    console.print(table)
+    console.print(f"wrote {out.path / 'report.md'}, {out.path / 'results.json'} and "
+                  f"{len(figures)} figures", markup=False)
     return 0
 
 
-
-
-def _simulate_workspace(args: argparse.Namespace, study) -> int:
-    from rich.console import Console
+def _simulate_workspace(args: argparse.Namespace, study, kind: str) -> int:
     from rich.table import Table
 
     from .experiments import run_workspace_study
     from .io import render_workspace_report, write_results, write_text
+    from .io.outputs import output_folder
     from .plotting import save_workspace_figure
 
-    out = writable_folder(Path(args.out))
-    with Console(stderr=True).status("learning the X axis over the workspace"):
+    console, progress_console = _consoles(args)
+    with output_folder(args.out, kind, force=args.force) as out, \
+            progress_console.status("learning the X axis over the workspace"):
         summary = run_workspace_study(study, seed=args.seed)
-        save_workspace_figure(summary, out / "workspace_map.png")
-        write_results(out / "results.json", summary)
-        report = render_workspace_report(summary)
-        write_text(out / "report.md", report)
+        save_workspace_figure(summary, out.file("workspace_map.png"))
+        write_results(out.file("results.json"), summary)
+        write_text(out.file("report.md"), render_workspace_report(summary))
+    if args.json:
+        _print_json(summary)
+        return 0
     table = Table(title="moves never learned: the map's schedule against their own optimum")
-    for column in ("move x \\[m]", "z \\[m]", "map jerk", "own jerk", "error", "trusted"):
-        table.add_column(column, justify="right")
+    for column in ("move x [m]", "z [m]", "map jerk [m/s^3]", "own jerk [m/s^3]",
+                   "error [%]", "trusted"):
+        table.add_column(_label(column), justify="right")
     for t in summary["tests"]:
         x0, x1, z0, z1 = t["move"]
         table.add_row(f"{x0:g} -> {x1:g}", f"{z0:g} -> {z1:g}", f"{t['map']['jerk']:.2f}",
-                      f"{t['own']['jerk']:.2f}", f"{t['jerk_error_vs_own'] * 100:+.2f} %",
+                      f"{t['own']['jerk']:.2f}", f"{t['jerk_error_vs_own'] * 100:+.2f}",
                       "yes" if t["map"]["trusted"] else "no")
-    Console().print(table)
-    Console().print(f"wrote {out / 'report.md'}, {out / 'results.json'} and workspace_map.png")
+    console.print(table)
+    console.print(f"wrote {out.path / 'report.md'}, {out.path / 'results.json'} and "
+                  "workspace_map.png", markup=False)
     return 0
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from rich.console import Console
-
     from .experiments import run_paper_axis, run_robot_cycle
     from .io import render_simulation_report, write_results, write_text
-    from .plotting import save_simulation_figures
-
     from .io.catalog import load_scenario
+    from .io.outputs import output_folder
+    from .plotting import save_simulation_figures
 
     name = {"paper": "paper-axis"}.get(args.scenario, args.scenario)
     kind, scenario, file_seed = load_scenario(name, ("simulate-paper", "simulate-robot",
                                                      "workspace"))
     if args.seed is None:
         args.seed = file_seed
+    # one folder per scenario: a robot's path.png must not sit beside the paper's report
+    output_kind = f"simulate {Path(args.scenario).stem if args.scenario.endswith('.toml') else name}"
     if kind == "workspace":
-        return _simulate_workspace(args, scenario)
-    console = Console(stderr=True)
-    out = writable_folder(Path(args.out))
-    with console.status(f"simulating the {args.scenario} scenario"):
+        return _simulate_workspace(args, scenario, output_kind)
+    console, progress_console = _consoles(args)
+    with output_folder(args.out, output_kind, force=args.force) as out, \
+            progress_console.status(f"simulating the {args.scenario} scenario"):
         run = (run_robot_cycle if kind == "simulate-robot" else run_paper_axis)(
             scenario, seed=args.seed)
         summary = run.summary()
-        save_simulation_figures(run, out)
-        write_results(out / "results.json", summary)
-        write_text(out / "report.md", render_simulation_report(summary))
+        for figure in save_simulation_figures(run, out.path):
+            out.file(figure.name)
+        write_results(out.file("results.json"), summary)
+        write_text(out.file("report.md"), render_simulation_report(summary))
+    if args.json:
+        _print_json(summary)
+        return 0
     from rich.markdown import Markdown
 
-    Console().print(Markdown(render_simulation_report(summary).split("\n## Moves")[0]))
-    Console().print(f"wrote {out / 'report.md'}, {out / 'results.json'} and the figures")
+    console.print(Markdown(render_simulation_report(summary).split("\n## Moves")[0]))
+    console.print(f"wrote {out.path / 'report.md'}, {out.path / 'results.json'} and the "
+                  "figures", markup=False)
     return 0
 
 
 def _shaper(args: argparse.Namespace) -> int:
-    from rich.console import Console
     from rich.table import Table
 
+    from .io.outputs import output_folder
     from .plotting import save_shaper_figure
     from .trajectory import design_shaper, insensitivity
 
     shaper = design_shaper(args.kind, args.freq, args.damping, args.tolerance)
+    width = insensitivity(shaper, args.freq, args.damping)
+    with output_folder(args.out, "shaper", force=args.force) as out:
+        target = save_shaper_figure(shaper, args.freq, args.damping,
+                                    out.file(f"shaper_{shaper.name}.png"))
+    if args.json:
+        _print_json({"shaper": shaper.name, "frequency_hz": args.freq,
+                     "damping": args.damping, "tolerance": args.tolerance,
+                     "times_s": list(map(float, shaper.times)),
+                     "amplitudes": list(map(float, shaper.amplitudes)),
+                     "duration_s": float(shaper.duration),
+                     "insensitivity_5pct": float(width), "figure": str(target)})
+        return 0
+    console, _ = _consoles(args)
     table = Table(title=f"{shaper.name} shaper, {args.freq:g} Hz, damping {args.damping:g}")
-    table.add_column("impulse", justify="right")
-    table.add_column("time \\[s]", justify="right")  # escaped: rich markup
-    table.add_column("amplitude", justify="right")
+    for column in ("impulse", "time [s]", "amplitude [-]"):
+        table.add_column(_label(column), justify="right")
     for i, (t, a) in enumerate(zip(shaper.times, shaper.amplitudes)):
         table.add_row(str(i + 1), f"{t:.6f}", f"{a:.6f}")
-    console = Console()
     console.print(table)
     console.print(f"duration {shaper.duration:.6f} s; 5 % insensitivity "
-                  f"{insensitivity(shaper, args.freq, args.damping):.3f} of the frequency")
-    out = Path(args.out)
-    save_shaper_figure(shaper, args.freq, args.damping, out / f"shaper_{shaper.name}.png")
-    console.print(f"wrote {out / f'shaper_{shaper.name}.png'}")
+                  f"{width:.3f} of the frequency")
+    console.print(f"wrote {target}", markup=False)
     return 0
 
 
 def _resonance(args: argparse.Namespace) -> int:
     import numpy as np
-    from rich.console import Console
     from rich.table import Table
 
     from .analysis import identify_resonances
     from .analysis.resonance import ResonanceError
+    from .io.logs import check_log_file
+    from .io.outputs import output_folder
     from .plotting import save_spectrum_figure
 
     path = Path(args.log)
-    from .io.logs import check_log_file
-
     check_log_file(path)  # a device or FIFO would be read forever
     try:
         data = np.loadtxt(path, delimiter="," if path.suffix.lower() == ".csv" else None,
@@ -182,78 +234,172 @@ def _resonance(args: argparse.Namespace) -> int:
         if index is not None and not 0 <= index < data.shape[1]:
             raise ResonanceError(f"--{name.replace('_', '-')}", index,
                                  f"must be a column of {path} (0 .. {data.shape[1] - 1})")
-    signal = data[:, args.column]
+    signal_ = data[:, args.column]
     excitation = None if args.input_column is None else data[:, args.input_column]
-    modes, spec = identify_resonances(signal, args.period, excitation, f_min=args.fmin,
+    modes, spec = identify_resonances(signal_, args.period, excitation, f_min=args.fmin,
                                       f_max=args.fmax, n_modes=args.modes)
+    with output_folder(args.out, "resonance", force=args.force) as out:
+        # PSD and FRF of one log are two figures: the second must not replace the first
+        target = save_spectrum_figure(spec, modes, out.file(f"spectrum_{path.stem}_{spec.kind}.png"),
+                                      f_max=args.fmax)
+    if args.json:
+        _print_json({"log": str(path), "kind": spec.kind, "figure": str(target),
+                     "modes": [{"frequency_hz": m.frequency, "frequency_std_hz": m.frequency_std,
+                                "damping": m.damping, "damping_std": m.damping_std,
+                                "half_power_damping": m.half_power_damping,
+                                "resolved": bool(m.resolved)} for m in modes]})
+        return 0
+    console, _ = _consoles(args)
     table = Table(title=f"Resonances of {path.name} ({'FRF' if spec.kind == 'frf' else 'PSD'})")
-    for column in ("frequency \\[Hz]", "+-", "damping", "+-", "half-power damping", "resolved"):
-        table.add_column(column, justify="right")
+    for column in ("frequency [Hz]", "+- [Hz]", "damping ratio [-]", "+- [-]",
+                   "half-power damping [-]", "resolved"):
+        table.add_column(_label(column), justify="right")
     for mode in modes:
         table.add_row(f"{mode.frequency:.5g}", f"{mode.frequency_std:.2g}", f"{mode.damping:.4f}",
                       f"{mode.damping_std:.2g}",
                       "-" if mode.half_power_damping is None else f"{mode.half_power_damping:.4f}",
                       "yes" if mode.resolved else "no")
-    console = Console()
     console.print(table)
-    out = Path(args.out)
-    target = out / f"spectrum_{path.stem}.png"
-    save_spectrum_figure(spec, modes, target, f_max=args.fmax)
-    console.print(f"wrote {target}")
+    console.print(f"wrote {target}", markup=False)
     return 0
 
 
+# cmmsd learn's options and the session settings they give (None: not given)
+LEARN_OPTIONS = {"schema": "log_schema", "masses": "n_masses", "no_friction": "friction",
+                 "prior_masses": "prior_masses", "bandwidth_hz": "bandwidth",
+                 "a_max": "a_max", "stiffness": "stiffnesses", "damping": "dampings"}
+
+
+def _given_settings(args: argparse.Namespace) -> dict:
+    """The settings the options given on the command line ask for (not the defaults)."""
+    import math
+
+    given = {}
+    for option, setting in LEARN_OPTIONS.items():
+        value = getattr(args, option)
+        if value is None:
+            continue
+        given[setting] = {"no_friction": lambda v: not v,
+                          "bandwidth_hz": lambda v: 2 * math.pi * v,
+                          "prior_masses": tuple, "stiffness": tuple,
+                          "damping": tuple}.get(option, lambda v: v)(value)
+    return given
+
+
+def _option_of(setting: str) -> str:
+    option = {v: k for k, v in LEARN_OPTIONS.items()}.get(setting)
+    return f"--{option.replace('_', '-')}" if option else setting
+
+
+def _requested_settings(args: argparse.Namespace, stored):
+    """The settings this call asks for: a --settings file, or the stored settings (or
+    the defaults, for a new session) with the options given."""
+    import dataclasses
+
+    from .sessions import SessionError, SessionSettings
+
+    given = _given_settings(args)
+    if args.settings is not None:
+        if given:
+            raise SessionError("--settings", args.settings, "cannot be combined with "
+                               + ", ".join(_option_of(k) for k in given) + ": the file's "
+                               "settings would silently override them; give one or the other")
+        from .io.catalog import load_scenario
+
+        return load_scenario(args.settings, ("learn",))[1]
+    if stored is None:
+        if "n_masses" in given and "prior_masses" not in given:
+            given["prior_masses"] = (100.0,) * given["n_masses"]
+        return SessionSettings(**given)
+    if "log_schema" in given:
+        given["schema_document"] = None  # copied again from the file given
+    return dataclasses.replace(stored, **given)
+
+
 def _learn(args: argparse.Namespace) -> int:
-    from rich.console import Console
+    import contextlib
+
     from rich.table import Table
 
     from .io.locking import exclusive
-    from .sessions import SessionSettings, ingest, open_session, write_parameters
+    from .sessions import (SessionError, SettingsDifferError, describe, has_state, ingest,
+                           open_session, reconfigure, write_parameters)
 
-    import math
-
-    if args.settings is not None:
-        from .io.catalog import load_scenario
-
-        _, settings, _ = load_scenario(args.settings, ("learn",))
-    else:
-        settings = SessionSettings(
-            log_schema=args.schema, n_masses=args.masses, friction=not args.no_friction,
-            prior_masses=tuple(args.prior_masses) if args.prior_masses
-            else (100.0,) * args.masses,
-            bandwidth=2 * math.pi * args.bandwidth_hz, a_max=args.a_max,
-            stiffnesses=tuple(args.stiffness or ()), dampings=tuple(args.damping or ()))
-    console = Console()
-    with exclusive(Path(args.session), "session"):  # one writer: a second is refused
-        session = open_session(args.session, settings)
-        for warning in session.warnings:
-            console.print(f"[yellow]warning:[/yellow] {warning}")
+    if not args.logs and not args.reconfigure:
+        raise SessionError("logs", "none", "give one or more trial logs (or --reconfigure "
+                           "to change an existing session's settings)")
+    folder = Path(args.session)
+    existing = has_state(folder)
+    # an existing session is locked for the whole call; a new one is written (and its
+    # folder made) by its first log, so a call that fails before leaves nothing behind
+    with exclusive(folder, "session") if existing else contextlib.nullcontext():
+        session = open_session(folder, None if existing else _requested_settings(args, None))
+        changes = []
+        if existing:
+            try:
+                requested = _requested_settings(args, session.settings)
+            except SessionError as error:
+                if args.reconfigure or error.name == "--settings":
+                    raise
+                # the options cannot even form settings with the stored ones: they differ
+                given = _given_settings(args)
+                stored = session.settings.to_dict()
+                raise SettingsDifferError(folder, [(k, stored.get(k), v) for k, v in
+                                                   given.items() if stored.get(k) != v]) \
+                    from None
+            differences = session.settings.difference(requested.with_schema_copied())
+            if differences and not args.reconfigure:
+                raise SettingsDifferError(folder, differences)
+            if differences:
+                changes = reconfigure(session, requested)
+        elif args.reconfigure:
+            raise SessionError("--reconfigure", str(folder), "needs an existing session; "
+                               "a new one takes its settings from the options as given")
+        results = []
         for log in args.logs:
             added = ingest(session, log, accept_change=args.accept_change)
-            console.print(f"{'ingested' if added else 'already ingested, skipped'}: {log}")
+            results.append({"log": str(log), "ingested": bool(added)})
         parameters = write_parameters(session)
         _write_learning_report(session)
-    table = Table(title=f"Session {args.session} ({len(session.history)} logs)")
-    table.add_column("parameter")
-    table.add_column("estimate", justify="right")
-    table.add_column("std", justify="right")
-    state = session.estimator.state
-    for name, value, std in zip(state.names, state.mean, state.std):
-        table.add_row(name, f"{value:.4f}", f"{std:.2g}")
-    console.print(table)
     applied = session.applied
+    refused = applied is not None and applied.get("refused")
+    summary = describe(session)
+    summary.update({"logs_this_call": results, "reconfigured": [
+        {"setting": n, "from": str(a), "to": str(b)} for n, a, b in changes],
+        "refused": refused or None, "parameters_file": str(parameters),
+        "mismatches": [e["mismatch"] for e in session.history[-len(results):]
+                       if results and e.get("mismatch")]})
+    if args.json:
+        _print_json(summary)
+        return LEARN_REFUSED if refused else 0
+    console, _ = _consoles(args)
+    for warning in session.warnings:
+        console.print(f"[yellow]warning:[/yellow] {_label(warning)}")
+    for name, old, new in changes:
+        console.print(f"reconfigured {name}: {old} -> {new}", markup=False)
+    for result in results:
+        console.print(f"{'ingested' if result['ingested'] else 'already ingested, skipped'}: "
+                      f"{result['log']}", markup=False)
+    for mismatch in summary["mismatches"]:
+        console.print(f"[red]model mismatch:[/red] {_label(mismatch)}")
+    table = Table(title=f"Session {args.session} ({len(session.history)} logs)")
+    for column in ("parameter", "unit", "estimate", "std"):
+        table.add_column(column, justify="left" if column != "estimate" and column != "std"
+                         else "right")
+    for row in summary["parameters"]:
+        table.add_row(row["name"], row["unit"], f"{row['estimate']:.4f}", f"{row['std']:.2g}")
+    console.print(table)
     if applied is not None and "derivative_gain" in applied:
         jerk = "none" if applied.get("jerk") is None else f"{applied['jerk']:.3f} m/s^3"
         console.print(f"controller: k1 {applied['derivative_gain']:.6g} N s/m, "
                       f"k2 {applied['proportional_gain']:.6g} N/m; jerk {jerk}; "
-                      f"stability: {applied.get('stability')}")
-    refused = applied is not None and applied.get("refused")
+                      f"stability: {applied.get('stability')}", markup=False)
     if refused:
         has_previous = "derivative_gain" in applied
-        console.print(f"[red]refused:[/red] {applied['refused']}; " + (
+        console.print("[red]refused:[/red] " + _label(f"{applied['refused']}; " + (
             "the controller above is the last one that passed" if has_previous else
-            "no controller has passed yet: parameters.json holds none"), markup=True)
-    console.print(f"wrote {parameters} and {Path(args.session) / 'report.md'}")
+            "no controller has passed yet: parameters.json holds none")))
+    console.print(f"wrote {parameters} and {folder / 'report.md'}", markup=False)
     return LEARN_REFUSED if refused else 0
 
 
@@ -286,6 +432,79 @@ def _write_learning_report(session) -> None:
     write_text(session.folder / "report.md", "\n".join(lines))
 
 
+def _session_show(args: argparse.Namespace) -> int:
+    from rich.table import Table
+
+    from .sessions import SessionError, describe, has_state, open_session
+
+    if not has_state(args.session):
+        raise SessionError("session", args.session, "holds no session (no state.json)")
+    summary = describe(open_session(args.session))
+    if args.json:
+        _print_json(summary)
+        return 0
+    console, _ = _consoles(args)
+    settings = Table(title=f"Session {args.session}: settings (fixed at creation)")
+    settings.add_column("setting")
+    settings.add_column("value", justify="right")
+    for key, value in summary["settings"].items():
+        settings.add_row(key, _label(str(value)))
+    console.print(settings)
+    table = Table(title=f"learned from {summary['logs']} logs")
+    for column in ("parameter", "unit", "estimate", "std"):
+        table.add_column(column)
+    for row in summary["parameters"]:
+        table.add_row(row["name"], row["unit"], f"{row['estimate']:.4f}", f"{row['std']:.2g}")
+    console.print(table)
+    console.print(f"controller: {summary['controller']}", markup=False)
+    return 0
+
+
+def _session_history(args: argparse.Namespace) -> int:
+    from rich.table import Table
+
+    from .sessions import SessionError, has_state, open_session
+
+    if not has_state(args.session):
+        raise SessionError("session", args.session, "holds no session (no state.json)")
+    session = open_session(args.session)
+    logs = [{"log": e["log"], "sha256": e["sha256"], "equations": e.get("equations"),
+             "parameters": e["parameters"], "events": e.get("events", []),
+             "mismatch": e.get("mismatch"), "accept_change": bool(e.get("accept_change"))}
+            for e in session.history]
+    if args.json:
+        _print_json({"folder": args.session, "logs": logs, "journal": session.journal})
+        return 0
+    console, _ = _consoles(args)
+    names = list(session.estimator.state.names)
+    from .sessions import parameter_unit
+
+    table = Table(title=f"Session {args.session}: logs in the order learned")
+    table.add_column("#")
+    table.add_column("log")
+    for name in names:
+        table.add_column(_label(f"{name} [{parameter_unit(name)}]"), justify="right")
+    table.add_column("notes")
+    for i, entry in enumerate(logs, 1):
+        notes = ([f"mismatch: {entry['mismatch']}"] if entry["mismatch"] else []) + (
+            ["change accepted"] if entry["accept_change"] else [])
+        table.add_row(str(i), entry["log"], *[f"{entry['parameters'][n]:.4f}" for n in names],
+                      _label("; ".join(notes)))
+    console.print(table)
+    for item in session.journal:
+        console.print(f"{item['time']} {item['action']}: {item['detail']}", markup=False)
+    return 0
+
+
+def _session_reset(args: argparse.Namespace) -> int:
+    from .sessions import reset_session
+
+    archive = reset_session(args.session)
+    print(f"set the session aside in {archive}; the next `cmmsd learn {args.session} ...` "
+          "starts a new one with the options it is given")
+    return 0
+
+
 def _scenario_list(args: argparse.Namespace) -> int:
     from .io.catalog import builtin_scenarios
 
@@ -310,64 +529,161 @@ def _scenario_check(args: argparse.Namespace) -> int:
     return 0
 
 
+class Stopped(KeyboardInterrupt):
+    """SIGTERM (as ``timeout``, CI or a scheduler send it), raised where Ctrl-C raises
+    KeyboardInterrupt, so both stop a command the same way."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_stopped(signum, frame) -> None:
+    raise Stopped(signum)
+
+
 def _sweep(args: argparse.Namespace) -> int:
     import json
 
-    from rich.console import Console
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                                TimeElapsedColumn, TimeRemainingColumn)
     from rich.table import Table
 
     from .io import render_sweep_report, write_text
     from .io.catalog import load_scenario
+    from .io.outputs import output_folder
     from .plotting import save_sweep_figure
     from .sweep import ResultStore, run_sweep
     from .sweep.summary import columns_of, summarize
 
     _, sweep, _ = load_scenario(args.spec, ("sweep",))  # every point validated here
-    out = Path(args.out or f"sweep-{sweep.name}")
-    if out.exists() and not out.is_dir():  # before any worker starts
-        raise OSError(17, "File exists", str(out))
-    console = Console(stderr=True)
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
-                  console=console) as progress:
-        task = progress.add_task(f"sweep {sweep.name}", total=None)
+    console, progress_console = _consoles(args)
+    # a sweep's folder is its own kind: a sweep into a simulate folder is refused; one
+    # written before manifests existed is recognised by its parts
+    with output_folder(args.out or f"sweep-{sweep.name}", f"sweep {sweep.name}",
+                       force=args.force, accepts=("points", "results.parquet")) as out:
+        try:
+            with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                          TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
+                          console=progress_console) as progress:
+                task = progress.add_task(f"sweep {sweep.name}", total=None)
 
-        def report(done: int, total: int) -> None:
-            progress.update(task, completed=done, total=total)
+                def report(done: int, total: int) -> None:
+                    progress.update(task, completed=done, total=total)
 
-        outcome = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers,
-                            progress=report)
-    table = ResultStore(out, sweep).table()
-    axes = list(sweep.axis_values)
-    summary = summarize(columns_of(table), axes, list(sweep.spec.metrics), sweep.spec.holds)
-    write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
-    write_text(out / "report.md", render_sweep_report(summary, sweep.name, sweep.digest))
-    save_sweep_figure(summary, out / "sweep.png")
+                outcome = run_sweep(sweep, out.path, scheduler=args.scheduler,
+                                    workers=args.workers, progress=report)
+        except KeyboardInterrupt as stop:
+            signum = getattr(stop, "signum", signal.SIGINT)
+            kept = len(ResultStore(out.path, sweep).done())
+            command = " ".join(["cmmsd", *sys.argv[1:]]) if sys.argv[1:] else "cmmsd sweep ..."
+            print(f"cmmsd: sweep stopped by {signal.Signals(signum).name}: {kept} of "
+                  f"{len(sweep.points)} points are kept in {out.path}; run `{command}` again "
+                  "to resume (finished points are not recomputed)", file=sys.stderr)
+            return 128 + signum
+        table = ResultStore(out.path, sweep).table()
+        axes = list(sweep.axis_values)
+        summary = summarize(columns_of(table), axes, list(sweep.spec.metrics), sweep.spec.holds)
+        from .io.results import software_versions
+
+        summary["software"] = software_versions()
+        write_text(out.file("summary.json"), json.dumps(summary, indent=1) + "\n")
+        write_text(out.file("report.md"), render_sweep_report(summary, sweep.name, sweep.digest))
+        save_sweep_figure(summary, out.file("sweep.png"))
+        out.file("results.parquet")
+        out.file("points")
+    if args.json:
+        _print_json({"sweep": sweep.name, "computed": outcome.computed,
+                     "done_before": outcome.skipped, "failed": outcome.failed,
+                     "seconds": outcome.seconds, "warnings": list(outcome.warnings),
+                     "summary": summary})
+        return 0
     shown = Table(title=f"sweep {sweep.name}: {outcome.computed} computed, {outcome.skipped} "
                         f"done before, {outcome.failed} failed, {outcome.seconds:.1f} s")
     metrics = list(sweep.spec.metrics)[:4]
+    from .sweep.summary import metric_unit
+
     shown.add_column(axes[0] if axes else "all")
     for m in metrics:
-        shown.add_column(m, justify="right")
+        shown.add_column(_label(f"{m} [{metric_unit(m)}]" if metric_unit(m) else m),
+                         justify="right")
     for row in (summary["axes"][axes[0]] if axes else []):
-        shown.add_row(str(row["value"]), *["-" if not row[m]["n"] else f"{row[m]['mean']:.4g}"
-                                           for m in metrics])
-    Console().print(shown)
+        shown.add_row(_label(str(row["value"])),
+                      *["-" if not row[m]["n"] else f"{row[m]['mean']:.4g}" for m in metrics])
+    console.print(shown)
     for warning in outcome.warnings:
-        Console(stderr=True).print(f"warning: {warning}", markup=False)
-    Console().print(f"wrote {out / 'results.parquet'}, summary.json, report.md and sweep.png")
+        progress_console.print(f"warning: {warning}", markup=False)
+    console.print(f"wrote {out.path / 'results.parquet'}, summary.json, report.md and "
+                  "sweep.png", markup=False)
     return 0
 
 
+EXAMPLES = {
+    "reproduce": ["cmmsd reproduce", "cmmsd reproduce --quick --out results-quick",
+                  "cmmsd reproduce --drive ideal --seed 3 --out ideal --json > ideal.json"],
+    "simulate": ["cmmsd simulate --scenario robot --out robot",
+                 "cmmsd simulate --scenario paper --out paper",
+                 "cmmsd scenario show robot > my.toml && cmmsd simulate --scenario my.toml"],
+    "shaper": ["cmmsd shaper --kind zvd --freq 8.5 --damping 0.02",
+               "cmmsd shaper --kind ei --freq 40 --tolerance 0.03 --json"],
+    "resonance": ["cmmsd resonance arm.dat --period 0.01 --column 1 --input-column 0 "
+                  "--fmin 2 --fmax 30"],
+    "learn": ["cmmsd learn emps-session ../shared/data/emps/DATA_EMPS.mat",
+              "cmmsd learn axis2 trial1.csv --schema my-schema.json --masses 2 "
+              "--prior-masses 100 10 --stiffness 95000 --damping 80 --a-max 4",
+              "cmmsd learn axis2 trial2.csv            # the stored settings are used",
+              "cmmsd learn axis2 --reconfigure --bandwidth-hz 8   # recorded in the journal"],
+    "session": ["cmmsd session show axis2", "cmmsd session history axis2 --json",
+                "cmmsd session reset axis2"],
+    "sweep": ["cmmsd scenario show robustness > robustness.toml",
+              "cmmsd sweep robustness.toml --workers 2",
+              "cmmsd sweep robustness.toml --scheduler tcp://10.0.0.5:8786"],
+    "scenario": ["cmmsd scenario list", "cmmsd scenario show paper-axis",
+                 "cmmsd scenario check my.toml"],
+}
+
+
+def _command(commands, name: str, summary: str, description: str, epilog: str = ""):
+    """A subcommand with a one-line help, a description and examples in its --help."""
+    import textwrap
+
+    examples = "examples:\n" + "\n".join(f"  {line}" for line in EXAMPLES.get(name, ()))
+    return commands.add_parser(name, help=summary, description=textwrap.fill(description, 79),
+                               epilog=(textwrap.fill(epilog, 79) + "\n\n" if epilog else "")
+                               + examples,
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def _json_option(parser) -> None:
+    parser.add_argument("--json", action="store_true",
+                        help="print the results as JSON on stdout (the same numbers; "
+                             "progress and messages go to stderr)")
+
+
+def _force_option(parser) -> None:
+    parser.add_argument("--force", action="store_true",
+                        help="write into a folder that holds another command's output or "
+                             "files not written by cmmsd (the previous output's files, as "
+                             "its manifest lists them, are removed first)")
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     parser = argparse.ArgumentParser(prog="cmmsd", description=(
-        "Learning acceleration-feedback control of chained mass-spring-damper axes."))
-    commands = parser.add_subparsers(dest="command", required=True)
-    reproduce = commands.add_parser(
-        "reproduce", help="simulate the paper's Section V experiment; write figures, "
-                          "results.json and report.md")
+        "Learning acceleration-feedback control of chained mass-spring-damper axes: "
+        "simulate, reproduce the paper's Section V, learn from logs of real machines, "
+        "design shapers, sweep."), epilog="`cmmsd COMMAND --help` describes a command, "
+        "with examples. Units are SI throughout.")
+    parser.add_argument("--version", action="version", version=f"cmmsd {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    reproduce = _command(
+        commands, "reproduce", "simulate the paper's Section V experiment; write figures, "
+                               "results.json and report.md",
+        "Simulate the paper's Section V experiment on a realistic drive: the cascade "
+        "baselines, acceleration feedback with the initial and the learned masses, the "
+        "learning runs, the jerk tuning of eqs. (5)-(6). Writes report.md (read it first), "
+        "results.json (docs/results.md) and one PNG per figure into --out.")
     reproduce.add_argument("--out", default="results", help="output folder (default: results)")
     reproduce.add_argument("--seed", type=_seed, default=None,
                            help="seed of the noise (default: the scenario file's, or 0)")
@@ -380,10 +696,15 @@ def build_parser() -> argparse.ArgumentParser:
                                 "(default: the scenario's own drive)")
     reproduce.add_argument("--quick", action="store_true",
                            help="fewer learning iterations (for tests)")
+    _force_option(reproduce)
+    _json_option(reproduce)
     reproduce.set_defaults(handler=_reproduce)
-    simulate = commands.add_parser(
-        "simulate", help="simulate a named scenario; write figures of all axes, "
-                         "results.json and report.md")
+    simulate = _command(
+        commands, "simulate", "simulate a named scenario; write figures of all axes, "
+                              "results.json and report.md",
+        "Simulate one scenario: the Section V axis, the 3-axis pick-and-place cycle, or "
+        "the workspace study (the X axis learns a map of its masses and schedules moves "
+        "it never learned). Each scenario has its own output folder.")
     simulate.add_argument("--scenario", default="robot",
                           help="paper: the Section V axis; robot: the 3-axis pick-and-place "
                                "cycle (default); workspace: the X axis learns a map of its "
@@ -392,19 +713,31 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--out", default="simulation", help="output folder")
     simulate.add_argument("--seed", type=_seed, default=None,
                           help="seed of the noise (default: the scenario file's, or 0)")
+    _force_option(simulate)
+    _json_option(simulate)
     simulate.set_defaults(handler=_simulate)
-    shaper = commands.add_parser("shaper", help="design an input shaper: print its impulses "
-                                                "and write its sensitivity plot")
+    shaper = _command(commands, "shaper", "design an input shaper: print its impulses and "
+                                          "write its sensitivity plot",
+                      "Design an input shaper for one mode and print its impulses (time "
+                      "[s], amplitude); write the residual-vibration sensitivity plot.")
     shaper.add_argument("--kind", required=True,
                         choices=["zv", "zvd", "zvdd", "mzv", "ei", "2hump_ei", "3hump_ei"])
     shaper.add_argument("--freq", type=float, required=True, help="mode frequency [Hz]")
     shaper.add_argument("--damping", type=float, default=0.0, help="damping ratio [0, 1)")
     shaper.add_argument("--tolerance", type=float, default=0.05,
                         help="vibration tolerance of the EI shapers (default 0.05)")
-    shaper.add_argument("--out", default=".", help="folder of the sensitivity plot")
+    shaper.add_argument("--out", default="shapers",
+                        help="folder of the sensitivity plots (default: shapers)")
+    _force_option(shaper)
+    _json_option(shaper)
     shaper.set_defaults(handler=_shaper)
-    resonance = commands.add_parser(
-        "resonance", help="identify resonances (frequency, damping) in an accelerometer log")
+    resonance = _command(
+        commands, "resonance", "identify resonances (frequency, damping) in an "
+                               "accelerometer log",
+        "Identify the resonances of a measured signal: from its power spectral density "
+        "(output only) or, with --input-column, its frequency response. Prints frequency "
+        "[Hz] and damping ratio with standard deviations; writes the spectrum plot, one "
+        "per log and kind (spectrum_LOG_psd.png, spectrum_LOG_frf.png).")
     resonance.add_argument("log", help="numeric text table (whitespace or .csv), one column "
                                        "per signal")
     resonance.add_argument("--period", type=float, required=True, help="sampling period [s]")
@@ -414,27 +747,38 @@ def build_parser() -> argparse.ArgumentParser:
     resonance.add_argument("--fmin", type=float, default=1.0, help="lowest frequency [Hz]")
     resonance.add_argument("--fmax", type=float, default=None, help="highest frequency [Hz]")
     resonance.add_argument("--modes", type=int, default=3, help="modes to report at most")
-    resonance.add_argument("--out", default=".", help="folder of the spectrum plot")
+    resonance.add_argument("--out", default="resonances",
+                           help="folder of the spectrum plots (default: resonances)")
+    _force_option(resonance)
+    _json_option(resonance)
     resonance.set_defaults(handler=_resonance)
-    learn = commands.add_parser("learn", help="ingest trial logs into a persistent learning "
-                                              "session; write the learned parameters",
-                                epilog="exit status: 0 learned and the controller written; 2 "
-                                       "an error (nothing of the failing log recorded); 3 the "
-                                       "logs were learned but the new controller was refused "
-                                       "(unstable, or beyond the change budget): "
-                                       "parameters.json keeps the last one that passed")
-    learn.add_argument("session", help="session folder (created on first use)")
-    learn.add_argument("logs", nargs="+", help="trial logs (.mat, .csv, .h5)")
-    learn.add_argument("--schema", default="emps",
-                       help="built-in log schema name or a schema .json (default: emps)")
-    learn.add_argument("--masses", type=int, default=1, help="masses of the chain (default 1)")
-    learn.add_argument("--no-friction", action="store_true",
+    learn = _command(
+        commands, "learn", "ingest trial logs into a persistent learning session; write "
+                           "the learned parameters",
+        "Ingest trial logs into a learning session folder: the masses (and friction) are "
+        "learned across logs and parameters.json gets the controller to apply. The first "
+        "call creates the session with the options given, and fixes them: later calls use "
+        "the stored settings, refuse options that differ (showing the difference) unless "
+        "--reconfigure, and never count a log twice. No folder is made by a call whose "
+        "first log fails.",
+        "exit status: 0 learned and the controller written; 2 an error (nothing of the "
+        "failing log recorded); 3 the logs were learned but the new controller was refused "
+        "(unstable, or beyond the change budget): parameters.json keeps the last one that "
+        "passed")
+    learn.add_argument("session", help="session folder (created by the first log learned)")
+    learn.add_argument("logs", nargs="*", help="trial logs (.mat, .csv, .h5)")
+    learn.add_argument("--schema", default=None,
+                       help="built-in log schema name or a schema .json, copied into the "
+                            "session (new session default: emps)")
+    learn.add_argument("--masses", type=_positive_int, default=None,
+                       help="masses of the chain (new session default 1)")
+    learn.add_argument("--no-friction", action="store_const", const=True, default=None,
                        help="the paper's model: no friction terms")
     learn.add_argument("--prior-masses", type=float, nargs="+", default=None,
-                       help="prior masses [kg] (default 100 each)")
-    learn.add_argument("--bandwidth-hz", type=float, default=10.0,
+                       help="prior masses [kg] (new session default 100 each)")
+    learn.add_argument("--bandwidth-hz", type=float, default=None,
                        help="acceleration-feedback bandwidth [Hz] of the controller written "
-                            "(default 10)")
+                            "(new session default 10)")
     learn.add_argument("--a-max", type=float, default=None,
                        help="planner acceleration [m/s^2], for the eq. (6) jerk")
     learn.add_argument("--stiffness", type=float, nargs="+", default=None,
@@ -445,20 +789,50 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the machine really changed: let the masses move beyond the "
                             "session's change budget from its anchor (recorded; the new "
                             "estimate becomes the anchor)")
+    learn.add_argument("--reconfigure", action="store_true",
+                       help="change the stored settings to the options given (only how logs "
+                            "are read and the controller written: --schema, --bandwidth-hz, "
+                            "--a-max, --stiffness, --damping); recorded in the journal")
     learn.add_argument("--settings", default=None,
                        help="session settings from a scenario file (.toml, kind learn) or "
-                            "built-in name, instead of the options above")
-    sweep = commands.add_parser("sweep", help="run a sweep of learning runs (a sweep file), "
-                                              "locally or on a Dask cluster; resumable")
+                            "built-in name, instead of the options above (not with them)")
+    _json_option(learn)
+    learn.set_defaults(handler=_learn)
+    session = _command(commands, "session", "inspect a learning session, or set it aside",
+                       "Inspect a learning session (its stored settings, estimate, "
+                       "controller, the logs it learned and its journal), or reset it: the "
+                       "state is moved aside into reset-TIME/ so the next `cmmsd learn` "
+                       "starts anew there.")
+    session_commands = session.add_subparsers(dest="action", required=True, metavar="ACTION")
+    for action, summary, handler in (
+            ("show", "settings, estimate and controller", _session_show),
+            ("history", "the logs learned, in order, and the journal", _session_history),
+            ("reset", "move the state aside into reset-TIME/; nothing is deleted",
+             _session_reset)):
+        sub = session_commands.add_parser(action, help=summary, description=summary)
+        sub.add_argument("session", help="session folder")
+        if action != "reset":
+            _json_option(sub)
+        sub.set_defaults(handler=handler)
+    sweep = _command(commands, "sweep", "run a sweep of learning runs (a sweep file), "
+                                        "locally or on a Dask cluster; resumable",
+                     "Run every point of a sweep file on local processes or a Dask cluster. "
+                     "Each finished task is written at once: Ctrl-C or SIGTERM stops within "
+                     "2 s (exit 130 or 143), keeps what finished, and the same command "
+                     "resumes.")
     sweep.add_argument("spec", help="sweep file (.toml, kind sweep) or built-in name")
     sweep.add_argument("--out", default=None, help="results folder (default: sweep-NAME)")
     sweep.add_argument("--scheduler", default=None,
                        help="Dask scheduler address (tcp://host:port); default: local processes")
     sweep.add_argument("--workers", type=_positive_int, default=None,
                        help="local worker processes (default: the CPUs)")
+    _force_option(sweep)
+    _json_option(sweep)
     sweep.set_defaults(handler=_sweep)
-    scenario = commands.add_parser("scenario", help="the built-in scenarios as TOML files")
-    scenario_commands = scenario.add_subparsers(dest="action", required=True)
+    scenario = _command(commands, "scenario", "the built-in scenarios as TOML files",
+                        "List, print and check scenario files: every command's inputs as "
+                        "TOML, validated before any work.")
+    scenario_commands = scenario.add_subparsers(dest="action", required=True, metavar="ACTION")
     scenario_commands.add_parser("list", help="the built-in scenarios").set_defaults(
         handler=_scenario_list)
     show = scenario_commands.add_parser("show", help="print a built-in scenario as TOML")
@@ -467,21 +841,10 @@ def build_parser() -> argparse.ArgumentParser:
     check = scenario_commands.add_parser("check", help="parse and validate a scenario file")
     check.add_argument("file")
     check.set_defaults(handler=_scenario_check)
-    learn.set_defaults(handler=_learn)
     return parser
 
 
 LEARN_REFUSED = 3  # cmmsd learn: the logs were learned, but the new controller was refused
-
-
-def writable_folder(folder: Path) -> Path:
-    """Create the output folder and prove it writable before any long computation."""
-    import tempfile
-
-    folder.mkdir(parents=True, exist_ok=True)  # OSError: reported in one line by main()
-    with tempfile.NamedTemporaryFile(dir=folder, prefix=".cmmsd-probe-"):
-        pass
-    return folder
 
 
 def _integer_at_least(low: int):
@@ -504,8 +867,15 @@ _positive_int = _integer_at_least(1)
 def main(argv: list[str] | None = None) -> int:
     """Every failure the user can cause ends here as one line ``cmmsd: error: ...`` and
     exit status 2: the project's typed errors, and the operating system's (a folder
-    that is a file, a read-only or full disk, a permission); Ctrl-C exits with 130."""
+    that is a file, a read-only or full disk, a permission); Ctrl-C exits with 130 and
+    SIGTERM with 143, without a traceback."""
     args = build_parser().parse_args(argv)
+    previous = None
+    if hasattr(signal, "SIGTERM"):
+        try:
+            previous = signal.signal(signal.SIGTERM, _raise_stopped)
+        except ValueError:  # not the main thread (main() called from a thread)
+            previous = None
     try:
         return args.handler(args)
     except CmmsdError as error:
@@ -520,9 +890,14 @@ def main(argv: list[str] | None = None) -> int:
                 20: " (a path component is a file, not a folder)"}.get(error.errno, "")
         print(f"cmmsd: error: {where}{reason}{hint}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("cmmsd: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as stop:
+        signum = getattr(stop, "signum", signal.SIGINT)
+        print(f"cmmsd: stopped by {signal.Signals(signum).name}; files written so far are "
+              "complete (every write is atomic)", file=sys.stderr)
+        return 128 + signum
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ def test_resonance_on_the_measured_arm(tmp_path):
         timeout=300)
     assert completed.returncode == 0, completed.stderr
     assert "12.5" in completed.stdout
-    assert (tmp_path / "spectrum_robot_arm.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "spectrum_robot_arm_frf.png").read_bytes()[:4] == b"\x89PNG"
 
 
 @needs_shared_data

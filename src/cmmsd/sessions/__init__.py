@@ -4,8 +4,12 @@ Domain logic, not a file format: the session's state and history, the stability 
 of the controller it writes, and its recovery and locking (``cmmsd.io`` holds the
 formats and the atomic files it uses)."""
 
-from .session import (Session, SessionError, SessionSettings, ingest, open_session, save,
+from .session import (RECONFIGURABLE, Session, SessionError, SessionSettings,
+                      SettingsDifferError, describe, has_state, ingest, open_session,
+                      parameter_unit, read_schema_document, reconfigure, reset_session, save,
                       write_parameters)
 
-__all__ = ["Session", "SessionError", "SessionSettings", "ingest", "open_session", "save",
+__all__ = ["RECONFIGURABLE", "Session", "SessionError", "SessionSettings",
+           "SettingsDifferError", "describe", "has_state", "ingest", "open_session",
+           "parameter_unit", "read_schema_document", "reconfigure", "reset_session", "save",
            "write_parameters"]

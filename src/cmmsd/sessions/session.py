@@ -456,7 +456,7 @@ def _open_session(folder: Path, settings: SessionSettings | None) -> Session:
     if folder.is_dir():
         from ..io.outputs import _user_entries
 
-        entries = _user_entries(folder)
+        entries = [e for e in _user_entries(folder) if not e.startswith("reset-")]
         if entries:
             raise SessionError("session", str(folder), f"is not a session folder and not "
                                f"empty ({', '.join(entries[:5])}); give a new or empty folder")
@@ -670,3 +670,53 @@ def write_parameters(session: Session) -> Path:
 
     with exclusive(session.folder, "session"):
         return write_text(session.folder / "parameters.json", json.dumps(data, indent=2) + "\n")
+
+
+PARAMETER_UNITS = {"viscous": "N s/m", "coulomb": "N", "offset": "N"}
+
+
+def parameter_unit(name: str) -> str:
+    """The SI unit of a learned parameter: masses (m1, M[node]1) in kg, friction terms."""
+    if name in PARAMETER_UNITS:
+        return PARAMETER_UNITS[name]
+    return "kg" if name.startswith(("m", "M[")) else ""
+
+
+def describe(session: Session) -> dict:
+    """What ``cmmsd session show`` prints: settings, estimate with units and standard
+    deviations, the controller applied, the anchor (plain data, for ``--json``)."""
+    state = session.estimator.state
+    settings = session.settings.to_dict()
+    if settings["schema_document"] is not None:
+        settings["schema_document"] = "(copied into the session)"
+    return {"folder": str(session.folder), "logs": len(session.history),
+            "settings": settings,
+            "parameters": [{"name": n, "unit": parameter_unit(n), "estimate": float(v),
+                            "std": float(sd)}
+                           for n, v, sd in zip(state.names, state.mean, state.std)],
+            "controller": session.applied, "anchor": session.anchor,
+            "warnings": list(session.warnings)}
+
+
+def reset_session(folder: str | os.PathLike[str]) -> Path:
+    """Set a session aside so the next ``cmmsd learn`` starts a new one there (with new
+    settings): its state, parameters, report and figure move, under the lock, into
+    ``reset-<time>/`` in the folder. Nothing is deleted."""
+    import time
+
+    folder = Path(folder)
+    if not has_state(folder):
+        raise SessionError("session", str(folder), "holds no session to reset")
+    with exclusive(folder, "session"):
+        archive = folder / f"reset-{time.strftime('%Y%m%dT%H%M%S')}"
+        n = 1
+        while archive.exists():
+            archive = folder / f"reset-{time.strftime('%Y%m%dT%H%M%S')}-{n}"
+            n += 1
+        archive.mkdir()
+        for name in (STATE, PREVIOUS, ".state.next.json", "parameters.json", "report.md",
+                     "convergence.png"):
+            if (folder / name).exists():
+                os.replace(folder / name, archive / name)
+        _fsync_directory(folder)
+    return archive

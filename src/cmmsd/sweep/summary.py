@@ -9,6 +9,18 @@ import math
 import numpy as np
 
 
+METRIC_UNITS = {"mass_error": "-", "jerk_error": "-", "learned_jerk": "m/s^3",
+                "true_jerk": "m/s^3", "iterations_to_2pct": "iterations", "rise_time": "s",
+                "cycle_time": "s", "residual_vibration": "m", "rms_tracking_error": "m",
+                "refused_updates": "count", "learned_m1": "kg", "learned_m2": "kg",
+                "elapsed": "s"}
+
+
+def metric_unit(metric: str) -> str:
+    """The SI unit of a sweep metric ("-" for a relative error; "" when not known)."""
+    return METRIC_UNITS.get(metric, "")
+
+
 def columns_of(table) -> dict[str, np.ndarray]:
     """A pyarrow table as numpy columns (strings as object arrays)."""
     out = {}
