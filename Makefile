@@ -27,6 +27,7 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/run.py
 	$(BIN)/python bench/sweep.py
 	$(BIN)/python bench/guard.py
+	$(BIN)/python bench/cli_startup.py
 
 fuzz: $(VENV)/.installed-test
 	$(BIN)/python bench/fuzz.py

@@ -316,6 +316,24 @@ def _requested_settings(args: argparse.Namespace, stored):
     return dataclasses.replace(stored, **given)
 
 
+def _differences(args: argparse.Namespace, stored) -> list[tuple[str, object, object]]:
+    """(setting, stored, asked) for every setting this call asks differently of an
+    existing session; a schema file is compared by its content."""
+    from .sessions import read_schema_document
+
+    if args.settings is not None:
+        return stored.difference(_requested_settings(args, stored).with_schema_copied())
+    current = stored.comparable()
+    differences = []
+    for setting, value in _given_settings(args).items():
+        if setting == "log_schema" and str(value).endswith(".json"):
+            value = read_schema_document(value)
+        asked = list(value) if isinstance(value, tuple) else value
+        if current.get(setting) != asked:
+            differences.append((setting, current.get(setting), asked))
+    return differences
+
+
 def _learn(args: argparse.Namespace) -> int:
     import contextlib
 
@@ -336,22 +354,19 @@ def _learn(args: argparse.Namespace) -> int:
         session = open_session(folder, None if existing else _requested_settings(args, None))
         changes = []
         if existing:
-            try:
-                requested = _requested_settings(args, session.settings)
-            except SessionError as error:
-                if args.reconfigure or error.name == "--settings":
-                    raise
-                # the options cannot even form settings with the stored ones: they differ
-                given = _given_settings(args)
-                stored = session.settings.to_dict()
-                raise SettingsDifferError(folder, [(k, stored.get(k), v) for k, v in
-                                                   given.items() if stored.get(k) != v]) \
-                    from None
-            differences = session.settings.difference(requested.with_schema_copied())
+            differences = _differences(args, session.settings)
             if differences and not args.reconfigure:
                 raise SettingsDifferError(folder, differences)
             if differences:
-                changes = reconfigure(session, requested)
+                from .sessions import RECONFIGURABLE
+
+                fixed = [name for name, _, _ in differences if name not in RECONFIGURABLE]
+                if fixed:
+                    raise SessionError("--reconfigure", ", ".join(_option_of(n) for n in fixed),
+                                       "cannot change on an existing session: they define "
+                                       "what its learned state means; start a new session "
+                                       "(another folder, or `cmmsd session reset`)")
+                changes = reconfigure(session, _requested_settings(args, session.settings))
         elif args.reconfigure:
             raise SessionError("--reconfigure", str(folder), "needs an existing session; "
                                "a new one takes its settings from the options as given")

@@ -53,3 +53,12 @@ class ExperimentError(ParameterError):
 def _short_repr(value: Any) -> str:
     text = repr(value)
     return text if len(text) <= 120 else text[:117] + "..."
+
+
+class MissingDependencyError(CmmsdError, ImportError):
+    """An optional library a function needs is not installed; names the extra."""
+
+    def __init__(self, function: str, module: str, extra: str) -> None:
+        self.function, self.module, self.extra = function, module, extra
+        super().__init__(f"{function} needs the optional package {module!r}, which is not "
+                         f"installed: pip install '{extra}' (or pip install {module})")

@@ -76,9 +76,11 @@ class Chain:
         ``(x_1..x_N, v_1..v_N)``, input u [N], outputs all positions and velocities."""
         try:
             import control
-        except ImportError as error:  # optional dependency
-            raise ImportError("Chain.to_statespace needs python-control: "
-                              "pip install control") from error
+        except ImportError:  # optional dependency: the extra cmmsd[control]
+            from ..errors import MissingDependencyError
+
+            raise MissingDependencyError("Chain.to_statespace()", "control",
+                                         "cmmsd[control]") from None
         a, b = self.state_space()
         n = self.n_masses
         names = [f"x{i + 1}" for i in range(n)] + [f"v{i + 1}" for i in range(n)]

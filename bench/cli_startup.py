@@ -1,0 +1,38 @@
+"""How long `cmmsd --help` takes, against the bare interpreter and against importing the
+numerical core (what the CLI did before its imports were made lazy): `make bench`.
+
+Each command runs in a fresh process (what a user's shell does), best of 10 after a
+warm-up. Issue 12's target: `cmmsd --help` under 0.3 s.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+
+def best(command: list[str], runs: int = 10) -> float:
+    subprocess.run(command, capture_output=True, check=True)  # warm the file cache
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        subprocess.run(command, capture_output=True, check=True)
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def main() -> None:
+    python = sys.executable
+    bare = best([python, "-c", "pass"])
+    help_ = best([python, "-m", "cmmsd", "--help"])
+    core = best([python, "-c", "import cmmsd.sim, cmmsd.control, cmmsd.learning, rich"])
+    print(f"python -c pass          {bare * 1e3:7.1f} ms")
+    print(f"cmmsd --help            {help_ * 1e3:7.1f} ms  ({help_ / bare:.1f}x the bare "
+          f"interpreter; target < 300 ms: {'met' if help_ < 0.3 else 'MISSED'})")
+    print(f"import the core + rich  {core * 1e3:7.1f} ms  (what --help cost when the CLI "
+          f"imported eagerly: {core / help_:.1f}x)")
+
+
+if __name__ == "__main__":
+    main()
