@@ -337,7 +337,6 @@ def _differences(args: argparse.Namespace, stored) -> list[tuple[str, object, ob
 def _learn(args: argparse.Namespace) -> int:
     import contextlib
 
-    from rich.table import Table
 
     from .io.locking import exclusive
     from .sessions import (SessionError, SettingsDifferError, describe, has_state, ingest,
@@ -397,13 +396,8 @@ def _learn(args: argparse.Namespace) -> int:
                       f"{result['log']}", markup=False)
     for mismatch in summary["mismatches"]:
         console.print(f"[red]model mismatch:[/red] {_label(mismatch)}")
-    table = Table(title=f"Session {args.session} ({len(session.history)} logs)")
-    for column in ("parameter", "unit", "estimate", "std"):
-        table.add_column(column, justify="left" if column != "estimate" and column != "std"
-                         else "right")
-    for row in summary["parameters"]:
-        table.add_row(row["name"], row["unit"], f"{row['estimate']:.4f}", f"{row['std']:.2g}")
-    console.print(table)
+    _print_parameters(console, f"Session {args.session} ({len(session.history)} logs)",
+                      summary)
     if applied is not None and "derivative_gain" in applied:
         jerk = "none" if applied.get("jerk") is None else f"{applied['jerk']:.3f} m/s^3"
         console.print(f"controller: k1 {applied['derivative_gain']:.6g} N s/m, "
@@ -420,6 +414,7 @@ def _learn(args: argparse.Namespace) -> int:
 
 def _write_learning_report(session) -> None:
     from .io import write_text
+    from .sessions import parameter_unit
     from .plotting import save_convergence_figure
 
     lines = [f"# Learning session {session.folder.name}", "",
@@ -442,9 +437,42 @@ def _write_learning_report(session) -> None:
     for entry in session.history:
         for event in entry.get("events", []):
             lines += [f"- {entry['log']}: {event}"]
+    from .sessions.session import uncertainty_report
+
+    uncertainty = uncertainty_report(session)
+    lines += ["", f"Standard deviations: {uncertainty['method']}.", ""]
+    lines += [f"- {name}: {session.estimator.state.as_dict()[name]:.4f} +- {std:.2g} "
+              f"{parameter_unit(name)} (if residuals were independent: "
+              f"{uncertainty['model_std'][name]:.2g})" for name, std in uncertainty["std"].items()]
+    for pair in uncertainty["correlated"]:
+        lines += [f"- **ill-conditioned**: {pair['note']}"]
+    for entry in session.history:
+        if entry.get("mismatch"):
+            lines += [f"- **model mismatch** at {entry['log']}: {entry['mismatch']}"]
     lines += ["", "![convergence](convergence.png)", ""]
     save_convergence_figure(session.history, session.folder / "convergence.png")
     write_text(session.folder / "report.md", "\n".join(lines))
+
+
+def _print_parameters(console, title: str, summary: dict) -> None:
+    """The learned parameters with units, the std that is reported and the one that
+    independent residuals would give, then what the std rests on and the pairs that
+    only their combination determines."""
+    from rich.table import Table
+
+    table = Table(title=title)
+    table.add_column("parameter")
+    table.add_column("unit")
+    for column in ("estimate", "std", "std if residuals independent"):
+        table.add_column(column, justify="right")
+    for row in summary["parameters"]:
+        table.add_row(row["name"], row["unit"], f"{row['estimate']:.4f}", f"{row['std']:.2g}",
+                      f"{row['model_std']:.2g}")
+    console.print(table)
+    uncertainty = summary["uncertainty"]
+    console.print(f"std: {uncertainty['method']}", markup=False)
+    for pair in uncertainty["correlated"]:
+        console.print(f"[yellow]ill-conditioned:[/yellow] {_label(pair['note'])}")
 
 
 def _session_show(args: argparse.Namespace) -> int:
@@ -465,12 +493,7 @@ def _session_show(args: argparse.Namespace) -> int:
     for key, value in summary["settings"].items():
         settings.add_row(key, _label(str(value)))
     console.print(settings)
-    table = Table(title=f"learned from {summary['logs']} logs")
-    for column in ("parameter", "unit", "estimate", "std"):
-        table.add_column(column)
-    for row in summary["parameters"]:
-        table.add_row(row["name"], row["unit"], f"{row['estimate']:.4f}", f"{row['std']:.2g}")
-    console.print(table)
+    _print_parameters(console, f"learned from {summary['logs']} logs", summary)
     console.print(f"controller: {summary['controller']}", markup=False)
     return 0
 

@@ -123,6 +123,19 @@ def test_session_show_and_reset(two_mass_session, tmp_path):
     assert json.loads((folder / "parameters.json").read_text())["logs"] == ["b.csv"]
 
 
+def test_an_ill_conditioned_pair_is_named_with_its_correlation(two_mass_session):
+    """A move one way only: Coulomb friction and an offset are one regressor (a
+    simulated log gave 6.79 +- 710 N for each, condition number 7e8, unflagged)."""
+    folder, _ = two_mass_session
+    shown = cmmsd("session", "show", folder)
+    assert "ill-conditioned: coulomb and offset are correlated -1.0000" in \
+        " ".join(shown.stdout.split())
+    summary = json.loads(cmmsd("session", "show", folder, "--json").stdout)
+    pairs = [c["pair"] for c in summary["uncertainty"]["correlated"]]
+    assert ["coulomb", "offset"] in pairs
+    assert "ill-conditioned" in (folder / "report.md").read_text()
+
+
 def test_an_impossible_bandwidth_says_no_controller_exists(tmp_path):
     learned = cmmsd("learn", tmp_path / "s", section_v_log(tmp_path, "a.csv", 1), "--schema",
                     two_mass_schema(tmp_path, unit_checks=False), "--masses", "2",

@@ -158,6 +158,7 @@ class PooledLearner:
                                "a change of the masses is assumed; their covariance is reset")
             self.estimator.state = dataclasses.replace(
                 previous, information=self._forget_masses(previous.information))
+        self.last_equations = (observation, force)  # what this trial taught, for its own fit
         state = self.estimator.update(observation, force)
         k = self.n_mass_parameters
         masses = state.mean[:k].copy()

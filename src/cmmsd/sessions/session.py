@@ -39,6 +39,8 @@ from ..errors import CmmsdError, ParameterError
 from ..validation import float_tuple, non_negative, positive
 from ..learning import (FrictionTerms, MassMapLearner, PooledEstimator, PooledLearner,
                         PooledState, StabilityGuard, identification_signals, jerk_from_masses)
+from ..learning.uncertainty import (BLOCKS, MISMATCH_PROBABILITY, PooledUncertainty,
+                                    consistency, correlated_pairs, pool, sandwich_fit)
 from ..io.atomic import _fsync_directory, atomic_path
 from ..io.locking import FolderLockedError, exclusive
 from ..io.logs import LogSchema, builtin_schema, check_log_file, read_log
@@ -552,24 +554,110 @@ def ingest(session: Session, log: str | os.PathLike[str], accept_change: bool = 
         state = session.estimator.state
         entry["events"] = list(learner.events)
         entry["equations"] = int(state.n_equations - before)
+        equations = getattr(learner, "last_equations", None) if not session.settings.has_map \
+            else None  # a map's rows are its nodes: one log does not determine them all
     else:
         observation, names, force = identification_signals(
             trial, session.settings.terms(), cutoff=session.settings.cutoff,
             decimation=session.settings.decimation)
         state = session.estimator.update(observation, force)
         entry["equations"] = int(force.size)
+        equations = (observation, force)
     if entry["equations"] == 0:
         # nothing was learned: recording the log as ingested would hide it for good
         raise SessionError(path.name, "0 equations", "taught the session nothing (every "
                            "sample was left out: see the events above, the schema's "
                            "signals and scales); it is not recorded as ingested")
     entry["parameters"] = state.as_dict()
+    if equations is not None and len(equations[1]):
+        _check_against_the_session(session, entry, *equations)
     session.history.append(entry)
     if accept_change:
         entry["accept_change"] = True
     session.applied = _controller(session, accept_change)
     save(session)
     return True
+
+
+def _check_against_the_session(session: Session, entry: dict, observation, force) -> None:
+    """The log's own fit with its sandwich covariance (kept in the entry), and whether
+    it agrees with what the logs before it taught (``cmmsd.learning.uncertainty``): a
+    disagreement beyond both uncertainties is a model mismatch, recorded in the entry."""
+    fit = sandwich_fit(observation, force)
+    names = list(session.estimator.state.names)
+    if fit is None:
+        entry["own_fit"] = None  # the log alone does not determine every parameter
+        return
+    entry["own_fit"] = {"mean": fit.mean.tolist(), "covariance": fit.covariance.tolist(),
+                        "inflation": fit.inflation.tolist(),
+                        "residual_std": fit.residual_std}
+    before = robust_uncertainty(session)
+    if before is None:
+        return
+    check = consistency(fit.mean, fit.covariance, before.mean, before.scaled_covariance)
+    entry["consistency"] = {"chi2": check.chi2, "dof": check.dof,
+                            "probability": check.probability}
+    if check.probability < MISMATCH_PROBABILITY:
+        worst = names[check.worst]
+        unit = parameter_unit(worst)
+        entry["mismatch"] = (
+            f"this log's own estimate disagrees with the {len(session.history)} before it "
+            f"beyond both uncertainties (chi-square {check.chi2:.3g} on {check.dof} degrees "
+            f"of freedom, probability {check.probability:.2g}); most of all {worst}: "
+            f"{fit.mean[check.worst]:.4g} +- {fit.std[check.worst]:.2g} {unit} against "
+            f"{before.mean[check.worst]:.4g} +- {before.std[check.worst]:.2g} {unit} "
+            f"({check.worst_sigmas:.1f} standard deviations). The model does not explain "
+            "both (a friction law, a mode, a sensor, or a changed machine); the pooled "
+            "standard deviations are scaled by the logs' scatter")
+
+
+def robust_uncertainty(session: Session) -> PooledUncertainty | None:
+    """The logs' own fits pooled with the prior (sandwich covariances, Birge-scaled), or
+    None when no log determined its own fit (a map session, or logs that do not excite
+    every parameter)."""
+    fits = [(np.array(e["own_fit"]["mean"]), np.array(e["own_fit"]["covariance"]))
+            for e in session.history if e.get("own_fit")]
+    if not fits:
+        return None
+    prior = session.settings.new_learner()
+    state = (prior.estimator if prior is not None else session.settings.new_estimator()).state
+    if len(state.mean) != len(fits[0][0]):
+        return None
+    return pool(fits, state.mean, state.information)
+
+
+def uncertainty_report(session: Session) -> dict:
+    """What the reported standard deviations are and what they rest on, for
+    parameters.json and the CLI: the sandwich-and-Birge std where the logs determine
+    their own fits, the information-based one otherwise; the pairs only their
+    combination determines."""
+    state = session.estimator.state
+    names = list(state.names)
+    robust = robust_uncertainty(session)
+    model_std = state.std
+    if robust is None:
+        std, covariance = model_std, state.covariance
+        method = ("information-based (independent residuals of variance measurement_std^2): "
+                  "no log determined its own fit, so no sandwich estimate exists")
+    else:
+        std = np.maximum(robust.std, model_std)
+        covariance = robust.scaled_covariance
+        method = (f"sandwich (batch means over {BLOCKS} blocks per log) pooled over "
+                  f"{sum(bool(e.get('own_fit')) for e in session.history)} logs, each "
+                  "parameter's scaled by the Birge ratio of the logs' scatter where above 1 "
+                  f"(largest {robust.birge_ratio:.3g}; joint chi-square {robust.chi2:.3g} "
+                  f"on {robust.dof} degrees of freedom); never below the "
+                  "information-based std")
+    pairs = correlated_pairs(covariance, names)
+    return {"std": dict(zip(names, map(float, std))),
+            "model_std": dict(zip(names, map(float, model_std))), "method": method,
+            "birge_ratios": None if robust is None else dict(
+                zip(names, map(float, robust.birge_ratios))),
+            "correlated": [{"pair": [a, b], "correlation": rho,
+                            "note": f"{a} and {b} are correlated {rho:+.4f}: only their "
+                                    "combination is determined by these logs"}
+                           for a, b, rho in pairs],
+            "mismatches": [e["log"] for e in session.history if e.get("mismatch")]}
 
 
 def _controller(session: Session, accept_change: bool = False) -> dict | None:
@@ -623,7 +711,9 @@ def _controller(session: Session, accept_change: bool = False) -> dict | None:
                                session.history[-1]["period"])
         accepted = None if session.applied is None else session.applied.get("masses")
         references = [] if anchor is None or accept_change else [anchor["masses"]]
-        reason = guard.refusal(masses, state.std[:n], accepted, references)
+        believed = uncertainty_report(session)["std"]  # the sandwich std, not 1/information
+        spread = np.array([believed[name] for name in state.names[:n]])
+        reason = guard.refusal(masses, spread, accepted, references)
         if reason is not None:
             return refuse(reason)
         checked = [guard.describe(n)]
@@ -651,9 +741,11 @@ def write_parameters(session: Session) -> Path:
     """``parameters.json``: what the controller needs, with standard deviations."""
     state = session.estimator.state
     n = session.settings.n_masses
+    uncertainty = uncertainty_report(session)
     data = {"masses": [float(x) for x in state.mean[:n]],
             "parameters": state.as_dict(),
-            "std": dict(zip(state.names, (float(x) for x in state.std))),
+            "std": uncertainty["std"],
+            "uncertainty": uncertainty,
             "condition_number": session.estimator.condition_number(),
             "controller": session.applied,
             "state_sha256": session.seen,  # the state these numbers come from
@@ -686,14 +778,17 @@ def describe(session: Session) -> dict:
     """What ``cmmsd session show`` prints: settings, estimate with units and standard
     deviations, the controller applied, the anchor (plain data, for ``--json``)."""
     state = session.estimator.state
+    uncertainty = uncertainty_report(session)
     settings = session.settings.to_dict()
     if settings["schema_document"] is not None:
         settings["schema_document"] = "(copied into the session)"
     return {"folder": str(session.folder), "logs": len(session.history),
             "settings": settings,
             "parameters": [{"name": n, "unit": parameter_unit(n), "estimate": float(v),
-                            "std": float(sd)}
-                           for n, v, sd in zip(state.names, state.mean, state.std)],
+                            "std": uncertainty["std"][n],
+                            "model_std": uncertainty["model_std"][n]}
+                           for n, v in zip(state.names, state.mean)],
+            "uncertainty": uncertainty,
             "controller": session.applied, "anchor": session.anchor,
             "warnings": list(session.warnings)}
 
