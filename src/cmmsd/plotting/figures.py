@@ -45,8 +45,10 @@ def plot_reference(moves: list[Move], ax=None):
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position [mm]")
     other.set_ylabel("acceleration [m/s$^2$]")
-    ax.legend(loc="upper left", fontsize=8)
-    other.legend(loc="lower right", fontsize=8)
+    # one legend for both axes, below the plot: inside, it covers the moves' ends
+    handles = ax.get_legend_handles_labels()[0] + other.get_legend_handles_labels()[0]
+    ax.legend(handles, [h.get_label() for h in handles], loc="upper center",
+              bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8, frameon=False)
     ax.set_title("Reference trajectory (Fig. 4)")
     return ax
 
@@ -77,11 +79,14 @@ def _plot_positions(runs: list[tuple[Run, str, str]], mass: int, tolerance: floa
     ax.axhspan(-tolerance * 1e3, tolerance * 1e3, color="0.85", zorder=0,
                label=f"$\\pm${tolerance * 1e3:g} mm")
     ax.set_xlim(end - window, end + 2 * window)
-    # at least 6 bands each way, and every overshoot the runs make (the point of Fig. 6)
-    peak = max(float(np.max(np.abs(run.trial.positions[run.trial.time >= end - window, mass]
-                                   - run.move.target))) for run, _, _ in runs)
-    limit = max(6 * tolerance, min(1.1 * max(run_overshoot(run, mass) for run, _, _ in runs)
-                                   + tolerance, peak)) * 1e3
+    # at least 6 bands each way, and every excursion in view with a 10 % margin: the
+    # overshoot is the point of Fig. 6 and must never touch the frame
+    in_view = [np.abs(run.trial.positions[(run.trial.time >= end - window)
+                                          & (run.trial.time <= end + 2 * window), mass]
+                      - run.move.target) for run, _, _ in runs]
+    peak = max(float(np.max(v)) if v.size else 0.0 for v in in_view)
+    limit = max(6 * tolerance, 1.1 * peak,
+                1.1 * max(run_overshoot(run, mass) for run, _, _ in runs)) * 1e3
     ax.set_ylim(-limit, limit)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position - target [mm]")
@@ -225,6 +230,7 @@ def save_simulation_figures(run, folder: str | os.PathLike[str]) -> list[Path]:
         top.set_xlabel(f"{names[0]} load [mm]")
         top.set_ylabel(f"{names[1]} load [mm]")
         top.set_title("End-effector path, top view")
+        top.set_aspect("equal", adjustable="datalim")  # a top view: millimetres alike
         for name in names:
             trial = run.axes[name].trial
             side.plot(trial.time, trial.positions[:, -1] * 1e3, label=name)
@@ -246,8 +252,8 @@ def plot_shaper_sensitivity(shapers, frequency: float, damping: float = 0.0, ax=
         label = getattr(shaper, "name", "jerk ramp")
         ax.plot(ratio, 100 * residual_vibration(shaper, ratio * frequency, damping), label=label)
     ax.axhline(5.0, color="0.6", ls=":", lw=1, label="5 %")
-    ax.set_xlabel("true frequency / design frequency")
-    ax.set_ylabel("residual vibration [%]")
+    ax.set_xlabel("true frequency / design frequency [-]")
+    ax.set_ylabel("residual vibration [% of the unshaped]")
     ax.set_ylim(0, 100)
     ax.legend(fontsize=8)
     ax.set_title(f"Sensitivity at {frequency:g} Hz, damping {damping:g}")
@@ -261,37 +267,57 @@ def save_shaper_figure(shaper, frequency: float, damping: float,
     return _save(fig, Path(target))
 
 
-def plot_spectrum(spec, modes, ax=None, unit: str = "Hz"):
-    """The spectrum a resonance identification read, with its modes marked."""
+def plot_spectrum(spec, modes, ax=None, unit: str = "Hz", signal_unit: str = "m/s$^2$",
+                  input_unit: str = "N"):
+    """The spectrum a resonance identification read, with its modes marked. The signal
+    is taken in ``signal_unit`` (an accelerometer: m/s^2) and the excitation in
+    ``input_unit`` (a force: N), which the axis labels state."""
     ax = _axes(ax)
     ax.semilogy(spec.frequencies, spec.power, lw=1)
     for mode in modes:
         ax.axvline(mode.frequency, color="C3", ls="--", lw=1)
-        ax.annotate(f"{mode.frequency:.4g} {unit}\nz = {mode.damping:.3g}",
+        ax.annotate(f"{mode.frequency:.4g} {unit}\n$\\zeta$ = {mode.damping:.3g}",
                     (mode.frequency, spec.power.max()), fontsize=8, va="top")
     ax.set_xlabel(f"frequency [{unit}]")
-    ax.set_ylabel("|H|$^2$" if spec.kind == "frf" else "PSD")
+    ax.set_ylabel(f"|H|$^2$ [({signal_unit}/{input_unit})$^2$]" if spec.kind == "frf"
+                  else f"PSD [({signal_unit})$^2$/{unit}]")
     ax.set_title("Frequency response (H1)" if spec.kind == "frf" else "Power spectral density")
     return ax
 
 
-def save_spectrum_figure(spec, modes, target, unit: str = "Hz", f_max: float | None = None):
+def save_spectrum_figure(spec, modes, target, unit: str = "Hz", f_max: float | None = None,
+                         signal_unit: str = "m/s$^2$", input_unit: str = "N"):
     fig, ax = plt.subplots(figsize=(8, 4), layout="constrained")
-    plot_spectrum(spec, modes, ax, unit)
+    plot_spectrum(spec, modes, ax, unit, signal_unit, input_unit)
     if f_max is not None:
         ax.set_xlim(0, f_max)
     return _save(fig, Path(target))
 
 
 def save_convergence_figure(history: list[dict], target) -> Path:
-    """Every parameter of a learning session after each ingested log."""
+    """Every parameter of a learning session after each ingested log, with its reported
+    standard deviation as error bars (where the log recorded it) and its unit."""
+    from matplotlib.ticker import MaxNLocator
+
+    from ..sessions import parameter_unit
+
     names = list(history[0]["parameters"]) if history else []
     fig, axes = plt.subplots(len(names) or 1, 1, figsize=(7, 1.8 * max(len(names), 1)),
-                             squeeze=False, layout="constrained")
+                             squeeze=False, layout="constrained", sharex=True)
+    logs = np.arange(1, len(history) + 1)
     for ax, name in zip(axes[:, 0], names):
-        ax.plot(range(1, len(history) + 1), [h["parameters"][name] for h in history], "o-")
-        ax.set_ylabel(name)
-    axes[-1, 0].set_xlabel("logs ingested")
+        values = [h["parameters"][name] for h in history]
+        std = [h.get("std", {}).get(name, np.nan) for h in history]
+        ax.errorbar(logs, values, yerr=np.nan_to_num(std), fmt="o-", capsize=3)
+        for i, h in enumerate(history):
+            if h.get("mismatch"):
+                ax.plot(logs[i], values[i], "rx", ms=10, label="model mismatch")
+        unit = parameter_unit(name)
+        ax.set_ylabel(f"{name} [{unit}]" if unit else name)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    axes[-1, 0].set_xlabel("logs ingested [-]")
+    axes[0, 0].set_title("Learned parameters after each log (bars: +-1 reported std)",
+                         fontsize=9)
     return _save(fig, Path(target))
 
 
@@ -326,10 +352,33 @@ def save_workspace_figure(summary: dict, target) -> Path:
     return _save(fig, Path(target))
 
 
+def _sweep_point(stats: dict, metric: str):
+    """(value, error bar, y label) of one cell of a sweep figure.
+
+    A censored metric (``iterations_to_2pct``: NaN when a run never reached 2 %) is
+    shown as the share of runs that reached it, not as the mean of those that did (which
+    flatters a method that often does not). Others: the mean with the standard error of
+    the mean: every other axis and the replicates are pooled in a cell, so their
+    spread (one axis's can swamp the rest) is not what the bar shows."""
+    from ..sweep.summary import CENSORED, metric_unit
+
+    if metric in CENSORED:
+        total = stats["n"] + stats.get("missing", 0)
+        share = 100.0 * stats["n"] / total if total else np.nan
+        return share, 0.0, f"runs reaching it [%]\n({metric.replace('_', ' ')})"
+    if not stats["n"]:
+        return np.nan, 0.0, metric
+    error = stats["std"] / math.sqrt(stats["n"]) if stats["n"] > 1 else 0.0
+    unit = metric_unit(metric)
+    return stats["mean"], error, f"{metric} [{unit}]" if unit else metric
+
+
 def save_sweep_figure(summary: dict, target) -> Path:
     """With a string-valued axis (the method): each of the first metrics against every
     other axis, one line per method. Otherwise each metric against the first axis, one
-    line per value of the second. Mean and ±1 std over the rest and the replicates."""
+    line per value of the second. Each point: the mean over the other axes and the
+    replicates with its standard error (a censored metric: the share of runs that got
+    there); see :func:`_sweep_point`."""
     if summary.get("grouped"):
         return _save_grouped_sweep_figure(summary, target)
     metrics = summary["metrics"][:6]
@@ -349,24 +398,37 @@ def save_sweep_figure(summary: dict, target) -> Path:
         groups = {None: [{first: r["value"], **{m: r[m] for m in metrics}}
                          for r in summary["axes"][first]]}
     for ax, metric in zip(axes[0], metrics):
+        label_y = metric
         for label, cells in groups.items():
-            xs = [c[first] for c in cells if c[metric]["n"]]
-            if not xs:
+            points = [(c[first], *_sweep_point(c[metric], metric)) for c in cells]
+            points = [p for p in points if np.isfinite(p[1])]
+            if not points:
                 continue
-            mean = np.array([c[metric]["mean"] for c in cells if c[metric]["n"]])
-            std = np.array([c[metric]["std"] for c in cells if c[metric]["n"]])
+            xs, mean, error, label_y = ([p[0] for p in points], [p[1] for p in points],
+                                        [p[2] for p in points], points[0][3])
             numeric = all(isinstance(x, float) for x in xs)
             position = np.asarray(xs, dtype=float) if numeric else np.arange(len(xs))
-            ax.errorbar(position, mean, std, marker="o", capsize=2,
+            ax.errorbar(position, mean, error, marker="o", capsize=2,
                         label=None if second is None else f"{second.split('.')[-1]} = {label}")
             if not numeric:
                 ax.set_xticks(position, xs)
-        ax.set_xlabel(first.split(".")[-1])
-        ax.set_title(metric, fontsize=9)
+        ax.set_xlabel(_axis_label(first))
+        ax.set_ylabel(label_y, fontsize=8)
         _axes(ax)
     if second is not None:
         axes[0, 0].legend(fontsize=7)
+    fig.suptitle("mean over the other axes and replicates, bars: standard error of the mean",
+                 fontsize=8)
     return _save(fig, Path(target))
+
+
+def _axis_label(key: str) -> str:
+    """A sweep axis's label with its unit where the key names one."""
+    name = key.split(".")[-1]
+    unit = {"accelerometer_noise": "m/s^2", "encoder_resolution": "m", "force_noise": "N",
+            "stiffness_error": "-", "initial_mass_error": "-", "friction_scale": "-",
+            "iterations": "-", "a_max": "m/s^2", "v_max": "m/s", "distance": "m"}.get(name)
+    return f"{name} [{unit}]" if unit else name
 
 
 def _save_grouped_sweep_figure(summary: dict, target) -> Path:
@@ -381,20 +443,24 @@ def _save_grouped_sweep_figure(summary: dict, target) -> Path:
             groups.setdefault(cell["group"], []).append(cell)
         for row, metric in enumerate(metrics):
             ax = axes[row, column]
+            label_y = metric
             for name, items in groups.items():
-                items = [c for c in items if c[metric]["n"]]
-                if not items:
+                points = [(c["value"], *_sweep_point(c[metric], metric)) for c in items]
+                points = [p for p in points if np.isfinite(p[1])]
+                if not points:
                     continue
-                xs = [c["value"] for c in items]
+                xs = [p[0] for p in points]
+                label_y = points[0][3]
                 numeric = all(isinstance(x, float) for x in xs)
                 position = np.asarray(xs, dtype=float) if numeric else np.arange(len(xs))
-                ax.errorbar(position, [c[metric]["mean"] for c in items],
-                            [c[metric]["std"] for c in items], marker="o", capsize=2,
-                            label=str(name))
+                ax.errorbar(position, [p[1] for p in points], [p[2] for p in points],
+                            marker="o", capsize=2, label=str(name))
             if row == len(metrics) - 1:
-                ax.set_xlabel(axis.split(".")[-1])
+                ax.set_xlabel(_axis_label(axis))
             if column == 0:
-                ax.set_ylabel(metric)
+                ax.set_ylabel(label_y, fontsize=8)
             _axes(ax)
     axes[0, 0].legend(fontsize=7, title=summary["group"], title_fontsize=7)
+    fig.suptitle("each panel: mean over the other axes and replicates, bars: standard error "
+                 "of the mean; a censored metric: the share of runs that got there", fontsize=8)
     return _save(fig, Path(target))

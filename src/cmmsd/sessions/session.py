@@ -572,6 +572,7 @@ def ingest(session: Session, log: str | os.PathLike[str], accept_change: bool = 
     if equations is not None and len(equations[1]):
         _check_against_the_session(session, entry, *equations)
     session.history.append(entry)
+    entry["std"] = uncertainty_report(session)["std"]  # as reported after this log
     if accept_change:
         entry["accept_change"] = True
     session.applied = _controller(session, accept_change)

@@ -33,11 +33,20 @@ def columns_of(table) -> dict[str, np.ndarray]:
     return out
 
 
+# metrics that are NaN when a run never got there (not a failure): their mean over the
+# runs that got there flatters whatever often does not; figures show the share reached
+CENSORED = frozenset({"iterations_to_2pct"})
+
+
 def _stats(values: np.ndarray) -> dict:
+    """Mean, spread and count of the finite values; ``missing``: the points whose value
+    is not finite (for a censored metric: the runs that never got there)."""
     finite = values[np.isfinite(values)]
+    missing = int(values.size - finite.size)
     if finite.size == 0:
-        return {"n": 0, "mean": None, "std": None, "min": None, "max": None}
-    return {"n": int(finite.size), "mean": float(finite.mean()),
+        return {"n": 0, "missing": missing, "mean": None, "std": None, "min": None,
+                "max": None}
+    return {"n": int(finite.size), "missing": missing, "mean": float(finite.mean()),
             "std": float(finite.std(ddof=1)) if finite.size > 1 else 0.0,
             "min": float(finite.min()), "max": float(finite.max())}
 
