@@ -34,7 +34,11 @@ def test_writes_figures_results_and_report(reproduction):
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
     assert "rise-time gain of tuned AF vs pi-paper [%]" in completed.stdout
-    assert "and 6 figures" in completed.stdout
+    # units survive rich's markup (it read "[m/s^3]" and "[kg]" as styles and dropped them)
+    assert "jerk initial -> learned [m/s^3]" in completed.stdout
+    assert "masses at iteration 3 [kg]" in completed.stdout
+    written = [p for p in out.iterdir() if p.suffix == ".png"]
+    assert f"and {len(written)} figures" in completed.stdout and len(written) == 6
     report = (out / "report.md").read_text()
     for claim in ("about 3 iterations", "Jerk 65 -> 34", "rise time by 20 %",
                   "Cycle time more than 10 %", "0.2 mm overshoot"):
@@ -59,6 +63,10 @@ def test_results_schema_and_the_papers_learning_claims(reproduction):
     assert set(results["cycle_time"]) == four == set(results["overshoot_mm"])
     assert all(set(it) >= {"masses", "jerk"} for it in results["iterations"])
     assert abs(results["initial_jerk"] - 65.1) < 0.1
+    from importlib import metadata
+
+    assert results["software"]["cmmsd"] == metadata.version("cmmsd")
+    assert results["software"]["numpy"] == metadata.version("numpy")
     third = results["iterations"][3]
     assert abs(third["jerk"] - 34.0) <= 0.05 * 34.0
     true_load = results["true_masses"][-1]

@@ -185,6 +185,16 @@ def test_a_folder_of_the_users_own_files_is_refused_unless_forced(tmp_path):
     assert (out / "notes.txt").read_text() == "mine"  # never a file the manifest does not list
 
 
+def test_a_second_command_into_a_folder_being_written_is_refused(tmp_path):
+    from cmmsd.io.locking import exclusive
+
+    out = tmp_path / "busy"
+    with exclusive(out, "output folder"):  # a first command, still writing
+        second = cmmsd("shaper", "--kind", "zv", "--freq", "10", "--out", out)
+    assert second.returncode == 2 and "is being written by process" in second.stderr
+    assert not (out / "shaper_zv.png").exists()
+
+
 def _resonant_log(path: Path) -> Path:
     import scipy.signal
 

@@ -39,8 +39,9 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
 
 def test_results_json_has_no_inf_or_nan(tmp_path):
     write_results(tmp_path / "r.json", {"a": math.inf, "b": [1.0, math.nan], "c": {"d": 2.0}})
-    assert json.loads((tmp_path / "r.json").read_text()) == {"a": None, "b": [1.0, None],
-                                                              "c": {"d": 2.0}}
+    written = json.loads((tmp_path / "r.json").read_text())
+    assert written.pop("software")["cmmsd"]  # the versions that computed it
+    assert written == {"a": None, "b": [1.0, None], "c": {"d": 2.0}}
 
 
 def test_importing_cmmsd_loads_no_plotting_or_io_libraries():
