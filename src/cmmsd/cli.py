@@ -68,7 +68,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         scenario = dataclasses.replace(scenario, drive=Actuator() if args.drive == "ideal"
                                        else Actuator.realistic())
     # checked, locked and proven writable before the minutes of work, not after
-    with output_folder(args.out, "reproduce", force=args.force) as out, \
+    with output_folder(args.out, "reproduce", force=args.force, command=args.command_line) as out, \
             Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                      console=progress_console, transient=False) as progress:
         task = progress.add_task("starting", total=None)
@@ -117,7 +117,7 @@ def _simulate_workspace(args: argparse.Namespace, study, kind: str) -> int:
     from .plotting import save_workspace_figure
 
     console, progress_console = _consoles(args)
-    with output_folder(args.out, kind, force=args.force) as out, \
+    with output_folder(args.out, kind, force=args.force, command=args.command_line) as out, \
             progress_console.status("learning the X axis over the workspace"):
         summary = run_workspace_study(study, seed=args.seed)
         save_workspace_figure(summary, out.file("workspace_map.png"))
@@ -158,7 +158,7 @@ def _simulate(args: argparse.Namespace) -> int:
     if kind == "workspace":
         return _simulate_workspace(args, scenario, output_kind)
     console, progress_console = _consoles(args)
-    with output_folder(args.out, output_kind, force=args.force) as out, \
+    with output_folder(args.out, output_kind, force=args.force, command=args.command_line) as out, \
             progress_console.status(f"simulating the {args.scenario} scenario"):
         run = (run_robot_cycle if kind == "simulate-robot" else run_paper_axis)(
             scenario, seed=args.seed)
@@ -187,7 +187,7 @@ def _shaper(args: argparse.Namespace) -> int:
 
     shaper = design_shaper(args.kind, args.freq, args.damping, args.tolerance)
     width = insensitivity(shaper, args.freq, args.damping)
-    with output_folder(args.out, "shaper", force=args.force) as out:
+    with output_folder(args.out, "shaper", force=args.force, command=args.command_line) as out:
         target = save_shaper_figure(shaper, args.freq, args.damping,
                                     out.file(f"shaper_{shaper.name}.png"))
     if args.json:
@@ -238,7 +238,7 @@ def _resonance(args: argparse.Namespace) -> int:
     excitation = None if args.input_column is None else data[:, args.input_column]
     modes, spec = identify_resonances(signal_, args.period, excitation, f_min=args.fmin,
                                       f_max=args.fmax, n_modes=args.modes)
-    with output_folder(args.out, "resonance", force=args.force) as out:
+    with output_folder(args.out, "resonance", force=args.force, command=args.command_line) as out:
         # PSD and FRF of one log are two figures: the second must not replace the first
         target = save_spectrum_figure(spec, modes, out.file(f"spectrum_{path.stem}_{spec.kind}.png"),
                                       f_max=args.fmax)
@@ -599,7 +599,7 @@ def _sweep(args: argparse.Namespace) -> int:
     # a sweep's folder is its own kind: a sweep into a simulate folder is refused; one
     # written before manifests existed is recognised by its parts
     with output_folder(args.out or f"sweep-{sweep.name}", f"sweep {sweep.name}",
-                       force=args.force, accepts=("points", "results.parquet")) as out:
+                       force=args.force, command=args.command_line, accepts=("points", "results.parquet")) as out:
         try:
             with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                           TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
@@ -614,7 +614,7 @@ def _sweep(args: argparse.Namespace) -> int:
         except KeyboardInterrupt as stop:
             signum = getattr(stop, "signum", signal.SIGINT)
             kept = len(ResultStore(out.path, sweep).done())
-            command = " ".join(["cmmsd", *sys.argv[1:]]) if sys.argv[1:] else "cmmsd sweep ..."
+            command = args.command_line
             print(f"cmmsd: sweep stopped by {signal.Signals(signum).name}: {kept} of "
                   f"{len(sweep.points)} points are kept in {out.path}; run `{command}` again "
                   "to resume (finished points are not recomputed)", file=sys.stderr)
@@ -908,6 +908,9 @@ def main(argv: list[str] | None = None) -> int:
     that is a file, a read-only or full disk, a permission); Ctrl-C exits with 130 and
     SIGTERM with 143, without a traceback."""
     args = build_parser().parse_args(argv)
+    import shlex
+
+    args.command_line = shlex.join(["cmmsd", *(sys.argv[1:] if argv is None else argv)])
     previous = None
     if hasattr(signal, "SIGTERM"):
         try:

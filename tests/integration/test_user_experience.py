@@ -17,17 +17,47 @@ from .test_cli import cmmsd_command
 from .test_sessions import section_v_log, two_mass_schema
 
 
-def cmmsd(*args, cwd=None, timeout=300, env=None):
+def cmmsd_process(*args, cwd=None, timeout=300):
+    """The installed command in its own process (where the process itself matters)."""
     return subprocess.run(cmmsd_command() + [str(a) for a in args], capture_output=True,
                           text=True, timeout=timeout, cwd=cwd,
-                          env={**os.environ, "COLUMNS": "200", **(env or {})})
+                          env={**os.environ, "COLUMNS": "200"})
+
+
+def cmmsd(*args, cwd=None):
+    """``cmmsd.cli.main`` in this process, its output captured: the same code path as the
+    command without an interpreter start per call (``test_cli`` runs the process)."""
+    import contextlib
+    import io
+
+    from cmmsd.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    previous = os.getcwd()
+    saved_columns = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "200"
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                status = main([str(a) for a in args])
+            except SystemExit as exit_:  # argparse: --help, --version, usage errors
+                status = exit_.code
+    finally:
+        os.chdir(previous)
+        if saved_columns is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = saved_columns
+    return subprocess.CompletedProcess(args, status, out.getvalue(), err.getvalue())
 
 
 # --- sessions ---------------------------------------------------------------------
 
 def test_a_first_call_that_fails_creates_no_session_folder(tmp_path):
     log = section_v_log(tmp_path, "a.csv", 1)
-    typo = cmmsd("learn", tmp_path / "s1", log, "--schema", "nosuch")
+    typo = cmmsd_process("learn", tmp_path / "s1", log, "--schema", "nosuch")
     assert typo.returncode == 2 and "is not a built-in schema" in typo.stderr
     bad = tmp_path / "bad.csv"
     bad.write_text("t,x\n0,1\n")
@@ -190,7 +220,7 @@ def test_a_second_command_into_a_folder_being_written_is_refused(tmp_path):
 
     out = tmp_path / "busy"
     with exclusive(out, "output folder"):  # a first command, still writing
-        second = cmmsd("shaper", "--kind", "zv", "--freq", "10", "--out", out)
+        second = cmmsd_process("shaper", "--kind", "zv", "--freq", "10", "--out", out)
     assert second.returncode == 2 and "is being written by process" in second.stderr
     assert not (out / "shaper_zv.png").exists()
 
@@ -293,7 +323,7 @@ def test_version_and_python_dash_m(tmp_path):
     from importlib import metadata
 
     assert __version__ == metadata.version("cmmsd")
-    shown = cmmsd("--version")
+    shown = cmmsd_process("--version")
     assert shown.returncode == 0 and shown.stdout.strip() == f"cmmsd {__version__}"
     module = subprocess.run([sys.executable, "-m", "cmmsd", "--version"], capture_output=True,
                             text=True, timeout=60)

@@ -93,10 +93,12 @@ def check_output_folder(folder: Path, kind: str, force: bool,
 
 @contextlib.contextmanager
 def output_folder(folder: str | os.PathLike[str], kind: str, *, force: bool = False,
-                  accepts: tuple[str, ...] = ()) -> Iterator[OutputFolder]:
+                  accepts: tuple[str, ...] = (),
+                  command: str | None = None) -> Iterator[OutputFolder]:
     """Check, lock and prove writable ``folder`` for output of ``kind``, before any
-    long computation; yield it; on success write its manifest. With ``force`` a folder
-    of another kind is taken over: the files its manifest lists are removed first."""
+    long computation; yield it; on success write its manifest (``command``: the command
+    line recorded, by default this process's). With ``force`` a folder of another kind
+    is taken over: the files its manifest lists are removed first."""
     folder = Path(folder)
     manifest = check_output_folder(folder, kind, force, accepts)  # before creating anything
     with exclusive(folder, "output folder"):
@@ -115,7 +117,7 @@ def output_folder(folder: str | os.PathLike[str], kind: str, *, force: bool = Fa
         now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         same = manifest is not None and manifest["kind"] == kind
         files = sorted(set(out.files) | set(manifest.get("files", []) if same else []))
-        record = {"kind": kind, "command": " ".join(["cmmsd", *sys.argv[1:]]),
+        record = {"kind": kind, "command": command or " ".join(["cmmsd", *sys.argv[1:]]),
                   "cmmsd_version": __version__,
                   "created": manifest.get("created", now) if same else now, "updated": now,
                   "files": files}
