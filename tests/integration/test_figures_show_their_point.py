@@ -72,26 +72,36 @@ def _summary(reached_paper: int, reached_pooled: int):
             "grouped": {"axis.sensors.accelerometer_noise": cells}}
 
 
-def test_sweep_shows_the_share_reached_not_the_survivors_mean(tmp_path, monkeypatch):
-    captured = {}
-    monkeypatch.setattr(figures, "_save", lambda fig, target: captured.setdefault("fig", fig))
-    figures.save_sweep_figure(_summary(reached_paper=2, reached_pooled=10), tmp_path / "s.png")
-    fig = captured["fig"]
+def _shares(fig) -> dict:
     first = fig.axes[0]  # iterations_to_2pct against the noise
-    shown = {bars.get_label(): np.asarray(bars.lines[0].get_ydata())
-             for bars in first.containers}
+    return {bars.get_label(): np.asarray(bars.lines[0].get_ydata())
+            for bars in first.containers}
+
+
+def test_sweep_shows_the_share_reached_not_the_survivors_mean(tmp_path, monkeypatch):
+    captured = []
+    monkeypatch.setattr(figures, "_save", lambda fig, target: captured.append(fig))
+    figures.save_sweep_figure(_summary(reached_paper=2, reached_pooled=10), tmp_path / "s.png")
+    fig = captured[-1]
+    shown = _shares(fig)
     # the survivors' means (2 against 3 iterations) would flatter the paper's filter
     assert shown["paper"] == pytest.approx([20.0, 20.0])
     assert shown["pooled"] == pytest.approx([100.0, 100.0])
-    assert "[%]" in first.get_ylabel()
+    assert "[%]" in fig.axes[0].get_ylabel()
     # the other metric: bars are standard errors (0.2 / sqrt(10)), not the pooled spread
     second = fig.axes[1]
-    caps = [c for c in second.collections]
-    segments = np.concatenate([np.asarray(c.get_segments()) for c in caps])
+    segments = np.concatenate([np.asarray(c.get_segments()) for c in second.collections])
     heights = np.abs(segments[:, 1, 1] - segments[:, 0, 1])
     assert heights == pytest.approx(2 * 0.2 / np.sqrt(10), rel=1e-6)
     assert "[-]" in second.get_ylabel() and "[m/s^2]" in second.get_xlabel()
     plt.close(fig)
+    # a run that failed never got there either: it counts against the share
+    summary = _summary(reached_paper=2, reached_pooled=10)
+    for cell in summary["grouped"]["axis.sensors.accelerometer_noise"]:
+        cell["points"] += 10  # ten runs of every cell raised
+    figures.save_sweep_figure(summary, tmp_path / "s.png")
+    assert _shares(captured[-1])["pooled"] == pytest.approx([50.0, 50.0])
+    plt.close(captured[-1])
 
 
 def test_convergence_has_integer_ticks_error_bars_and_units(tmp_path, monkeypatch):

@@ -316,7 +316,8 @@ def save_convergence_figure(history: list[dict], target) -> Path:
         ax.set_ylabel(f"{name} [{unit}]" if unit else name)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     axes[-1, 0].set_xlabel("logs ingested [-]")
-    axes[0, 0].set_title("Learned parameters after each log (bars: +-1 reported std)",
+    axes[0, 0].set_title("Learned parameters after each log (bars: +-1 reported std; red x: "
+                         "model mismatch)",
                          fontsize=9)
     return _save(fig, Path(target))
 
@@ -352,18 +353,19 @@ def save_workspace_figure(summary: dict, target) -> Path:
     return _save(fig, Path(target))
 
 
-def _sweep_point(stats: dict, metric: str):
+def _sweep_point(stats: dict, metric: str, points: int | None = None):
     """(value, error bar, y label) of one cell of a sweep figure.
 
     A censored metric (``iterations_to_2pct``: NaN when a run never reached 2 %) is
     shown as the share of runs that reached it, not as the mean of those that did (which
     flatters a method that often does not). Others: the mean with the standard error of
     the mean: every other axis and the replicates are pooled in a cell, so their
-    spread (one axis's can swamp the rest) is not what the bar shows."""
+    spread (one axis's can swamp the rest) is not what the bar shows. ``points``: every
+    run of the cell, failed ones included (a run that raised never got there either)."""
     from ..sweep.summary import CENSORED, metric_unit
 
     if metric in CENSORED:
-        total = stats["n"] + stats.get("missing", 0)
+        total = points if points else stats["n"] + stats.get("missing", 0)
         share = 100.0 * stats["n"] / total if total else np.nan
         return share, 0.0, f"runs reaching it [%]\n({metric.replace('_', ' ')})"
     if not stats["n"]:
@@ -445,7 +447,8 @@ def _save_grouped_sweep_figure(summary: dict, target) -> Path:
             ax = axes[row, column]
             label_y = metric
             for name, items in groups.items():
-                points = [(c["value"], *_sweep_point(c[metric], metric)) for c in items]
+                points = [(c["value"], *_sweep_point(c[metric], metric, c.get("points")))
+                          for c in items]
                 points = [p for p in points if np.isfinite(p[1])]
                 if not points:
                     continue
