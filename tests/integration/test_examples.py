@@ -5,11 +5,15 @@ from pathlib import Path
 
 import pytest
 
+from ..shared_data import require_shared_data
+
 EXAMPLES = sorted((Path(__file__).parents[2] / "examples").glob("*.py"))
 
 
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
 def test_example_runs(script):
+    if script.name == "emps_identification.py":  # it reads the measured EMPS logs
+        require_shared_data()
     completed = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                                timeout=300, env={**os.environ, "CMMSD_EXAMPLE_QUICK": "1"})
     assert completed.returncode == 0, completed.stderr

@@ -137,9 +137,11 @@ def test_cli_sweep_writes_the_table_summary_report_and_figure(tmp_path):
     spec.write_text(tomli_w.dumps(small_sweep()))
     out = tmp_path / "out"
     completed = subprocess.run(cmmsd_command() + ["sweep", str(spec), "--out", str(out),
-                                                  "--workers", "2"],
+                                                  "--workers", "2", "--json"],
                                capture_output=True, text=True, timeout=300)
     assert completed.returncode == 0, completed.stderr
+    printed = json.loads(completed.stdout)  # --json: the outcome and summary on stdout
+    assert printed["computed"] == 8 and printed["summary"]["points"] == 8
     summary = json.loads((out / "summary.json").read_text())
     assert summary["points"] == 8 and summary["ok"] == 8
     assert [r["value"] for r in summary["axes"]["learner"]] == ["paper", "pooled"]

@@ -277,8 +277,11 @@ def _children(pid: int) -> list[int]:
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux ps and /proc")
-@pytest.mark.parametrize("signum, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_signal_to_the_parent_alone_stops_the_sweep_at_once(tmp_path, signum, status):
+@pytest.mark.parametrize("signum, status, group", [
+    (signal.SIGINT, 130, False), (signal.SIGTERM, 143, False),
+    (signal.SIGINT, 130, True)],  # Ctrl-C in a terminal: the whole process group
+    ids=["SIGINT-parent", "SIGTERM-parent", "Ctrl-C-group"])
+def test_a_signal_stops_the_sweep_at_once(tmp_path, signum, status, group):
     import tomli_w
 
     from .test_sweeps import small_sweep
@@ -290,14 +293,18 @@ def test_a_signal_to_the_parent_alone_stops_the_sweep_at_once(tmp_path, signum, 
     out = tmp_path / "out"
     process = subprocess.Popen(cmmsd_command() + ["sweep", str(spec), "--out", str(out),
                                                   "--workers", "2"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=group)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(out.glob("points/part-*.parquet"))) < 2:
         time.sleep(0.05)
     children = _children(process.pid)
     assert children, "no worker processes"
     sent = time.monotonic()
-    process.send_signal(signum)  # the parent only, as timeout, CI or a scheduler do
+    if group:
+        os.killpg(process.pid, signum)  # the workers get it too, and must not print
+    else:
+        process.send_signal(signum)  # the parent only, as timeout, CI or a scheduler do
     _, stderr = process.communicate(timeout=60)
     stopped_after = time.monotonic() - sent
     assert process.returncode == status, stderr
@@ -365,6 +372,16 @@ def test_json_output_is_the_same_numbers_as_the_table(tmp_path):
     for t in data["times_s"]:
         assert f"{t:.6f}" in shown.stdout
     assert "time [s]" in shown.stdout and "amplitude [-]" in shown.stdout
+
+
+def test_simulate_json_is_the_results_file(tmp_path):
+    out = tmp_path / "paper"
+    shown = cmmsd("simulate", "--scenario", "paper", "--out", out, "--json")
+    assert shown.returncode == 0, shown.stderr
+    printed = json.loads(shown.stdout)
+    written = json.loads((out / "results.json").read_text())
+    written.pop("software")
+    assert printed == written
 
 
 def test_the_license_file_matches_the_metadata():
