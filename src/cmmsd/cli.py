@@ -372,7 +372,8 @@ def _learn(args: argparse.Namespace) -> int:
         results = []
         for log in args.logs:
             added = ingest(session, log, accept_change=args.accept_change)
-            results.append({"log": str(log), "ingested": bool(added)})
+            results.append({"log": str(log), "ingested": bool(added),
+                            "mismatch": session.history[-1].get("mismatch") if added else None})
         parameters = write_parameters(session)
         _write_learning_report(session)
     applied = session.applied
@@ -381,8 +382,7 @@ def _learn(args: argparse.Namespace) -> int:
     summary.update({"logs_this_call": results, "reconfigured": [
         {"setting": n, "from": str(a), "to": str(b)} for n, a, b in changes],
         "refused": refused or None, "parameters_file": str(parameters),
-        "mismatches": [e["mismatch"] for e in session.history[-len(results):]
-                       if results and e.get("mismatch")]})
+        "mismatches": [r["mismatch"] for r in results if r["mismatch"]]})
     if args.json:
         _print_json(summary)
         return LEARN_REFUSED if refused else 0

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ..shared_data import data_file, needs_shared_data
 from .test_cli import cmmsd_command
 from .test_sessions import section_v_log, two_mass_schema
 
@@ -164,6 +165,17 @@ def test_an_ill_conditioned_pair_is_named_with_its_correlation(two_mass_session)
     pairs = [c["pair"] for c in summary["uncertainty"]["correlated"]]
     assert ["coulomb", "offset"] in pairs
     assert "ill-conditioned" in (folder / "report.md").read_text()
+
+
+@needs_shared_data
+def test_a_model_mismatch_is_reported_by_the_call_that_found_it(tmp_path):
+    emps, pulses = data_file("emps", "DATA_EMPS.mat"), data_file("emps", "DATA_EMPS_PULSES.mat")
+    first = json.loads(cmmsd("learn", tmp_path / "s", emps, pulses, "--json").stdout)
+    assert len(first["mismatches"]) == 1 and "m1" in first["mismatches"][0]
+    again = json.loads(cmmsd("learn", tmp_path / "s", emps, pulses, "--json").stdout)
+    assert [r["ingested"] for r in again["logs_this_call"]] == [False, False]
+    assert again["mismatches"] == []  # nothing new was learned: nothing new to report
+    assert again["uncertainty"]["mismatches"] == ["DATA_EMPS_PULSES.mat"]  # kept in history
 
 
 def test_an_impossible_bandwidth_says_no_controller_exists(tmp_path):
