@@ -35,8 +35,9 @@ def test_the_sandwich_std_is_the_scatter_of_the_estimate(rho):
         reported.append(fit.std)
         model.append(np.sqrt(np.diag(fit.model_covariance)))
     scatter = np.std(estimates, axis=0, ddof=1)
-    # measured: within 10 % (independent) and 15 % (rho 0.95; batch means is biased
-    # low by the correlation that crosses block edges); 400 replications: +-7 % noise
+    # measured (this seed): reported / scatter 0.94-0.96 (independent) and 0.85-0.87
+    # (rho 0.95: batch means is biased low by the correlation that crosses block edges),
+    # while the independent-residual std is 6.3-6.5x too small; 400 replications
     assert np.mean(reported, axis=0) == pytest.approx(scatter, rel=0.2)
     if rho > 0:  # the independent-residual std is several times too small
         assert np.all(scatter / np.mean(model, axis=0) > 3.0)
