@@ -211,56 +211,148 @@ def _shaper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_and_identify(args: argparse.Namespace):
+    """The files of ``args.logs`` read by the one vibration reader, their spectra averaged
+    and the modes fitted: (fit, spectrum, records, notes)."""
+    from .analysis.modes import average_spectra, identify_modes
+    from .analysis.resonance import identify_records
+    from .io.logs import LogSchema, builtin_schema
+    from .io.vibration import read_vibrations
+
+    schema = None
+    if args.schema:
+        schema = (LogSchema.from_file(args.schema) if Path(args.schema).suffix == ".json"
+                  else builtin_schema(args.schema))
+    records = read_vibrations(args.logs, axis=args.axis, period=args.period,
+                              column=args.column, input_column=args.input_column,
+                              use_input=not args.no_input, schema=schema, scale=args.scale)
+    kind = args.model or ("transmissibility" if all(r.motion_driven for r in records)
+                          else "accelerance")
+    notes = [note for r in records for note in r.notes]
+    notes.append(f"modal model: {kind}" + ("" if args.model else
+                 " (motion-driven Klipper sweep)" if kind == "transmissibility" else
+                 " (force-driven or broadband; --model changes it)"))
+    if records[0].spectrum is not None:
+        spec = average_spectra([r.spectrum for r in records])
+        fit = identify_modes(spec, f_min=args.fmin, f_max=args.fmax, n_modes=args.modes,
+                             kind=kind)
+    else:
+        with_input = [r.excitation is not None for r in records]
+        if any(with_input) and not all(with_input):
+            from .io.vibration import VibrationFormatError
+
+            raise VibrationFormatError("logs", [r.source for r in records],
+                                       "some have an input and some not: an FRF and a PSD "
+                                       "cannot be averaged (--no-input ignores the inputs)")
+        fit, spec = identify_records([r.signal for r in records], records[0].period,
+                                     [r.excitation for r in records], f_min=args.fmin,
+                                     f_max=args.fmax, n_modes=args.modes, kind=kind,
+                                     sources=[r.source for r in records])
+    if len(records) > 1:
+        notes.append(f"{len(records)} files averaged")
+    return fit, spec, records, notes
+
+
 def _resonance(args: argparse.Namespace) -> int:
-    import numpy as np
     from rich.table import Table
 
-    from .analysis import identify_resonances
-    from .analysis.resonance import ResonanceError
-    from .io.logs import check_log_file
     from .io.outputs import output_folder
     from .plotting import save_spectrum_figure
 
-    path = Path(args.log)
-    check_log_file(path)  # a device or FIFO would be read forever
-    try:
-        data = np.loadtxt(path, delimiter="," if path.suffix.lower() == ".csv" else None,
-                          ndmin=2)
-    except (OSError, ValueError) as error:
-        raise ResonanceError("log", str(path), f"could not be read as a numeric text table "
-                             f"({error})") from None
-    for name in ("column", "input_column"):
-        index = getattr(args, name)
-        if index is not None and not 0 <= index < data.shape[1]:
-            raise ResonanceError(f"--{name.replace('_', '-')}", index,
-                                 f"must be a column of {path} (0 .. {data.shape[1] - 1})")
-    signal_ = data[:, args.column]
-    excitation = None if args.input_column is None else data[:, args.input_column]
-    modes, spec = identify_resonances(signal_, args.period, excitation, f_min=args.fmin,
-                                      f_max=args.fmax, n_modes=args.modes)
+    fit, spec, records, notes = _read_and_identify(args)
+    stem = Path(records[0].source).stem
     with output_folder(args.out, "resonance", force=args.force, command=args.command_line) as out:
         # PSD and FRF of one log are two figures: the second must not replace the first
-        target = save_spectrum_figure(spec, modes, out.file(f"spectrum_{path.stem}_{spec.kind}.png"),
-                                      f_max=args.fmax)
+        target = save_spectrum_figure(spec, fit.modes, out.file(f"spectrum_{stem}_{spec.kind}.png"),
+                                      f_max=fit.band[1])
     if args.json:
-        _print_json({"log": str(path), "kind": spec.kind, "figure": str(target),
-                     "modes": [{"frequency_hz": m.frequency, "frequency_std_hz": m.frequency_std,
-                                "damping": m.damping, "damping_std": m.damping_std,
-                                "half_power_damping": m.half_power_damping,
-                                "resolved": bool(m.resolved)} for m in modes]})
+        _print_json({"logs": [r.source for r in records], "kind": spec.kind,
+                     "model": fit.kind, "band_hz": list(fit.band), "notes": notes,
+                     "bin_width_hz": spec.bin_width, "averages": spec.averages,
+                     "figure": str(target), "modes": [m.to_dict() for m in fit.modes]})
         return 0
     console, _ = _consoles(args)
-    table = Table(title=f"Resonances of {path.name} ({'FRF' if spec.kind == 'frf' else 'PSD'})")
+    for note in notes:
+        console.print(f"note: {note}", markup=False)
+    table = Table(title=f"Resonances of {', '.join(Path(r.source).name for r in records)} "
+                        f"({'FRF' if spec.kind == 'frf' else 'PSD'}, bins of "
+                        f"{spec.bin_width:.3g} Hz)")
     for column in ("frequency [Hz]", "+- [Hz]", "damping ratio [-]", "+- [-]",
-                   "half-power damping [-]", "resolved"):
+                   "half-power damping [-]", "damping note"):
         table.add_column(_label(column), justify="right")
-    for mode in modes:
-        table.add_row(f"{mode.frequency:.5g}", f"{mode.frequency_std:.2g}", f"{mode.damping:.4f}",
-                      f"{mode.damping_std:.2g}",
+    for mode in fit.modes:
+        table.add_row(f"{mode.frequency:.5g}", f"{mode.frequency_std:.2g}",
+                      "-" if mode.damping is None else f"{mode.damping:.4f}",
+                      "-" if mode.damping_std is None else f"{mode.damping_std:.2g}",
                       "-" if mode.half_power_damping is None else f"{mode.half_power_damping:.4f}",
-                      "yes" if mode.resolved else "no")
+                      "resolved" if mode.damping is not None else
+                      f"unresolved (<= {mode.damping_bound:.3g})")
     console.print(table)
+    for mode in fit.modes:
+        if mode.damping is None:
+            console.print(f"{mode.frequency:.5g} Hz: damping unresolved: {mode.damping_reason}",
+                          markup=False)
     console.print(f"wrote {target}", markup=False)
+    return 0
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    import numpy as np
+    from rich.table import Table
+
+    from .calibration import CalibrationSettings, ReferenceMove, calibrate, robustness
+    from .io.calibration_files import write_calibration
+    from .io.outputs import output_folder
+    from .plotting import save_calibration_figure, save_robustness_figure
+
+    settings = CalibrationSettings(
+        damping_range=None if args.damping_range is None else tuple(args.damping_range),
+        tolerance=args.tolerance, ei_definition=args.ei_definition,
+        vibration_margin=args.vibration_margin / 100.0,
+        reference=ReferenceMove(args.distance, args.acceleration))
+    fit, spec, records, notes = _read_and_identify(args)
+    result = calibrate(spec, fit, settings)
+    errors = np.linspace(-0.3, 0.3, 61)
+    curves = robustness(result, errors)
+    axis = args.axis or next((r.axis for r in records if r.axis), None)
+    with output_folder(args.out, "calibration", force=args.force,
+                       command=args.command_line) as out:
+        paths = write_calibration(out, result, [r.source for r in records], notes, axis)
+        paths["figure"] = save_calibration_figure(result, out.file("calibration.png"))
+        paths["robustness"] = save_robustness_figure(result, errors, curves,
+                                                     out.file("robustness.png"))
+    if args.json:
+        from .io.calibration_files import calibration_summary
+
+        summary = calibration_summary(result, [r.source for r in records], notes)
+        summary["files"] = {k: str(v) for k, v in paths.items()}
+        _print_json(summary)
+        return 0
+    console, _ = _consoles(args)
+    for note in notes:
+        console.print(f"note: {note}", markup=False)
+    modes = Table(title="Modes")
+    for column in ("frequency [Hz]", "+- [Hz]", "damping [-]", "+- [-]"):
+        modes.add_column(_label(column), justify="right")
+    for m in fit.modes:
+        modes.add_row(f"{m.frequency:.4g}", f"{m.frequency_std:.2g}",
+                      f"unresolved (<= {m.damping_bound:.3g})" if m.damping is None
+                      else f"{m.damping:.4f}", "-" if m.damping_std is None
+                      else f"{m.damping_std:.2g}")
+    console.print(modes)
+    table = Table(title=f"Candidates (vibration at the worst damping of "
+                        f"{result.damping_range[0]:.3g}-{result.damping_range[1]:.3g})")
+    for column in ("candidate", "frequency [Hz]", "vibration left [%]", "duration [ms]",
+                   "smoothing [um]", "lost vs limit [ms]"):
+        table.add_column(_label(column), justify="right")
+    for c in sorted(result.candidates, key=lambda c: c.remaining_vibration):
+        table.add_row(c.name + (" *" if c is result.recommended else ""), f"{c.frequency:.4g}",
+                      f"{100 * c.remaining_vibration:.2f}", f"{1e3 * c.duration:.2f}",
+                      f"{1e6 * c.smoothing:.1f}", f"{1e3 * c.time_lost:.2f}")
+    console.print(table)
+    console.print(f"recommended: {result.reason}", markup=False)
+    for path in paths.values():
+        console.print(f"wrote {path}", markup=False)
     return 0
 
 
@@ -664,8 +756,12 @@ EXAMPLES = {
                  "cmmsd scenario show robot > my.toml && cmmsd simulate --scenario my.toml"],
     "shaper": ["cmmsd shaper --kind zvd --freq 8.5 --damping 0.02",
                "cmmsd shaper --kind ei --freq 40 --tolerance 0.03 --json"],
-    "resonance": ["cmmsd resonance arm.dat --period 0.01 --column 1 --input-column 0 "
-                  "--fmin 2 --fmax 30"],
+    "resonance": ["cmmsd resonance arm.dat --period 0.01    # columns: input, acceleration",
+                  "cmmsd resonance raw_data_x_*.csv          # Klipper's raw files, averaged",
+                  "cmmsd resonance trial.csv --no-input      # cmmsd's export, PSD only"],
+    "calibrate": ["cmmsd calibrate raw_data_x_*.csv --out cal-x",
+                  "cmmsd calibrate calibration_data_y.csv --axis y --ei-definition klipper",
+                  "cmmsd calibrate arm.dat --period 0.01 --distance 0.2 --acceleration 2"],
     "learn": ["cmmsd learn emps-session ../shared/data/emps/DATA_EMPS.mat",
               "cmmsd learn axis2 trial1.csv --schema my-schema.json --masses 2 "
               "--prior-masses 100 10 --stiffness 95000 --damping 80 --a-max 4",
@@ -690,6 +786,45 @@ def _command(commands, name: str, summary: str, description: str, epilog: str = 
                                epilog=(textwrap.fill(epilog, 79) + "\n\n" if epilog else "")
                                + examples,
                                formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+VIBRATION_FORMATS = (
+    "Files: Klipper's raw accelerometer CSV (#time,accel_x,accel_y,accel_z; mm/s^2 "
+    "assumed) and PSD CSV (freq,psd_x,...; (mm/s^2)^2/Hz assumed), cmmsd's CSV export "
+    "(t,encoder,force,accelerometer_k: an FRF over the force), a CSV with a time column "
+    "(t, time, time_s or timestamp: the period is taken from it), a headerless table "
+    "with --period (two columns are read as input, output, as DaISy lays them out), "
+    ".mat/.h5 with --schema or --column and --period. Several files are averaged. "
+    "--scale overrides the assumed unit.")
+
+
+def _vibration_options(parser) -> None:
+    parser.add_argument("logs", nargs="+", help="accelerometer records or PSD tables")
+    parser.add_argument("--axis", choices=["x", "y", "z", "xyz"], default=None,
+                        help="axis of Klipper's files (default: from the file name)")
+    parser.add_argument("--period", type=float, default=None,
+                        help="sampling period [s] of a file without a time column")
+    parser.add_argument("--column", default=None,
+                        help="the acceleration column (name or 0-based index)")
+    parser.add_argument("--input-column", default=None,
+                        help="a measured input column (force, torque): gives an FRF")
+    parser.add_argument("--no-input", action="store_true",
+                        help="ignore a file's input: the PSD of the acceleration alone")
+    parser.add_argument("--schema", default=None,
+                        help="a cmmsd log schema (built-in name or .json) for .mat/.h5 logs")
+    parser.add_argument("--scale", type=float, default=None,
+                        help="factor from the file's acceleration unit to m/s^2 (overrides "
+                             "the layout's assumption)")
+    parser.add_argument("--fmin", type=float, default=None,
+                        help="lowest frequency [Hz] (default: 32 / the record's length)")
+    parser.add_argument("--fmax", type=float, default=None,
+                        help="highest frequency [Hz] (default: 0.8 of Nyquist, or the top of "
+                             "the input's band for an FRF)")
+    parser.add_argument("--modes", type=_integer_at_least(1), default=3,
+                        help="modes to fit at most (default 3)")
+    parser.add_argument("--model", choices=["accelerance", "transmissibility"], default=None,
+                        help="modal terms: accelerance (force-driven; default) or "
+                             "transmissibility (motion-driven; default for Klipper's files)")
 
 
 def _json_option(parser) -> None:
@@ -770,26 +905,50 @@ def build_parser() -> argparse.ArgumentParser:
     _json_option(shaper)
     shaper.set_defaults(handler=_shaper)
     resonance = _command(
-        commands, "resonance", "identify resonances (frequency, damping) in an "
-                               "accelerometer log",
-        "Identify the resonances of a measured signal: from its power spectral density "
-        "(output only) or, with --input-column, its frequency response. Prints frequency "
-        "[Hz] and damping ratio with standard deviations; writes the spectrum plot, one "
-        "per log and kind (spectrum_LOG_psd.png, spectrum_LOG_frf.png).")
-    resonance.add_argument("log", help="numeric text table (whitespace or .csv), one column "
-                                       "per signal")
-    resonance.add_argument("--period", type=float, required=True, help="sampling period [s]")
-    resonance.add_argument("--column", type=int, default=0, help="acceleration column (0-based)")
-    resonance.add_argument("--input-column", type=int, default=None,
-                           help="excitation column, when the input is known")
-    resonance.add_argument("--fmin", type=float, default=1.0, help="lowest frequency [Hz]")
-    resonance.add_argument("--fmax", type=float, default=None, help="highest frequency [Hz]")
-    resonance.add_argument("--modes", type=int, default=3, help="modes to report at most")
+        commands, "resonance", "identify resonances (frequency, damping) in "
+        "accelerometer records", "Identify the resonances of measured accelerations: "
+        "their spectrum (a Welch PSD, or the H1 frequency response with a measured input), "
+        "several modes fitted jointly, each frequency with its standard deviation and each "
+        "damping only where the record resolves it. Files are read as "
+        "cmmsd calibrate reads them.", VIBRATION_FORMATS)
+    _vibration_options(resonance)
     resonance.add_argument("--out", default="resonances",
                            help="folder of the spectrum plots (default: resonances)")
     _force_option(resonance)
     _json_option(resonance)
     resonance.set_defaults(handler=_resonance)
+    calibrate_parser = _command(
+        commands, "calibrate", "from a measured spectrum to a recommended shaper or jerk",
+        "Read accelerometer records (or Klipper's PSD tables), fit their modes, tune every "
+        "shaper family and the jerk-limited move to the measured spectrum at the worst "
+        "damping of a range, state each one's remaining vibration, duration, smoothing and "
+        "time lost against the physical limit on a reference move, and recommend one. "
+        "Writes calibration.json, report.md, calibration.png, robustness.png, klipper.cfg "
+        "and shaper.toml.", VIBRATION_FORMATS)
+    _vibration_options(calibrate_parser)
+    calibrate_parser.add_argument("--damping-range", type=float, nargs=2, default=None,
+                                  metavar=("LOW", "HIGH"),
+                                  help="damping ratios to take the vibration at its worst "
+                                       "over (default: from the identified modes, or "
+                                       "0.01-0.15 when none is resolved)")
+    calibrate_parser.add_argument("--tolerance", type=float, default=0.05,
+                                  help="vibration tolerance of the EI shapers (default 0.05)")
+    calibrate_parser.add_argument("--ei-definition", choices=["cmmsd", "klipper"],
+                                  default="cmmsd",
+                                  help="cmmsd: EI humps re-solved to the tolerance with "
+                                       "damping; klipper: Klipper's (humps lower)")
+    calibrate_parser.add_argument("--vibration-margin", type=float, default=0.5,
+                                  help="candidates within this many percentage points of the "
+                                       "least vibration compete on time (default 0.5)")
+    calibrate_parser.add_argument("--distance", type=float, default=0.05,
+                                  help="reference move distance [m] (default 0.05)")
+    calibrate_parser.add_argument("--acceleration", type=float, default=5.0,
+                                  help="reference move acceleration [m/s^2] (default 5)")
+    calibrate_parser.add_argument("--out", default="calibration",
+                                  help="output folder (default: calibration)")
+    _force_option(calibrate_parser)
+    _json_option(calibrate_parser)
+    calibrate_parser.set_defaults(handler=_calibrate)
     learn = _command(
         commands, "learn", "ingest trial logs into a persistent learning session; write "
                            "the learned parameters",

@@ -31,7 +31,8 @@ def test_resonance_on_the_measured_arm(tmp_path):
         "--fmin", "2", "--fmax", "30", "--out", str(tmp_path)], capture_output=True, text=True,
         timeout=300)
     assert completed.returncode == 0, completed.stderr
-    assert "12.5" in completed.stdout
+    assert ("12.6" in completed.stdout or "12.7" in completed.stdout)
+    assert "unresolved" in completed.stdout
     assert (tmp_path / "spectrum_robot_arm_frf.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -41,4 +42,5 @@ def test_resonance_refuses_a_missing_column(tmp_path):
                                                   "--column", "5"], capture_output=True,
                                text=True, timeout=300)
     assert completed.returncode == 2
-    assert "--column=5: must be a column of" in completed.stderr
+    assert "robot_arm.dat='--column 5': must be a column of the file (0 .. 1)" in \
+        completed.stderr

@@ -69,7 +69,9 @@ def test_measured_flexible_arm_resonances():
     found = sorted(m.frequency for m in modes)
     assert found[0] == pytest.approx(0.059, abs=0.006)
     assert found[1] == pytest.approx(0.127, abs=0.004)
-    assert all(0.0 < m.damping < 0.2 for m in modes)
+    # 1024 samples: the half-power bands span too few bins, and the tool says so
+    assert all(m.damping is None and m.damping_reason for m in modes)
+    assert all(0.0 < m.damping_bound < 0.5 for m in modes)
 
 
 def test_bad_signals_are_refused():

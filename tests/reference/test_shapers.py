@@ -175,3 +175,39 @@ def test_shaped_segment_table_is_exact_at_every_boundary(frequency, kind):
         assert row[1] + row[2] * tau + row[3] * tau**2 / 2 + row[4] * tau**3 / 6 == \
             pytest.approx(p, abs=1e-12)
         assert row[3] + row[4] * tau == pytest.approx(a, abs=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["ei", "2hump_ei", "3hump_ei"])
+@pytest.mark.parametrize("damping,deepest", [(0.02, 0.009), (0.1, 0.04)])
+def test_damped_ei_keeps_the_design_point_not_the_other_zeros(kind, damping, deepest):
+    # what the damped weighting exp(-z w t_i) really keeps: V at the design frequency is
+    # the undamped design's there (0 for the 2-hump EI); the undamped design's other zeros
+    # become shallow minima (measured 0.15-0.8 % at 0.02, 0.5-3.8 % at 0.1), not zeros
+    ratio = np.linspace(0.3, 1.7, 140_001)
+    undamped = residual_vibration(design_shaper(kind, 1.0, 0.0), ratio, 0.0)
+    inner = (undamped[1:-1] < undamped[:-2]) & (undamped[1:-1] <= undamped[2:])
+    zeros = ratio[1:-1][inner & (undamped[1:-1] < 1e-3)]
+    damped = design_shaper(kind, 1.0, damping)
+    v = residual_vibration(damped, ratio, damping)
+    for zero in zeros:
+        if abs(zero - 1.0) < 1e-3:
+            assert residual_vibration(damped, 1.0, damping) == pytest.approx(0.0, abs=1e-12)
+            continue
+        minimum = v[np.abs(ratio - zero) < 0.08].min()
+        assert 1e-3 < minimum < deepest
+    assert hump_height(damped, 1.0, damping) == pytest.approx(0.05, abs=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["ei", "2hump_ei", "3hump_ei"])
+def test_klipper_ei_definition_keeps_the_undamped_tolerance(kind):
+    # Klipper weights the undamped EI by K^i and stops: its humps stay below V_tol
+    undamped = design_shaper(kind, 40.0, 0.0)
+    klipper = design_shaper(kind, 40.0, 0.1, ei_definition="klipper")
+    k = math.exp(-0.1 * math.pi / math.sqrt(1 - 0.01))
+    weights = np.array(undamped.amplitudes) * k ** np.arange(len(undamped.amplitudes))
+    np.testing.assert_allclose(klipper.amplitudes, weights / weights.sum(), rtol=1e-12)
+    assert hump_height(klipper, 40.0, 0.1) < 0.05
+    assert hump_height(design_shaper(kind, 40.0, 0.1), 40.0, 0.1) == pytest.approx(0.05,
+                                                                                   abs=1e-9)
+    with pytest.raises(PlanningError, match="ei_definition"):
+        design_shaper(kind, 40.0, 0.1, ei_definition="marlin")

@@ -276,7 +276,9 @@ def plot_spectrum(spec, modes, ax=None, unit: str = "Hz", signal_unit: str = "m/
     ax.semilogy(spec.frequencies, spec.power, lw=1)
     for mode in modes:
         ax.axvline(mode.frequency, color="C3", ls="--", lw=1)
-        ax.annotate(f"{mode.frequency:.4g} {unit}\n$\\zeta$ = {mode.damping:.3g}",
+        damping = ("$\\zeta$ unresolved" if mode.damping is None
+                   else f"$\\zeta$ = {mode.damping:.3g}")
+        ax.annotate(f"{mode.frequency:.4g} {unit}\n{damping}",
                     (mode.frequency, spec.power.max()), fontsize=8, va="top")
     ax.set_xlabel(f"frequency [{unit}]")
     ax.set_ylabel(f"|H|$^2$ [({signal_unit}/{input_unit})$^2$]" if spec.kind == "frf"
@@ -466,4 +468,63 @@ def _save_grouped_sweep_figure(summary: dict, target) -> Path:
     axes[0, 0].legend(fontsize=7, title=summary["group"], title_fontsize=7)
     fig.suptitle("each panel: mean over the other axes and replicates, bars: standard error "
                  "of the mean; a censored metric: the share of runs that got there", fontsize=8)
+    return _save(fig, Path(target))
+
+
+def save_calibration_figure(calibration, target) -> Path:
+    """Klipper's kind of figure: the measured spectrum, the fitted model, and each
+    candidate's vibration reduction (V at the worst damping of the range) against
+    frequency on a second axis; the recommendation drawn bold."""
+    from ..calibration.recommend import JerkRamp
+    from ..trajectory.shapers import residual_vibration
+
+    spec, fit = calibration.spectrum, calibration.fit
+    fig, ax = plt.subplots(figsize=(10, 5), layout="constrained")
+    f = spec.frequencies
+    band = (f >= fit.band[0]) & (f <= fit.band[1]) & (f > 0)
+    ax.plot(f[band], spec.power[band], color="k", lw=1.2, label="measured")
+    ax.plot(f[band], fit.model_power[band], color="0.5", lw=1, ls="--", label="modal fit")
+    ax.fill_between(f[band], 0, calibration.weights[band], color="C7", alpha=0.25,
+                    label="counted as ringing")
+    for mode in fit.modes:
+        ax.axvline(mode.frequency, color="0.6", lw=0.8, ls=":")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("PSD [(m/s$^2$)$^2$/Hz]" if spec.kind == "psd" else "|H|$^2$")
+    ax.set_ylim(bottom=0)
+    twin = ax.twinx()
+    low, high = calibration.damping_range
+    dampings = np.linspace(low, high, 7)
+    grid = np.linspace(max(f[band][0], 1e-9), f[band][-1], 600)
+    for i, c in enumerate(calibration.candidates):
+        design = c.shaper if c.shaper is not None else JerkRamp(c.duration)
+        v = residual_vibration(design, grid[:, None], dampings[None, :]).max(axis=1)
+        bold = c is calibration.recommended
+        twin.plot(grid, v, lw=2.2 if bold else 0.9, color=f"C{i % 10}",
+                  label=f"{c.name} {c.frequency:.3g} Hz: {100 * c.remaining_vibration:.1f} %")
+    twin.set_ylabel("vibration left per acceleration step [-]")
+    twin.set_ylim(0, 1.05)
+    handles = ax.get_legend_handles_labels()
+    more = twin.get_legend_handles_labels()
+    fig.legend(handles[0] + more[0], handles[1] + more[1], loc="outside lower center",
+               ncols=4, fontsize=8)
+    rec = calibration.recommended
+    ax.set_title(f"Recommended: {rec.name} at {rec.frequency:.4g} Hz "
+                 f"({100 * rec.remaining_vibration:.2f} % left at damping {low:.3g}-{high:.3g})")
+    return _save(fig, Path(target))
+
+
+def save_robustness_figure(calibration, errors, curves, target) -> Path:
+    """Each candidate's remaining vibration when the axis's frequencies are off by the
+    errors (the mode drifts, or was mis-identified), the recommendation bold."""
+    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    for i, c in enumerate(calibration.candidates):
+        bold = c is calibration.recommended
+        ax.plot(100 * np.asarray(errors), 100 * curves[c.name], lw=2.2 if bold else 1,
+                color=f"C{i % 10}", label=c.name)
+    ax.set_xlabel("frequency error of the axis against the design [%]")
+    ax.set_ylabel("remaining vibration [%]")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncols=2)
+    ax.set_title("Robustness: vibration left when the modes move")
     return _save(fig, Path(target))

@@ -19,9 +19,15 @@ literature and are derived in this module, not copied:
 - EI, 2-hump EI, 3-hump EI (Singhose, Seering and Singer 1997): V rises to the tolerance
   ``V_tol`` on one, two or three humps around the design frequency rather than staying at
   0, which widens the band where V <= V_tol. The undamped closed forms are used; with
-  damping, the impulses are placed at the damped period and weighted by exp(-z w t_i),
-  which keeps every zero of V exactly, and the tolerance is re-solved so that the highest
-  hump is exactly ``V_tol``.
+  damping, the impulses are placed at the damped period and weighted by exp(-z w t_i).
+  That weighting turns the damped problem *at the design frequency* into the undamped
+  one, so V there is what the undamped design has there (0 for the 2-hump EI); the other
+  zeros of the undamped design do not survive: they become shallow minima (measured: V
+  0.15-0.8 % at damping 0.02, 0.5-3.8 % at 0.1; ``tests/reference/test_shapers.py``).
+  Damping also lowers the humps, so by default (``ei_definition="cmmsd"``) the undamped
+  tolerance is re-solved until the highest hump is exactly ``V_tol``. Klipper keeps the
+  undamped tolerance (its humps stay below ``V_tol``): ``ei_definition="klipper"`` gives
+  its definition, to compare like with like.
 
 A jerk-limited acceleration ramp of duration T_r is the bang-bang profile convolved with
 a boxcar of that length: :class:`JerkRamp` gives its residual vibration, eq. (5) when
@@ -122,8 +128,11 @@ def _check_mode(frequency: float, damping: float) -> tuple[float, float]:
     return f, z
 
 
+EI_DEFINITIONS = ("cmmsd", "klipper")
+
+
 def design_shaper(kind: ShaperKind | str, frequency: float, damping: float = 0.0,
-                  tolerance: float = 0.05) -> Shaper:
+                  tolerance: float = 0.05, ei_definition: str = "cmmsd") -> Shaper:
     """Design a shaper for one mode.
 
     Args:
@@ -132,7 +141,11 @@ def design_shaper(kind: ShaperKind | str, frequency: float, damping: float = 0.0
         frequency: the mode's undamped natural frequency [Hz], > 0.
         damping: its damping ratio, in [0, 1).
         tolerance: V_tol of the EI family (fraction, in (0, 1)).
+        ei_definition: "cmmsd" (the highest hump re-solved to exactly ``tolerance`` with
+            damping) or "klipper" (the undamped tolerance kept; humps lower).
     """
+    if ei_definition not in EI_DEFINITIONS:
+        raise PlanningError("ei_definition", ei_definition, f"must be one of {EI_DEFINITIONS}")
     try:
         kind = ShaperKind(kind)
     except ValueError:
@@ -170,7 +183,7 @@ def design_shaper(kind: ShaperKind | str, frequency: float, damping: float = 0.0
         weighted = base * np.exp(-z * w * np.asarray(times))
         return Shaper(tuple(weighted / weighted.sum()), times, kind.value)
 
-    if z == 0.0:
+    if z == 0.0 or ei_definition == "klipper":
         return damped(v)
 
     def excess(v_undamped: float) -> float:

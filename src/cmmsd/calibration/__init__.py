@@ -1,0 +1,10 @@
+"""Calibration: from a measured spectrum to a recommended shaper or jerk (``cmmsd
+calibrate``)."""
+
+from .recommend import (DEFAULT_DAMPING_RANGE, FAMILIES, JERK, KLIPPER_FAMILIES, Calibration,
+                        CalibrationError, CalibrationSettings, Candidate, ReferenceMove,
+                        calibrate, remaining_vibration, robustness)
+
+__all__ = ["DEFAULT_DAMPING_RANGE", "FAMILIES", "JERK", "KLIPPER_FAMILIES", "Calibration",
+           "CalibrationError", "CalibrationSettings", "Candidate", "ReferenceMove", "calibrate",
+           "remaining_vibration", "robustness"]

@@ -1,0 +1,171 @@
+"""What ``cmmsd calibrate`` writes: ``calibration.json``, ``report.md``, Klipper's
+``[input_shaper]`` section (``klipper.cfg``) and a cmmsd shaper fragment
+(``shaper.toml``), each atomically.
+
+``calibration.json`` (schema version 1)::
+
+    {"schema": "cmmsd-calibration/1", "software": {...}, "sources": [files],
+     "notes": [what was assumed], "spectrum": {"kind", "bins", "bin_width_hz",
+     "averages", "band_hz": [low, high], "model": "accelerance" | "transmissibility"},
+     "modes": [Mode.to_dict()], "damping_range": [low, high], "damping_range_source",
+     "design_damping", "settings": {"tolerance", "ei_definition", "vibration_margin",
+     "reference_move": {"distance_m", "acceleration_m_s2"}},
+     "physical_limit_s", "unshaped_move_time_s", "exact_jerk": {...} | null,
+     "candidates": [Candidate.to_dict()], "recommended": Candidate.to_dict(),
+     "reason": "...", "klipper": {"shaper_type", "shaper_freq", "damping_ratio"} | null}
+
+Fractions are fractions (0.05 is 5 %), times in s, frequencies in Hz, SI throughout.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..calibration import KLIPPER_FAMILIES, Calibration
+from .atomic import write_text
+from .results import json_text, software_versions
+
+SCHEMA = "cmmsd-calibration/1"
+
+
+def klipper_choice(calibration: Calibration):
+    """The candidate Klipper can run: the recommendation if it is one of Klipper's
+    families, else the Klipper family with the least remaining vibration."""
+    rec = calibration.recommended
+    if rec.name in KLIPPER_FAMILIES:
+        return rec
+    usable = [c for c in calibration.candidates if c.name in KLIPPER_FAMILIES]
+    return min(usable, key=lambda c: c.remaining_vibration) if usable else None
+
+
+def calibration_summary(calibration: Calibration, sources: list[str], notes: list[str]) -> dict:
+    spec, fit, settings = calibration.spectrum, calibration.fit, calibration.settings
+    klipper = klipper_choice(calibration)
+    return {
+        "schema": SCHEMA, "software": software_versions(), "sources": sources,
+        "notes": notes,
+        "spectrum": {"kind": spec.kind, "bins": int(spec.frequencies.size),
+                     "bin_width_hz": spec.bin_width, "averages": spec.averages,
+                     "band_hz": list(fit.band), "model": fit.kind,
+                     "log_residual_std": fit.residual_std},
+        "modes": [m.to_dict() for m in fit.modes],
+        "damping_range": list(calibration.damping_range),
+        "damping_range_source": calibration.damping_range_source,
+        "design_damping": calibration.design_damping,
+        "settings": {"tolerance": settings.tolerance, "ei_definition": settings.ei_definition,
+                     "vibration_margin": settings.vibration_margin,
+                     "reference_move": {"distance_m": settings.reference.distance,
+                                        "acceleration_m_s2": settings.reference.acceleration}},
+        "physical_limit_s": calibration.physical_limit,
+        "unshaped_move_time_s": calibration.unshaped_move_time,
+        "exact_jerk": calibration.exact_jerk,
+        "candidates": [c.to_dict() for c in calibration.candidates],
+        "recommended": calibration.recommended.to_dict(),
+        "reason": calibration.reason,
+        "klipper": None if klipper is None else {
+            "shaper_type": klipper.name, "shaper_freq": round(klipper.frequency, 1),
+            "damping_ratio": round(calibration.design_damping, 4)},
+    }
+
+
+def klipper_section(calibration: Calibration, axis: str | None) -> str:
+    """Klipper's ``[input_shaper]`` section for the axis (x when not known)."""
+    choice = klipper_choice(calibration)
+    axis = axis if axis in ("x", "y") else "x"
+    rec = calibration.recommended
+    lines = ["# written by cmmsd calibrate", "[input_shaper]"]
+    if choice is None:
+        return "\n".join(lines + ["# no Klipper shaper family was tried"]) + "\n"
+    if choice is not rec:
+        lines.append(f"# cmmsd recommends {rec.name} at {rec.frequency:.1f} Hz, which Klipper "
+                     f"does not have; its best family here is {choice.name}")
+    if calibration.settings.ei_definition != "klipper" and "ei" in choice.name:
+        lines.append("# cmmsd's EI was tuned with its humps re-solved to the tolerance; "
+                     "Klipper's EI keeps them lower (use --ei-definition klipper to compare)")
+    lines += [f"shaper_type_{axis}: {choice.name}", f"shaper_freq_{axis}: {choice.frequency:.1f}",
+              f"damping_ratio_{axis}: {calibration.design_damping:.3f}"]
+    return "\n".join(lines) + "\n"
+
+
+def shaper_fragment(calibration: Calibration) -> str:
+    """A TOML fragment of the recommendation and the ``cmmsd shaper`` line that draws it."""
+    rec = calibration.recommended
+    settings = calibration.settings
+    lines = ["# written by cmmsd calibrate: the recommended shaping of this axis", "[shaping]",
+             f'kind = "{rec.name}"', f"frequency_hz = {rec.frequency:.6g}",
+             f"damping = {rec.design_damping:.6g}"]
+    if rec.shaper is not None:
+        lines += [f"tolerance = {settings.tolerance:g}",
+                  f'ei_definition = "{settings.ei_definition}"',
+                  "times_s = [" + ", ".join(f"{t:.9g}" for t in rec.shaper.times) + "]",
+                  "amplitudes = [" + ", ".join(f"{a:.9g}" for a in rec.shaper.amplitudes) + "]",
+                  f"# cmmsd shaper --kind {rec.name} --freq {rec.frequency:.6g} "
+                  f"--damping {rec.design_damping:.6g} --tolerance {settings.tolerance:g}"]
+    else:
+        acceleration = settings.reference.acceleration
+        lines += [f"ramp_time_s = {rec.duration:.9g}",
+                  f"jerk_m_s3 = {acceleration / rec.duration:.9g}  # at {acceleration:g} m/s^2"]
+    return "\n".join(lines) + "\n"
+
+
+def report_text(calibration: Calibration, summary: dict) -> str:
+    fit, rec = calibration.fit, calibration.recommended
+    low, high = calibration.damping_range
+    lines = ["# Calibration", "", f"Sources: {', '.join(summary['sources'])}", ""]
+    lines += [f"- {note}" for note in summary["notes"]]
+    lines += ["", "## Modes", "",
+              f"Model: {fit.kind} modal terms fitted jointly over {fit.band[0]:.4g}-"
+              f"{fit.band[1]:.4g} Hz; bins of {calibration.spectrum.bin_width:.4g} Hz"
+              + (f", {calibration.spectrum.averages:g} averages"
+                 if calibration.spectrum.averages else "") + ".", "",
+              "| frequency [Hz] | ± [Hz] | damping [-] | ± [-] | note |", "|---|---|---|---|---|"]
+    for m in fit.modes:
+        if m.damping is None:
+            lines.append(f"| {m.frequency:.4g} | {m.frequency_std:.2g} | not resolved "
+                         f"(≤ {m.damping_bound:.3g}) | - | {m.damping_reason} |")
+        else:
+            lines.append(f"| {m.frequency:.4g} | {m.frequency_std:.2g} | {m.damping:.4f} | "
+                         f"{m.damping_std:.2g} | |")
+    ref = calibration.settings.reference
+    lines += ["", "## Candidates", "",
+              f"Remaining vibration: the power-weighted RMS of each candidate's residual "
+              f"vibration over the measured resonances, at the worst damping of {low:.3g}-"
+              f"{high:.3g} ({calibration.damping_range_source}); designed at damping "
+              f"{calibration.design_damping:.3g}. Reference move: {ref.distance:g} m at "
+              f"{ref.acceleration:g} m/s², no velocity limit; unshaped "
+              f"{calibration.unshaped_move_time:.4f} s, physical limit "
+              f"{calibration.physical_limit:.4f} s (the minimum-time move that leaves the "
+              "dominant mode, undamped, at rest; a negative time lost is bought with "
+              "vibration).", "",
+              "| candidate | frequency [Hz] | remaining vibration [%] | at design damping [%] "
+              "| duration [ms] | smoothing [µm] | move [s] | lost vs limit [ms] |",
+              "|---|---|---|---|---|---|---|---|"]
+    for c in sorted(calibration.candidates, key=lambda c: c.remaining_vibration):
+        mark = " **recommended**" if c is rec else ""
+        lines.append(f"| {c.name}{mark} | {c.frequency:.4g} | {100 * c.remaining_vibration:.2f} | "
+                     f"{100 * c.remaining_at_design:.2f} | {1e3 * c.duration:.2f} | "
+                     f"{1e6 * c.smoothing:.1f} | {c.reference_move_time:.4f} | "
+                     f"{1e3 * c.time_lost:.2f} |")
+    if calibration.exact_jerk:
+        e = calibration.exact_jerk
+        lines += ["", f"Exact jerk rule on the reference move (cancels {e['mode_hz']:.4g} Hz "
+                  f"undamped): jerk {e['jerk_m_s3']:.4g} m/s³, move {e['move_time_s']:.4f} s, "
+                  f"{1e3 * e['time_lost_s']:.2f} ms over the limit; {e['note']}."]
+    lines += ["", "## Recommendation", "", calibration.reason + ".", "",
+              "Files: `calibration.json`, `calibration.png` (spectrum and each candidate's "
+              "vibration reduction), `robustness.png` (vibration left against a frequency "
+              "error), `klipper.cfg`, `shaper.toml`.", ""]
+    return "\n".join(lines)
+
+
+def write_calibration(out, calibration: Calibration, sources: list[str], notes: list[str],
+                      axis: str | None) -> dict[str, Path]:
+    """Write the four text outputs into the output folder ``out``; returns their paths."""
+    summary = calibration_summary(calibration, sources, notes)
+    paths = {"json": out.file("calibration.json"), "report": out.file("report.md"),
+             "klipper": out.file("klipper.cfg"), "fragment": out.file("shaper.toml")}
+    write_text(paths["json"], json_text(summary))
+    write_text(paths["report"], report_text(calibration, summary))
+    write_text(paths["klipper"], klipper_section(calibration, axis))
+    write_text(paths["fragment"], shaper_fragment(calibration))
+    return paths

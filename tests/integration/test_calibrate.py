@@ -1,0 +1,180 @@
+"""``cmmsd calibrate`` end to end: the measured DaISy arm, a printer-like axis recorded
+as Klipper records it (the test writes the files), the recommendation checked by an
+independent simulation of the shaped move, and the errors of bad input."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from ..reference.test_mode_identification import modal_record
+from ..shared_data import data_file, needs_shared_data
+from ..unit.test_vibration_reader import write_klipper_psd, write_klipper_raw
+from .test_user_experience import cmmsd
+
+DAISY = data_file("daisy-robot-arm", "robot_arm.dat")
+PRINTER = dict(frequencies=[43.0, 64.0], dampings=[0.06, 0.09], residues=[0.6, 0.4])
+RATE = 3200.0
+
+
+@pytest.fixture(scope="module")
+def printer_files(tmp_path_factory):
+    """Three 20 s Klipper raw records of a printer-like axis (two modes, 43 and 64 Hz,
+    damping 0.06 and 0.09, motion-driven), in mm/s^2 as Klipper writes them."""
+    folder = tmp_path_factory.mktemp("printer")
+    paths = []
+    for seed in range(3):
+        n = int(20 * RATE)
+        y, _ = modal_record(PRINTER["frequencies"], PRINTER["dampings"], PRINTER["residues"],
+                            1 / RATE, n, seed, noise=0.05, kind="transmissibility")
+        t = np.arange(n) / RATE
+        rng = np.random.default_rng(seed)
+        paths.append(write_klipper_raw(folder / f"raw_data_x_{seed}.csv", t, y * 1e3,
+                                       y=rng.normal(size=n) * 50.0, jitter=0.05, seed=seed))
+    return paths
+
+
+def _shaped_bang_bang(times, amplitudes, t, distance=0.05, acceleration=5.0):
+    """The bang-bang reference move's acceleration convolved with impulses."""
+    half = math.sqrt(distance / acceleration)
+    a = np.zeros_like(t)
+    for ti, ai in zip(times, amplitudes):
+        a += ai * acceleration * (((t >= ti) & (t < ti + half)).astype(float)
+                                  - ((t >= ti + half) & (t < ti + 2 * half)))
+    return a
+
+
+def simulated_remaining_vibration(candidate: dict) -> float:
+    """The independent check: the printer's two modes as continuous transfer functions
+    (scipy.signal.lsim), driven by the shaped reference move's commanded acceleration;
+    the RMS ringing of the load's acceleration in the 0.4 s after the move, as a fraction
+    of the unshaped move's."""
+    dt = 1e-5
+    t = np.arange(0, 1.0, dt)
+
+    def ringing(command, end):
+        load = np.zeros_like(t)
+        for f, z, r in zip(PRINTER["frequencies"], PRINTER["dampings"], PRINTER["residues"]):
+            w = 2 * math.pi * f
+            system = scipy.signal.lti([r * 2 * z * w, r * w * w], [1, 2 * z * w, w * w])
+            load += scipy.signal.lsim(system, command, t)[1]
+        after = (t >= end) & (t < end + 0.4)
+        return float(np.sqrt(np.mean(load[after] ** 2)))
+
+    unshaped = ringing(_shaped_bang_bang([0.0], [1.0], t), 0.2)
+    if candidate["name"] == "jerk":
+        ramp = candidate["duration_s"]
+        steps = max(2, int(round(ramp / dt)))
+        times, amplitudes = np.arange(steps) * dt, np.full(steps, 1.0 / steps)
+        end = 0.2 + ramp
+    else:
+        times, amplitudes = candidate["times_s"], candidate["amplitudes"]
+        end = 0.2 + candidate["duration_s"]
+    return ringing(_shaped_bang_bang(times, amplitudes, t), end) / unshaped
+
+
+def test_a_printer_like_axis_gets_a_shaper_that_an_independent_simulation_confirms(
+        printer_files, tmp_path):
+    out = tmp_path / "cal"
+    result = cmmsd("calibrate", *printer_files, "--out", out, "--json")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["schema"] == "cmmsd-calibration/1"
+    assert summary["spectrum"]["model"] == "transmissibility"  # Klipper files: motion-driven
+    assert any("mm/s^2" in note for note in summary["notes"])
+    assert any("3 files averaged" in note for note in summary["notes"])
+    found = sorted(m["frequency_hz"] for m in summary["modes"])
+    np.testing.assert_allclose(found, PRINTER["frequencies"], rtol=0.02)
+    simulated = {c["name"]: simulated_remaining_vibration(c) for c in summary["candidates"]}
+    best = min(simulated.values())
+    recommended = summary["recommended"]["name"]
+    assert simulated[recommended] <= best + 0.01, (recommended, simulated)
+    # the trade-off table and the files
+    report = (out / "report.md").read_text()
+    assert "| candidate | frequency [Hz] | remaining vibration [%]" in report
+    assert "**recommended**" in report and "physical limit" in report
+    for name in ("calibration.json", "calibration.png", "robustness.png", "klipper.cfg",
+                 "shaper.toml"):
+        assert (out / name).stat().st_size > 0
+    klipper = (out / "klipper.cfg").read_text()
+    assert "[input_shaper]" in klipper and "shaper_freq_x:" in klipper
+    assert f'kind = "{recommended}"' in (out / "shaper.toml").read_text()
+    # every candidate's cost is stated against the physical limit
+    for c in summary["candidates"]:
+        assert c["reference_move_time_s"] == pytest.approx(
+            summary["physical_limit_s"] + c["time_lost_s"], rel=1e-12)
+
+
+def test_klipper_psd_tables_are_averaged_and_calibrated(tmp_path):
+    paths = []
+    for seed in range(2):
+        n = int(20 * RATE)
+        y, _ = modal_record(PRINTER["frequencies"], PRINTER["dampings"], PRINTER["residues"],
+                            1 / RATE, n, 10 + seed, noise=0.05, kind="transmissibility")
+        f, p = scipy.signal.welch(y * 1e3, fs=RATE, nperseg=2048)
+        paths.append(write_klipper_psd(tmp_path / f"calibration_data_x_{seed}.csv", f, p))
+    result = cmmsd("calibrate", *paths, "--out", tmp_path / "out", "--json",
+                   "--ei-definition", "klipper")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    found = sorted(m["frequency_hz"] for m in summary["modes"])
+    np.testing.assert_allclose(found, PRINTER["frequencies"], rtol=0.03)
+    assert summary["settings"]["ei_definition"] == "klipper"
+    assert summary["klipper"]["shaper_type"] in ("zv", "mzv", "zvd", "ei", "2hump_ei",
+                                                 "3hump_ei")
+
+
+@needs_shared_data
+def test_the_daisy_arm_gives_its_two_modes_with_default_options(tmp_path):
+    # the file holds no time: the period is the one fact it lacks (0.01 s, the README's)
+    result = cmmsd("calibrate", DAISY, "--period", "0.01", "--out", tmp_path / "arm",
+                   "--json")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    found = sorted(m["frequency_hz"] for m in summary["modes"])
+    assert len(found) == 2
+    assert found[0] == pytest.approx(5.9, abs=0.6)   # the README's survey: 0.059 and
+    assert found[1] == pytest.approx(12.7, abs=0.4)  # 0.127 cycles/sample
+    assert summary["spectrum"]["kind"] == "frf"
+    # 1024 samples cannot resolve these dampings: said, not guessed
+    for mode in summary["modes"]:
+        assert mode["damping"] is None and mode["damping_reason"]
+    assert summary["damping_range_source"].startswith(("identified", "default"))
+
+
+@needs_shared_data
+def test_resonance_reads_the_daisy_arm_like_calibrate(tmp_path):
+    result = cmmsd("resonance", DAISY, "--period", "0.01", "--out", tmp_path / "r", "--json")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert sorted(round(m["frequency_hz"]) for m in summary["modes"]) == [6, 13]
+
+
+def test_bad_input_names_the_file_and_what_to_change(tmp_path, printer_files):
+    short = tmp_path / "short.csv"
+    t = np.arange(300) / RATE
+    write_klipper_raw(short, t, np.sin(2 * np.pi * 50 * t) * 1e3)
+    result = cmmsd("calibrate", short, "--axis", "x", "--fmin", "1", "--out", tmp_path / "a")
+    assert result.returncode == 2
+    assert "short.csv" in result.stderr and "raise --fmin" in result.stderr
+    result = cmmsd("calibrate", printer_files[0], "--fmax", "2000", "--out", tmp_path / "b")
+    assert result.returncode == 2 and "--fmax" in result.stderr and "Nyquist" in result.stderr
+    noise = tmp_path / "raw_data_x_noise.csv"
+    n = int(10 * RATE)
+    write_klipper_raw(noise, np.arange(n) / RATE,
+                      np.random.default_rng(0).normal(size=n) * 100)
+    result = cmmsd("calibrate", noise, "--out", tmp_path / "c")
+    assert result.returncode == 2 and "no peak above the noise" in result.stderr
+    slow = tmp_path / "raw_data_x_slow.csv"
+    write_klipper_raw(slow, np.arange(n) / 1600.0, np.zeros(n))
+    result = cmmsd("calibrate", printer_files[0], slow, "--out", tmp_path / "d")
+    assert result.returncode == 2
+    assert "raw_data_x_slow.csv" in result.stderr and "1600 Hz" in result.stderr
+    odd = tmp_path / "odd.csv"
+    odd.write_text("alpha,beta\n1,2\n3,4\n")
+    result = cmmsd("calibrate", odd, "--out", tmp_path / "e")
+    assert result.returncode == 2 and "odd.csv" in result.stderr
+    assert "is not a layout cmmsd reads" in result.stderr
+    assert not (tmp_path / "e").exists()  # nothing written on a refused input

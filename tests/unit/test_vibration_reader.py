@@ -1,0 +1,202 @@
+"""The one vibration reader: every layout it recognises, written here by the tests
+themselves (Klipper's raw and PSD CSV included), and the errors of bad files."""
+
+import numpy as np
+import pytest
+import scipy.io
+import scipy.signal
+
+from cmmsd.io.logs import LogSchema, SignalSpec, write_log_csv
+from cmmsd.io.vibration import (VibrationFormatError, period_from_time, read_vibration,
+                                read_vibrations)
+from cmmsd.sim import Trial
+
+RATE = 3200.0  # an ADXL345 in Klipper
+
+
+def ringing(n=6400, period=1 / RATE, f=55.0, seed=0):
+    t = np.arange(n) * period
+    rng = np.random.default_rng(seed)
+    return t, np.sin(2 * np.pi * f * t) * 1000.0 + rng.normal(size=n)  # mm/s^2
+
+
+def write_klipper_raw(path, t, x, y=None, z=None, jitter=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    y = np.zeros_like(x) if y is None else y
+    z = np.full_like(x, 9810.0) if z is None else z
+    t = t + jitter * (t[1] - t[0]) * rng.uniform(-1, 1, t.size)
+    with open(path, "w") as handle:
+        handle.write("#time,accel_x,accel_y,accel_z\n")
+        for row in zip(t, x, y, z):
+            handle.write("%.6f,%.3f,%.3f,%.3f\n" % row)
+    return path
+
+
+def write_klipper_psd(path, frequencies, psd_x, psd_y=None, extra_columns=True):
+    psd_y = np.zeros_like(psd_x) if psd_y is None else psd_y
+    psd_z = np.zeros_like(psd_x)
+    header = "freq,psd_x,psd_y,psd_z,psd_xyz" + (",mzv(53.8),ei(64.2)" if extra_columns else "")
+    with open(path, "w") as handle:
+        handle.write(header + "\n")
+        for row in zip(frequencies, psd_x, psd_y, psd_z, psd_x + psd_y + psd_z):
+            handle.write(",".join("%.6e" % v for v in row) + (",0.1,0.2" if extra_columns else "")
+                         + "\n")
+    return path
+
+
+def test_klipper_raw_csv_is_read_in_m_s2_with_the_axis_from_its_name(tmp_path):
+    t, x = ringing()
+    path = write_klipper_raw(tmp_path / "raw_data_x_20261218_1200.csv", t, x, jitter=0.1)
+    record = read_vibration(path)
+    assert record.layout == "klipper-raw" and record.axis == "x" and record.motion_driven
+    assert record.period == pytest.approx(1 / RATE, rel=1e-4)
+    np.testing.assert_allclose(record.signal, x * 1e-3, atol=1e-6)  # mm/s^2 -> m/s^2
+    assert any("mm/s^2" in note for note in record.notes)
+    # the schema-like override of the unit: the file says g, say so
+    scaled = read_vibration(path, scale=9.81)
+    np.testing.assert_allclose(scaled.signal, x * 9.81, rtol=1e-6, atol=1e-2)
+    assert any("--scale" in note for note in scaled.notes)
+    other = read_vibration(path, axis="y")
+    assert other.axis == "y" and np.allclose(other.signal, 0.0)
+
+
+def test_klipper_raw_csv_without_an_axis_in_its_name_asks_for_one(tmp_path):
+    t, x = ringing()
+    path = write_klipper_raw(tmp_path / "accel.csv", t, x)
+    with pytest.raises(VibrationFormatError, match="give --axis x, y or z"):
+        read_vibration(path)
+    with pytest.raises(VibrationFormatError, match="a raw record has x, y and z"):
+        read_vibration(path, axis="xyz")
+
+
+def test_klipper_psd_csv_is_read_as_a_spectrum(tmp_path):
+    t, x = ringing()
+    f, p = scipy.signal.welch(x, fs=RATE, nperseg=2048)
+    path = write_klipper_psd(tmp_path / "calibration_data_x_20261218.csv", f, p)
+    record = read_vibration(path)
+    assert record.layout == "klipper-psd" and record.signal is None
+    spectrum = record.spectrum
+    assert spectrum.kind == "psd" and spectrum.averages is None
+    np.testing.assert_allclose(spectrum.frequencies, f[1:], rtol=1e-6)
+    np.testing.assert_allclose(spectrum.power, p[1:] * 1e-6, rtol=1e-5)  # (mm/s^2)^2/Hz
+    total = read_vibration(path, axis="xyz")
+    np.testing.assert_allclose(total.spectrum.power, p[1:] * 1e-6, rtol=1e-5)
+
+
+def test_a_cmmsd_csv_export_gives_the_accelerometer_over_the_force(tmp_path):
+    n, period = 2000, 1e-3
+    rng = np.random.default_rng(1)
+    force, acc = rng.normal(size=n), rng.normal(size=(n, 2))
+    trial = Trial(period=period, reference_position=np.zeros(n), reference_velocity=np.zeros(n),
+                  reference_acceleration=np.zeros(n), encoder=np.zeros(n), accelerometers=acc,
+                  force_measured=force)
+    path = write_log_csv(tmp_path / "trial.csv", trial)
+    record = read_vibration(path)
+    assert record.layout == "cmmsd-log" and record.period == pytest.approx(period)
+    np.testing.assert_allclose(record.signal, acc[:, 1])  # the last accelerometer (the tip)
+    np.testing.assert_allclose(record.excitation, force)
+    alone = read_vibration(path, use_input=False, column="accelerometer_2")
+    assert alone.excitation is None
+    np.testing.assert_allclose(alone.signal, acc[:, 0])
+
+
+def test_a_time_series_csv_takes_its_period_from_the_time_column(tmp_path):
+    t = np.arange(500) * 2e-3
+    path = tmp_path / "series.csv"
+    np.savetxt(path, np.column_stack((t, np.sin(t))), delimiter=",", header="time_s,acc",
+               comments="")
+    record = read_vibration(path)
+    assert record.layout == "time-series" and record.period == pytest.approx(2e-3)
+    with pytest.raises(VibrationFormatError, match="does not match --period"):
+        read_vibration(path, period=1e-3)
+    gap = t.copy()
+    gap[300:] += 0.01  # five samples lost
+    np.savetxt(path, np.column_stack((gap, np.sin(t))), delimiter=",", header="time_s,acc",
+               comments="")
+    with pytest.raises(VibrationFormatError, match=r"series.csv.*off the uniform grid"):
+        read_vibration(path)
+
+
+def test_a_headerless_two_column_table_is_input_then_output(tmp_path):
+    data = np.random.default_rng(2).normal(size=(300, 2))
+    path = tmp_path / "arm.dat"
+    np.savetxt(path, data, delimiter="\t")
+    with pytest.raises(VibrationFormatError, match=r"arm.dat.*give --period"):
+        read_vibration(path)
+    record = read_vibration(path, period=0.01)
+    np.testing.assert_allclose(record.signal, data[:, 1], rtol=1e-12)
+    np.testing.assert_allclose(record.excitation, data[:, 0], rtol=1e-12)
+    assert any("(input, output)" in note for note in record.notes)
+    swapped = read_vibration(path, period=0.01, column=0, input_column=1)
+    np.testing.assert_allclose(swapped.signal, data[:, 0], rtol=1e-12)
+
+
+def test_mat_and_hdf5_through_the_log_reader(tmp_path):
+    n, period = 3000, 1e-3
+    rng = np.random.default_rng(3)
+    qm = np.cumsum(rng.normal(size=n)) * 1e-6
+    force, acc = rng.normal(size=n), rng.normal(size=n)
+    mat = tmp_path / "log.mat"
+    scipy.io.savemat(mat, {"qm": qm[:, None], "F": force[:, None], "a2": acc[:, None]})
+    schema = LogSchema(signals={"encoder": SignalSpec("qm"), "force": SignalSpec("F"),
+                                "accelerometer_2": SignalSpec("a2")}, period=period,
+                       unit_checks=False)
+    record = read_vibration(mat, schema=schema)
+    assert record.layout == "schema"
+    np.testing.assert_allclose(record.signal, acc)
+    np.testing.assert_allclose(record.excitation, force)
+    with pytest.raises(VibrationFormatError, match=r"give --schema.*\['F', 'a2', 'qm'\]"):
+        read_vibration(mat)
+    plain = read_vibration(mat, column="a2", period=period)
+    assert plain.layout == "variables"
+    np.testing.assert_allclose(plain.signal, acc)
+    h5py = pytest.importorskip("h5py")
+    h5 = tmp_path / "log.h5"
+    with h5py.File(h5, "w") as handle:
+        handle["acc"] = acc
+    np.testing.assert_allclose(read_vibration(h5, column="acc", period=period).signal, acc)
+
+
+def test_unknown_layouts_and_bad_files_name_the_file_and_what_to_change(tmp_path):
+    odd = tmp_path / "odd.csv"
+    odd.write_text("alpha,beta\n1,2\n3,4\n")
+    with pytest.raises(VibrationFormatError, match=r"odd.csv.*is not a layout cmmsd reads"):
+        read_vibration(odd)
+    ragged = tmp_path / "ragged.csv"
+    ragged.write_text("t,a\n0,1\n0.1\n")
+    with pytest.raises(VibrationFormatError, match=r"ragged.csv.*row 3 has 1 cells"):
+        read_vibration(ragged)
+    wide = tmp_path / "wide.dat"
+    np.savetxt(wide, np.ones((10, 3)))
+    with pytest.raises(VibrationFormatError, match=r"wide.dat.*give --column"):
+        read_vibration(wide, period=0.01)
+    words = tmp_path / "words.csv"
+    words.write_text("t,a\n0,1\n0.1,x\n")
+    with pytest.raises(VibrationFormatError, match=r"words.csv.*non-numeric"):
+        read_vibration(words)
+    binary = tmp_path / "bin.csv"
+    binary.write_bytes(b"\xff\xfe\x00junk")
+    with pytest.raises(VibrationFormatError, match="UTF-8"):
+        read_vibration(binary)
+    with pytest.raises(VibrationFormatError, match="--period"):
+        read_vibration(wide, period=-1.0)
+
+
+def test_files_sampled_at_different_rates_are_not_averaged(tmp_path):
+    t1, x1 = ringing(period=1 / 3200)
+    t2, x2 = ringing(period=1 / 1600)
+    a = write_klipper_raw(tmp_path / "raw_data_x_a.csv", t1, x1)
+    b = write_klipper_raw(tmp_path / "raw_data_x_b.csv", t2, x2)
+    with pytest.raises(VibrationFormatError, match=r"raw_data_x_b.csv.*1600 Hz.*3200 Hz"):
+        read_vibrations([a, b])
+    f, p = scipy.signal.welch(x1, fs=RATE, nperseg=1024)
+    psd = write_klipper_psd(tmp_path / "calibration_data_x.csv", f, p)
+    with pytest.raises(VibrationFormatError, match="not both"):
+        read_vibrations([a, psd])
+
+
+def test_period_from_time_accepts_jitter_below_a_quarter_period():
+    t = np.arange(1000) * 1e-3
+    jitter = np.random.default_rng(4).uniform(-0.2, 0.2, t.size) * 1e-3
+    assert period_from_time(__import__("pathlib").Path("x"), t + jitter) == pytest.approx(
+        1e-3, rel=1e-3)
