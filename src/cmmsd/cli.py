@@ -827,6 +827,14 @@ def _vibration_options(parser) -> None:
                              "transmissibility (motion-driven; default for Klipper's files)")
 
 
+def _output_options(parser, default: str, what: str) -> None:
+    """``--out`` (with its default), ``--force`` and ``--json`` of a command that writes
+    a folder."""
+    parser.add_argument("--out", default=default, help=f"{what} (default: {default})")
+    _force_option(parser)
+    _json_option(parser)
+
+
 def _json_option(parser) -> None:
     parser.add_argument("--json", action="store_true",
                         help="print the results as JSON on stdout (the same numbers; "
@@ -899,10 +907,7 @@ def build_parser() -> argparse.ArgumentParser:
     shaper.add_argument("--damping", type=float, default=0.0, help="damping ratio [0, 1)")
     shaper.add_argument("--tolerance", type=float, default=0.05,
                         help="vibration tolerance of the EI shapers (default 0.05)")
-    shaper.add_argument("--out", default="shapers",
-                        help="folder of the sensitivity plots (default: shapers)")
-    _force_option(shaper)
-    _json_option(shaper)
+    _output_options(shaper, "shapers", "folder of the sensitivity plots")
     shaper.set_defaults(handler=_shaper)
     resonance = _command(
         commands, "resonance", "identify resonances (frequency, damping) in "
@@ -912,10 +917,7 @@ def build_parser() -> argparse.ArgumentParser:
         "damping only where the record resolves it. Files are read as "
         "cmmsd calibrate reads them.", VIBRATION_FORMATS)
     _vibration_options(resonance)
-    resonance.add_argument("--out", default="resonances",
-                           help="folder of the spectrum plots (default: resonances)")
-    _force_option(resonance)
-    _json_option(resonance)
+    _output_options(resonance, "resonances", "folder of the spectrum plots")
     resonance.set_defaults(handler=_resonance)
     calibrate_parser = _command(
         commands, "calibrate", "from a measured spectrum to a recommended shaper or jerk",
@@ -944,10 +946,7 @@ def build_parser() -> argparse.ArgumentParser:
                                   help="reference move distance [m] (default 0.05)")
     calibrate_parser.add_argument("--acceleration", type=float, default=5.0,
                                   help="reference move acceleration [m/s^2] (default 5)")
-    calibrate_parser.add_argument("--out", default="calibration",
-                                  help="output folder (default: calibration)")
-    _force_option(calibrate_parser)
-    _json_option(calibrate_parser)
+    _output_options(calibrate_parser, "calibration", "output folder")
     calibrate_parser.set_defaults(handler=_calibrate)
     learn = _command(
         commands, "learn", "ingest trial logs into a persistent learning session; write "

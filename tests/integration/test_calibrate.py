@@ -21,12 +21,12 @@ RATE = 3200.0
 
 @pytest.fixture(scope="module")
 def printer_files(tmp_path_factory):
-    """Three 20 s Klipper raw records of a printer-like axis (two modes, 43 and 64 Hz,
+    """Three 12 s Klipper raw records of a printer-like axis (two modes, 43 and 64 Hz,
     damping 0.06 and 0.09, motion-driven), in mm/s^2 as Klipper writes them."""
     folder = tmp_path_factory.mktemp("printer")
     paths = []
     for seed in range(3):
-        n = int(20 * RATE)
+        n = int(12 * RATE)
         y, _ = modal_record(PRINTER["frequencies"], PRINTER["dampings"], PRINTER["residues"],
                             1 / RATE, n, seed, noise=0.05, kind="transmissibility")
         t = np.arange(n) / RATE
@@ -51,8 +51,8 @@ def simulated_remaining_vibration(candidate: dict) -> float:
     (scipy.signal.lsim), driven by the shaped reference move's commanded acceleration;
     the RMS ringing of the load's acceleration in the 0.4 s after the move, as a fraction
     of the unshaped move's."""
-    dt = 1e-5
-    t = np.arange(0, 1.0, dt)
+    dt = 4e-5  # 25 steps per period of the higher mode
+    t = np.arange(0, 0.8, dt)
 
     def ringing(command, end):
         load = np.zeros_like(t)

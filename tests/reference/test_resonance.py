@@ -76,9 +76,11 @@ def test_measured_flexible_arm_resonances():
 
 def test_bad_signals_are_refused():
     x = np.random.default_rng(0).normal(size=1000)
-    with pytest.raises(ResonanceError, match=r"signal=.*too short for modes down to 1 Hz"):
+    # each message names the option to change
+    with pytest.raises(ResonanceError,
+                       match=r"signal=.*too short for modes down to 1 Hz.*raise --fmin"):
         identify_resonances(x, 1e-3, f_min=1.0)
-    with pytest.raises(ResonanceError, match=r"f_max=600.0: must be below the Nyquist"):
+    with pytest.raises(ResonanceError, match=r"f_max=600.0: must be below the Nyquist.*--fmax"):
         identify_resonances(np.zeros(100_000), 1e-3, f_max=600.0)
     with pytest.raises(ResonanceError, match=r"signal=.*must be finite"):
         identify_resonances(np.full(50_000, np.nan), 1e-3)
