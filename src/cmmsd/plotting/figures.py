@@ -481,7 +481,9 @@ def save_calibration_figure(calibration, target) -> Path:
     spec, fit = calibration.spectrum, calibration.fit
     fig, ax = plt.subplots(figsize=(10, 5), layout="constrained")
     f = spec.frequencies
-    band = (f >= fit.band[0]) & (f <= fit.band[1]) & (f > 0)
+    # the view: the band, up to 2.5 times the highest mode (where the shapers differ)
+    top = min(fit.band[1], 2.5 * max(m.frequency for m in fit.modes))
+    band = (f >= fit.band[0]) & (f <= top) & (f > 0)
     ax.plot(f[band], spec.power[band], color="k", lw=1.2, label="measured")
     ax.plot(f[band], fit.model_power[band], color="0.5", lw=1, ls="--", label="modal fit")
     ax.fill_between(f[band], 0, calibration.weights[band], color="C7", alpha=0.25,
