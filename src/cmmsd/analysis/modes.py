@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.ndimage
@@ -191,12 +191,6 @@ class ModeFit:
     fitted: np.ndarray  # mask of the bins the fit used
     model_power: np.ndarray
     residual_std: float  # std of the log residuals [-]
-    notes: tuple[str, ...] = field(default=())
-
-
-def welch_segment(period: float, samples: int, f_min: float) -> int:
-    """The shortest segment giving bins of ``f_min / 8`` [samples]."""
-    return int(math.ceil(8.0 / (f_min * period)))
 
 
 def estimate_spectrum(signal: np.ndarray, period: float, excitation: np.ndarray | None = None,
@@ -546,7 +540,6 @@ def identify_modes(spectrum: MeasuredSpectrum, *, f_min: float | None = None,
             continue
         if np.all(np.isfinite(result.x)) and (best is None or result.cost < best.cost):
             best = result
-    notes: list[str] = []
     if best is None:
         raise ResonanceError(f"{spectrum.source}: fit", "failed from every start",
                              "the spectrum cannot be fitted by the modal model; narrow "
@@ -634,4 +627,4 @@ def identify_modes(spectrum: MeasuredSpectrum, *, f_min: float | None = None,
     order = np.argsort([m.frequency for m in modes])
     residual_std = float(np.sqrt(np.mean(best.fun ** 2)))
     return ModeFit(tuple(modes[i] for i in order), kind, (low, high), fitted, model_all,
-                   residual_std, tuple(notes))
+                   residual_std)

@@ -18,8 +18,8 @@ import math
 import numpy as np
 
 from ..validation import finite_array, positive
-from .modes import (MeasuredSpectrum, Mode, ModeFit, ResonanceError, estimate_spectrum,
-                    identify_modes)
+from .modes import (MeasuredSpectrum, Mode, ModeFit, ResonanceError, average_spectra,
+                    estimate_spectrum, identify_modes)
 
 TARGET_BANDWIDTH_BINS = 8.0
 MIN_AVERAGES = 7  # half-overlapping segments of a quarter of the record
@@ -96,8 +96,6 @@ def excited_band_top(spec: MeasuredSpectrum, high: float) -> float:
 
 
 def _refine(spectra, period, samples, low, high, n_modes, kind, min_prominence, recompute):
-    from .modes import average_spectra
-
     spec = average_spectra(spectra)
     fit = identify_modes(spec, f_min=low, f_max=high, n_modes=n_modes, kind=kind,
                          min_prominence=min_prominence)
@@ -160,8 +158,6 @@ def identify_records(signals: list[np.ndarray], period: float,
 
     first = compute(int(math.ceil(8.0 / (low * ts))))
     if f_max is None:
-        from .modes import average_spectra
-
         high = excited_band_top(average_spectra(first), high)
     return _refine(first, ts, shortest, low, high, n_modes, kind, min_prominence, compute)
 

@@ -180,9 +180,6 @@ class Calibration:
     weights: np.ndarray  # P_i on the spectrum's bins (0 outside the band)
     scan: dict = field(default_factory=dict)  # family -> (frequencies, R)
 
-    def candidate(self, name: str) -> Candidate:
-        return next(c for c in self.candidates if c.name == name)
-
 
 def _damping_range(fit: ModeFit, settings: CalibrationSettings) -> tuple[tuple[float, float], str]:
     if settings.damping_range is not None:

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.modes import MeasuredSpectrum
+from ..analysis.modes import MeasuredSpectrum, ResonanceError
 from .logs import LogFormatError, LogSchema, _read_columns, check_log_file, read_log
 
 KLIPPER_ACCELERATION_SCALE = 1e-3  # Klipper's accelerometer data are in mm/s^2
@@ -237,8 +237,6 @@ def read_vibration(path: str | os.PathLike[str], *, axis: str | None = None,
         frequencies = values[:, 0]
         power = values[:, header.index(f"psd_{chosen}")] * factor ** 2
         keep = frequencies > 0
-        from ..analysis.modes import ResonanceError
-
         try:
             spectrum = MeasuredSpectrum(frequencies[keep], power[keep], "psd",
                                         source=str(path))
