@@ -305,6 +305,11 @@ def _calibrate(args: argparse.Namespace) -> int:
     from .io.outputs import output_folder
     from .plotting import save_calibration_figure, save_robustness_figure
 
+    if not 0.0 <= args.vibration_margin < 100.0:
+        from .calibration import CalibrationError
+
+        raise CalibrationError("--vibration-margin", args.vibration_margin,
+                               "must be in [0, 100) percentage points")
     settings = CalibrationSettings(
         damping_range=None if args.damping_range is None else tuple(args.damping_range),
         tolerance=args.tolerance, ei_definition=args.ei_definition,

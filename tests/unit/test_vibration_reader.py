@@ -58,6 +58,17 @@ def test_klipper_raw_csv_is_read_in_m_s2_with_the_axis_from_its_name(tmp_path):
     assert any("--scale" in note for note in scaled.notes)
     other = read_vibration(path, axis="y")
     assert other.axis == "y" and np.allclose(other.signal, 0.0)
+    # options that do not apply are refused, not ignored
+    with pytest.raises(VibrationFormatError, match="do not apply to Klipper's files"):
+        read_vibration(path, column=2)
+    series = tmp_path / "series.csv"
+    np.savetxt(series, np.column_stack((t, x)), delimiter=",", header="t,a", comments="")
+    with pytest.raises(VibrationFormatError, match="applies to Klipper's files only"):
+        read_vibration(series, axis="x")
+    schema = LogSchema(signals={"encoder": SignalSpec("a"), "force": SignalSpec("a")},
+                       period=1e-3)
+    with pytest.raises(VibrationFormatError, match="applies to .mat/.h5 logs only"):
+        read_vibration(series, schema=schema)
 
 
 def test_klipper_raw_csv_without_an_axis_in_its_name_asks_for_one(tmp_path):

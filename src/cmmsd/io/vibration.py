@@ -212,8 +212,20 @@ def read_vibration(path: str | os.PathLike[str], *, axis: str | None = None,
     notes: list[str] = []
     if suffix in (".mat", ".h5", ".hdf5"):
         return _read_binary(path, period, column, input_column, use_input, schema, scale)
+    if schema is not None:
+        raise _fail(path, "--schema", "applies to .mat/.h5 logs only; a text file is read by "
+                    "its header (see cmmsd resonance --help)")
     header, values, delimiter = _text_table(path)
     width = values.shape[1]
+    klipper = header is not None and (header[:4] == ["time", "accel_x", "accel_y", "accel_z"]
+                                      or header[:5] == ["freq", "psd_x", "psd_y", "psd_z",
+                                                        "psd_xyz"])
+    if klipper and (column is not None or input_column is not None):
+        raise _fail(path, "--column/--input-column", "do not apply to Klipper's files: choose "
+                    "the axis with --axis")
+    if not klipper and axis is not None:
+        raise _fail(path, f"--axis {axis}", "applies to Klipper's files only; choose a "
+                    "column with --column")
     if header and header[:4] == ["time", "accel_x", "accel_y", "accel_z"]:
         if axis == "xyz":
             raise _fail(path, "--axis xyz", "a raw record has x, y and z; give one of them")
