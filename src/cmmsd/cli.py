@@ -431,6 +431,94 @@ def _differences(args: argparse.Namespace, stored) -> list[tuple[str, object, ob
     return differences
 
 
+def _export(args: argparse.Namespace) -> int:
+    """cmmsd export: generated code of the learned controller, from a session folder or
+    a scenario file."""
+    import json
+    import math
+
+    from . import __version__
+    from .export.c_code import generate_c
+    from .export.documents import SCHEMA_FILE, export_document, target_readme
+    from .export.spec import ExportError, export_from_paper_scenario, export_from_session
+    from .export.st_code import generate_st
+    from .io.export_files import log_schema_document, read_session_for_export, write_export
+
+    source = Path(args.source)
+    move_options = {"--distance": args.distance, "--v-max": args.v_max,
+                    "--a-max": args.a_max, "--start": args.start}
+    for name, value in move_options.items():
+        if value is not None and not math.isfinite(value):
+            raise ExportError(name, value, "must be finite")
+    if source.is_dir():
+        parameters, settings, period = read_session_for_export(source)
+        missing = [name for name in ("--distance", "--v-max") if move_options[name] is None]
+        if missing:
+            raise ExportError(", ".join(missing), None, "a session holds no move: give the "
+                              "move to export (--distance [m] and --v-max [m/s]; --a-max "
+                              "defaults to the session's)")
+        from .model import Actuator
+
+        drive = Actuator() if args.drive == "ideal" else Actuator.realistic()
+        spec = export_from_session(
+            parameters, settings, period, source=f"session {source}",
+            distance=args.distance, v_max=args.v_max, a_max=args.a_max,
+            start=args.start or 0.0,
+            force_limit=math.inf if args.force_limit is None else args.force_limit,
+            drive=drive, precision=args.precision, cascades=not args.no_cascades,
+            version=__version__)
+    else:
+        from .io.catalog import load_scenario
+
+        kind, scenario, _ = load_scenario(source, ("reproduce", "simulate-paper",
+                                                   "simulate-robot", "workspace", "learn",
+                                                   "sweep"))
+        if kind not in ("reproduce", "simulate-paper"):
+            raise ExportError("SOURCE", f"{source} (kind {kind})", "has no single learned "
+                              "controller to export: give a learning session folder, or a "
+                              "scenario of kind reproduce or simulate-paper (the Section V "
+                              "axis)")
+        refused = [name for name, value in (("--force-limit", args.force_limit),
+                                            ("--drive", args.drive)) if value is not None]
+        if refused:
+            raise ExportError(", ".join(refused), "given", "apply to a session; a scenario "
+                              "exports its own drive")
+        import dataclasses
+
+        changes = {field: value for field, value in (
+            ("distance", args.distance), ("v_max", args.v_max), ("a_max", args.a_max))
+            if value is not None}
+        if changes:
+            scenario = dataclasses.replace(scenario, **changes)
+        if args.start:
+            raise ExportError("--start", args.start, "applies to a session; a scenario's "
+                              "move starts at 0")
+        spec = export_from_paper_scenario(scenario, f"scenario {source}", args.precision,
+                                          cascades=not args.no_cascades)
+    files = generate_c(spec, __version__) if args.target == "c" else generate_st(
+        spec, __version__)
+    files[SCHEMA_FILE] = json.dumps(log_schema_document(spec.n_masses, spec.period),
+                                    indent=1) + "\n"
+    document = export_document(spec, args.target, __version__)
+    files["export.json"] = json.dumps(document, indent=1) + "\n"
+    files["README.md"] = target_readme(spec, args.target, __version__)
+    out = write_export(args.out, files, command=args.command_line,
+                       kind=f"export {args.target}")
+    if args.json:
+        _print_json({**document, "folder": str(out), "files": sorted(files)})
+        return 0
+    console, _ = _consoles(args)
+    for note in spec.notes:
+        console.print(f"note: {note}", markup=False)
+    af = spec.acceleration_feedback
+    console.print(f"exported {args.target.upper()} ({spec.precision}) of {spec.source}: "
+                  f"acceleration feedback with masses {list(af.masses)} kg, "
+                  f"{len(spec.cascades)} cascade baselines, the move "
+                  f"{spec.move_description}", markup=False)
+    console.print(f"wrote {out}/: {', '.join(sorted(files))}", markup=False)
+    return 0
+
+
 def _learn(args: argparse.Namespace) -> int:
     import contextlib
 
@@ -772,6 +860,9 @@ EXAMPLES = {
               "--prior-masses 100 10 --stiffness 95000 --damping 80 --a-max 4",
               "cmmsd learn axis2 trial2.csv            # the stored settings are used",
               "cmmsd learn axis2 --reconfigure --bandwidth-hz 8   # recorded in the journal"],
+    "export": ["cmmsd export axis2 --target c --out axis2-c --distance 0.9 --v-max 2",
+               "cmmsd export axis2 --target st --out axis2-st --distance 0.9 --v-max 2",
+               "cmmsd export paper-axis --target c --out paper-c --precision float"],
     "session": ["cmmsd session show axis2", "cmmsd session history axis2 --json",
                 "cmmsd session reset axis2"],
     "sweep": ["cmmsd scenario show robustness > robustness.toml",
@@ -953,6 +1044,44 @@ def build_parser() -> argparse.ArgumentParser:
                                   help="reference move acceleration [m/s^2] (default 5)")
     _output_options(calibrate_parser, "calibration", "output folder")
     calibrate_parser.set_defaults(handler=_calibrate)
+    export = _command(
+        commands, "export", "the learned controller as C99 or Structured Text code for a "
+                            "drive or PLC",
+        "Generate the code of the learned controller from a learning session folder (its "
+        "parameters.json) or a scenario file: acceleration feedback (eq. 2) with the "
+        "learned masses, the cascade baselines, the planned move evaluated from the sample "
+        "index, and a trial logger whose CSV cmmsd learn reads (cmmsd_log_schema.json). C "
+        "(cmmsd_controller.h/.c, C99, no allocation) or IEC 61131-3 Structured Text "
+        "(cmmsd_controller.st). The folder is written whole or not at all.",
+        "A session whose last update was refused exports the last controller that passed "
+        "its checks, and says so.")
+    export.add_argument("source", help="a learning session folder, or a scenario file / "
+                                       "built-in name (kind reproduce or simulate-paper)")
+    export.add_argument("--target", choices=["c", "st"], required=True,
+                        help="c: C99; st: IEC 61131-3 Structured Text")
+    export.add_argument("--out", required=True, help="the folder to write (new, or an "
+                                                     "earlier export)")
+    export.add_argument("--precision", choices=["double", "float"], default="double",
+                        help="the code's real type (C: the default of CMMSD_REAL)")
+    export.add_argument("--distance", type=float, default=None,
+                        help="the move's distance [m] (a session: required)")
+    export.add_argument("--v-max", type=float, default=None,
+                        help="the move's velocity limit [m/s] (a session: required)")
+    export.add_argument("--a-max", type=float, default=None,
+                        help="the move's acceleration [m/s^2] (default: the session's or "
+                             "the scenario's)")
+    export.add_argument("--start", type=float, default=None,
+                        help="where the move starts [m] (a session; default 0)")
+    export.add_argument("--force-limit", type=float, default=None,
+                        help="clip the command to +- this [N] (a session; default none)")
+    export.add_argument("--drive", choices=["realistic", "ideal"], default=None,
+                        help="the drive the session's cascade baselines are tuned for "
+                             "(default realistic: one sample of delay, a 1.5 kHz current "
+                             "loop)")
+    export.add_argument("--no-cascades", action="store_true",
+                        help="export acceleration feedback only (no baseline tuning)")
+    _json_option(export)
+    export.set_defaults(handler=_export)
     learn = _command(
         commands, "learn", "ingest trial logs into a persistent learning session; write "
                            "the learned parameters",

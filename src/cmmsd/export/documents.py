@@ -1,0 +1,168 @@
+"""The documents beside the generated code: the target's README (how to run it on a
+machine) and ``export.json`` (every exported number, as data)."""
+
+from __future__ import annotations
+
+import math
+
+from .c_code import HEADER, SOURCE
+from .spec import ControllerExport
+from .st_code import FILE as ST_FILE
+
+SCHEMA_FILE = "cmmsd_log_schema.json"
+
+
+def export_document(spec: ControllerExport, target: str, version: str) -> dict:
+    """``export.json``: what was exported, with its provenance (schema cmmsd-export/1)."""
+    af = spec.acceleration_feedback
+
+    def number(x: float):
+        return float(x) if math.isfinite(x) else None  # JSON has no inf: null is "none"
+
+    return {
+        "schema": "cmmsd-export/1", "cmmsd_version": version, "target": target,
+        "source": spec.source, "precision": spec.precision, "period": spec.period,
+        "n_masses": spec.n_masses, "force_limit": number(spec.force_limit),
+        "acceleration_feedback": {"masses": list(af.masses),
+                                  "derivative_gain": af.derivative_gain,
+                                  "proportional_gain": af.proportional_gain},
+        "cascades": [{"name": c.name, "description": c.description,
+                      "position_gain": c.controller.position_gain,
+                      "velocity_gain": c.controller.velocity_gain,
+                      "integral_time": c.controller.integral_time,
+                      "velocity_feedforward": c.controller.velocity_feedforward,
+                      "acceleration_feedforward": c.controller.acceleration_feedforward,
+                      "velocity_filter": c.controller.velocity_filter}
+                     for c in spec.cascades],
+        "move": {"description": spec.move_description, "duration": spec.move.duration,
+                 "samples": spec.move_samples,
+                 "segments": {"columns": ["start", "p0", "v0", "a0", "jerk"],
+                              "rows": spec.segments.tolist()}},
+        "provenance": {key: value for key, value in spec.provenance},
+        "notes": list(spec.notes),
+    }
+
+
+def target_readme(spec: ControllerExport, target: str, version: str) -> str:
+    """How to run the exported code on a machine, and what remains for the user."""
+    n = spec.n_masses
+    af = spec.acceleration_feedback
+    notes = "".join(f"> **Note.** {note}\n\n" for note in spec.notes)
+    if target == "c":
+        files = (f"- `{HEADER}`, `{SOURCE}`: the move, the controllers, the logger (C99; "
+                 "no allocation, no globals but constant tables, no recursion, `math.h` "
+                 "only, for the logger's number formatting).\n")
+        calling = f"""```c
+#include "{HEADER}"
+
+static cmmsd_af_state state;
+static cmmsd_reference reference;
+static long k = 0;
+
+void on_start_of_move(void)       /* before the first sample */
+{{
+    k = 0;
+    cmmsd_move_reference(0, &reference);
+    cmmsd_af_init(&state, read_encoder_m(), reference.position);
+}}
+
+void every_sample(void)           /* called every Ts = {spec.period!r} s */
+{{
+    cmmsd_real accelerometers[CMMSD_ACCELEROMETER_SLOTS];
+    cmmsd_real encoder, force;
+    cmmsd_move_reference(k, &reference);           /* x^d(t_k), from k */
+    encoder = read_encoder_m();                    /* sample everything at t_k */
+    read_accelerometers_m_s2(accelerometers);      /* masses 2..N */
+    force = cmmsd_af_step(&state, &CMMSD_AF_LEARNED, &reference, encoder, accelerometers);
+    write_force_command_n(force);                  /* held until t_k+1 */
+    k += 1;
+}}
+```
+
+The cascade baselines run the same way with `cmmsd_cascade_state`,
+`cmmsd_cascade_init` and `cmmsd_cascade_step(&state, &CMMSD_CASCADE_PI_VFF, ...)`.
+
+**Compile** with `-std=c99` and without value-changing optimisations (no `-ffast-math`;
+`-ffp-contract=off` if you use GNU C mode): then, in double precision, every command
+is the simulator's to the last bit (tested in the loop). `-DCMMSD_REAL=float` builds the
+single-precision variant (for an FPU without doubles); its measured deviation is in
+cmmsd's README.
+
+**Log a trial** with `cmmsd_log_header` and `cmmsd_log_row` (one call per sample, into a
+buffer of `CMMSD_LOG_ROW_CAPACITY` bytes; the text is the file's content: write it to
+storage as your platform does).
+"""
+    else:
+        files = (f"- `{ST_FILE}`: `FB_JerkLimitedMove`, `FB_AccelerationFeedback`, "
+                 "`FB_Cascade` (IEC 61131-3 Structured Text, LREAL).\n")
+        calling = f"""```
+PROGRAM Axis
+VAR
+    Move : FB_JerkLimitedMove;
+    Servo : FB_AccelerationFeedback;
+    k : DINT := 0;
+    First : BOOL := TRUE;
+END_VAR
+(* a task of cycle time Ts = {spec.period!r} s *)
+Move(Sample := k);
+Servo(Reset := First, ReferencePosition := Move.Position,
+      ReferenceAcceleration := Move.Acceleration, Encoder := EncoderM{
+      ", Accelerometers := AccelerometersM" if n > 1 else ""});
+ForceCommandN := Servo.Force;
+First := FALSE;
+k := k + 1;
+END_PROGRAM
+```
+
+The gains are `VAR_INPUT`s with the learned values as defaults: a new export changes the
+defaults; a running program may also set them. `FB_Cascade` is the baseline, with the
+same inputs but the accelerometers.
+
+**Log a trial** in the columns of `{SCHEMA_FILE}` (`t,encoder,force,reference,
+accelerometer_2..`), with 17 significant digits, so that `cmmsd learn` reads it.
+"""
+    return f"""# The learned controller, exported for a machine ({target.upper()})
+
+Generated by cmmsd {version} (`cmmsd export`) from {spec.source}. Do not edit the code:
+export again when the session has learned more.
+
+{notes}## What is here
+
+{files}- `{SCHEMA_FILE}`: the schema `cmmsd learn --schema` reads the trial logs with.
+- `export.json`: every exported number and where it came from.
+
+## The controller
+
+Acceleration feedback (eq. 2), for a chain of N = {n} masses:
+`u = m_1 a^d + k_1 (v^d - v) + k_2 (x^d - x) + sum_(i>=2) m_i a_i`, clipped to
++-{spec.force_limit:g} N, with masses {list(af.masses)} kg, k_1 = {af.derivative_gain:.6g} N s/m,
+k_2 = {af.proportional_gain:.6g} N/m. `v` and `v^d` are the backward differences of the
+encoder and of the reference over one sample. The move: {spec.move_description}.
+
+## Calling it every Ts
+
+{calling}
+## When to measure what, signs and units
+
+- SI units throughout: m, m/s, m/s^2, N, kg, s. The encoder in metres at the motor.
+- Sample the encoder and the accelerometers of masses 2..N at the same instant t_k,
+  compute, and apply the force from then until t_k+1 (zero-order hold). A drive that
+  applies it one sample later (computation delay) is what cmmsd's realistic drive
+  simulates; the loop's margins were checked for the drive named in the header.
+- Positive force pushes the motor towards larger encoder readings; an accelerometer
+  reads positive when its mass accelerates that way. Check both signs on the machine
+  before closing the loop (a wrong sign is positive feedback).
+- The logged force is the motor force of each sample as the drive reports it (from the
+  current), not the command.
+
+## What remains for you
+
+- The drive's I/O: reading the encoder and accelerometers, writing the force command,
+  in the units above.
+- The real-time scheduling: calling the step exactly every Ts, with a bounded
+  execution time (the step's cost is in cmmsd's BENCHMARKS.md).
+- Safety: limits, enable and stop logic, watchdogs. The exported clip is the only
+  limit the code applies.
+- Storage of the logs, and running `cmmsd learn SESSION LOG --schema {SCHEMA_FILE}`
+  then `cmmsd export` again after each trial.
+"""

@@ -1,0 +1,267 @@
+"""What is exported to a machine: the controllers, the planned move, the sampling, and
+where each number came from.
+
+A :class:`ControllerExport` is what the code generators (:mod:`cmmsd.export.c_code`,
+:mod:`cmmsd.export.st_code`) turn into code: acceleration feedback (eq. 2) with the
+masses and PD gains a session learned (or a scenario's first guess), the cascade
+baselines tuned by their stated rule on the same plant and drive, and the reference
+move as the table of piecewise-constant-jerk segments the simulator evaluates. Every
+number is checked finite here, once, so a generator never writes ``nan`` into code.
+
+Pure: building one from a session reads no file (``cmmsd.io.export_files`` does).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..control import AccelerationFeedback, CascadeController
+from ..control.baselines import BASELINE_DESCRIPTIONS, BASELINES, MarginRule, baseline, \
+    tune_for_margins
+from ..errors import ControlError, ParameterError
+from ..model import Actuator, Chain
+from ..trajectory import Move, plan_move
+from ..trajectory.shapers import ShapedMove
+from ..validation import positive
+
+PRECISIONS = ("double", "float")
+
+
+class ExportError(ParameterError):
+    """A source that cannot be exported as asked."""
+
+
+@dataclass(frozen=True)
+class CascadeExport:
+    """One cascade baseline to export: its name (``pi-vff``), what it is, its gains."""
+
+    name: str
+    description: str
+    controller: CascadeController
+
+    @property
+    def identifier(self) -> str:
+        """The name as a C / ST identifier part (``PI_VFF``)."""
+        return self.name.replace("-", "_").upper()
+
+
+@dataclass(frozen=True)
+class ControllerExport:
+    """Everything a generated controller holds (SI units).
+
+    Attributes:
+        period: the sampling period ``Ts`` [s]; the step is called every Ts.
+        n_masses: N, the chain's masses (N - 1 accelerometers, on masses 2..N).
+        move: the planned move (jerk-limited, or shaped); its segment table is exported.
+        acceleration_feedback: eq. (2) with the masses and PD gains to use.
+        cascades: the cascade baselines (may be empty).
+        force_limit: the command is clipped to +-force_limit [N] (inf: none).
+        precision: "double" or "float", the generated code's default real type.
+        source: what was exported (a session folder, a scenario file).
+        provenance: ``(what, where it came from)`` lines for the generated header.
+        notes: what the user must know before loading the code (a refused update, a
+            baseline not exported, ...).
+    """
+
+    period: float
+    n_masses: int
+    move: Move | ShapedMove
+    acceleration_feedback: AccelerationFeedback
+    cascades: tuple[CascadeExport, ...] = ()
+    force_limit: float = math.inf
+    precision: str = "double"
+    source: str = ""
+    provenance: tuple[tuple[str, str], ...] = ()
+    notes: tuple[str, ...] = ()
+    move_description: str = ""
+    segments: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        positive("period", self.period, ExportError)
+        if isinstance(self.n_masses, bool) or not isinstance(self.n_masses, int) \
+                or self.n_masses < 1:
+            raise ExportError("n_masses", self.n_masses, "must be an integer >= 1")
+        if not isinstance(self.acceleration_feedback, AccelerationFeedback):
+            raise ExportError("acceleration_feedback", self.acceleration_feedback,
+                              "must be an AccelerationFeedback")
+        if len(self.acceleration_feedback.masses) != self.n_masses:
+            raise ExportError("acceleration_feedback.masses", self.acceleration_feedback.masses,
+                              f"must hold n_masses = {self.n_masses} masses")
+        for cascade in self.cascades:
+            if not isinstance(cascade, CascadeExport):
+                raise ExportError("cascades", cascade, "must hold CascadeExport items")
+        if not isinstance(self.move, (Move, ShapedMove)):
+            raise ExportError("move", self.move, "must be a Move or a ShapedMove")
+        segments = np.ascontiguousarray(self.move.segments(), dtype=float)
+        if not np.all(np.isfinite(segments)):
+            raise ExportError("move", self.move_description or self.move,
+                              "has a segment that is not finite")
+        if not np.all(np.diff(segments[:, 0]) >= 0):
+            raise ExportError("move", self.move_description, "segment starts must not decrease")
+        object.__setattr__(self, "segments", segments)
+        if not (self.force_limit > 0):  # inf allowed; nan refused
+            raise ExportError("force_limit", self.force_limit, "must be > 0 N (inf: none)")
+        if self.precision not in PRECISIONS:
+            raise ExportError("precision", self.precision, f"must be one of {PRECISIONS}")
+
+    @property
+    def move_samples(self) -> int:
+        """Samples until the move has ended (its last segment begins)."""
+        return int(math.ceil(self.segments[-1, 0] / self.period)) + 1
+
+
+def _check_finite(name: str, value) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ExportError(name, value, "must be a number") from None
+    if not math.isfinite(number):
+        raise ExportError(name, value, "must be finite")
+    return number
+
+
+def acceleration_feedback_from(controller: dict, source: str) -> AccelerationFeedback:
+    """The controller a session's ``parameters.json`` records, checked."""
+    if not isinstance(controller, dict) or not controller.get("masses"):
+        reason = controller.get("refused") if isinstance(controller, dict) else None
+        raise ExportError("session", source, "holds no learned masses that passed its checks"
+                          + (f" (the last update was refused: {reason})" if reason else "")
+                          + ": learn from a log first (cmmsd learn), or export a scenario")
+    masses = controller["masses"]
+    if not isinstance(masses, list):
+        raise ExportError("controller.masses", masses, "must be a list of masses [kg]")
+    masses = tuple(_check_finite(f"controller.masses[{i}]", m) for i, m in enumerate(masses))
+    k1 = _check_finite("controller.derivative_gain", controller.get("derivative_gain"))
+    k2 = _check_finite("controller.proportional_gain", controller.get("proportional_gain"))
+    try:
+        return AccelerationFeedback(masses, k1, k2)
+    except ControlError as error:
+        raise ExportError(f"{source}: controller.{error.name}", error.value,
+                          error.allowed) from None
+
+
+def tuned_cascades(chain: Chain, period: float, drive: Actuator, rule: MarginRule,
+                   viscous: float) -> tuple[tuple[CascadeExport, ...], str]:
+    """The baseline family tuned by ``rule`` on this plant and drive (as
+    ``cmmsd reproduce`` tunes it), and the rule's description."""
+    tuned = tune_for_margins(chain, period, drive, chain.total_mass, rule, viscous)
+    return tuple(CascadeExport(name, BASELINE_DESCRIPTIONS[name], baseline(name, tuned))
+                 for name in BASELINES), rule.describe()
+
+
+def export_from_paper_scenario(scenario, source: str, precision: str = "double",
+                               cascades: bool = True) -> ControllerExport:
+    """The Section V controller before any learning: acceleration feedback with the
+    scenario's initial masses and bandwidth, the eq. (6) jerk of those masses, and the
+    baselines tuned on the scenario's chain and drive."""
+    from ..learning import jerk_from_masses
+
+    s = scenario
+    masses = s.initial_masses
+    controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
+    jerk = jerk_from_masses(masses, s.chain.stiffnesses, s.a_max) if s.chain.n_masses > 1 \
+        else math.inf
+    move = plan_move(s.distance, s.v_max, s.a_max, jerk)
+    family, rule = (tuned_cascades(s.chain, s.period, s.drive, s.margin_rule,
+                                   s.friction.viscous) if cascades else ((), "not exported"))
+    provenance = (
+        ("source", source),
+        ("masses", f"the scenario's initial_masses {list(masses)} kg (nothing learned yet)"),
+        ("PD gains", f"k_1 = 2 w m_1, k_2 = w^2 m_1 at w = {s.bandwidth:.6g} rad/s"),
+        ("move", _describe_move(move)),
+        ("jerk", f"eq. (6) with the initial masses and stiffness {list(s.chain.stiffnesses)} N/m"
+                 if math.isfinite(jerk) else "none (a rigid axis)"),
+        ("cascades", f"tuned on the scenario's chain and drive: {rule}"),
+        ("drive", f"force limit {s.drive.force_limit:g} N"),
+    )
+    return ControllerExport(period=s.period, n_masses=s.chain.n_masses, move=move,
+                            acceleration_feedback=controller, cascades=family,
+                            force_limit=s.drive.force_limit, precision=precision,
+                            source=source, provenance=provenance,
+                            move_description=_describe_move(move))
+
+
+def export_from_session(parameters: dict, settings, period: float, *, source: str,
+                        distance: float, v_max: float, a_max: float | None,
+                        start: float = 0.0, force_limit: float = math.inf,
+                        drive: Actuator | None = None, precision: str = "double",
+                        cascades: bool = True, version: str = "") -> ControllerExport:
+    """The controller a learning session applies (its ``parameters.json``), the move it
+    plans (``distance``, ``v_max``, ``a_max`` [m, m/s, m/s^2] with the session's eq. (6)
+    jerk, or a trapezoid when the session has none), and the baselines tuned on the
+    learned chain (where the session knows its springs) and ``drive``.
+
+    A session whose last update was refused exports the last controller that passed,
+    and the notes say so."""
+    controller = parameters.get("controller") if isinstance(parameters, dict) else None
+    af = acceleration_feedback_from(controller, source)
+    n = len(af.masses)
+    if n != settings.n_masses:
+        raise ExportError("controller.masses", list(af.masses),
+                          f"must hold the session's {settings.n_masses} masses")
+    a_max = settings.a_max if a_max is None else a_max
+    if a_max is None:
+        raise ExportError("--a-max", None, "the session has no planner acceleration: give one")
+    jerk = controller.get("jerk")
+    jerk = math.inf if jerk is None else _check_finite("controller.jerk", jerk)
+    move = plan_move(distance, v_max, a_max, jerk, start=start)
+    notes = []
+    refused = controller.get("refused")
+    if refused:
+        notes.append("the session's last update was refused (" + str(refused) + "); this is "
+                     "the last controller that passed its checks, masses "
+                     f"{[round(m, 6) for m in af.masses]} kg")
+    family: tuple[CascadeExport, ...] = ()
+    rule_text = "not exported"
+    drive = drive if drive is not None else Actuator()
+    if cascades and (n == 1 or (settings.stiffnesses and settings.dampings)):
+        chain = Chain(af.masses, settings.stiffnesses, settings.dampings)
+        learned = parameters.get("parameters", {})
+        viscous = max(float(learned.get("viscous", 0.0)), 0.0) if isinstance(learned, dict) \
+            else 0.0
+        family, rule_text = tuned_cascades(chain, period, drive, MarginRule(), viscous)
+        rule_text = f"tuned on the learned chain and the drive given: {rule_text}"
+    elif cascades:
+        notes.append("no cascade baseline: the session knows no stiffnesses and dampings to "
+                     "tune it on (give them with cmmsd learn --stiffness --damping)")
+    provenance = (
+        ("source", source),
+        ("session state", f"SHA-256 {parameters.get('state_sha256')}"),
+        ("logs learned", ", ".join(map(str, parameters.get("logs", []))) or "none"),
+        ("masses", f"{list(af.masses)} kg"),
+        ("std", ", ".join(f"{k} {v:.4g}" for k, v in (parameters.get("std") or {}).items())),
+        ("PD gains", f"k_1 = {af.derivative_gain!r} N s/m, k_2 = {af.proportional_gain!r} N/m"
+                     f" (bandwidth {controller.get('bandwidth')} rad/s)"),
+        ("stability", str(controller.get("stability"))),
+        ("move", _describe_move(move)),
+        ("jerk", "the session's eq. (6) jerk" if math.isfinite(jerk)
+         else "none recorded by the session: a trapezoid (bang-bang jerk)"),
+        ("cascades", rule_text),
+        ("drive", f"force limit {force_limit:g} N; cascades tuned for {_describe_drive(drive)}"),
+        ("cmmsd", version),
+    )
+    return ControllerExport(period=period, n_masses=n, move=move, acceleration_feedback=af,
+                            cascades=family, force_limit=force_limit, precision=precision,
+                            source=source, provenance=provenance, notes=tuple(notes),
+                            move_description=_describe_move(move))
+
+
+def _describe_move(move: Move | ShapedMove) -> str:
+    base = move.move if isinstance(move, ShapedMove) else move
+    text = (f"from {base.start:g} m by {base.distance:g} m, v_max {base.v_max:g} m/s, "
+            f"a_max {base.a_max:g} m/s^2, j_max {base.j_max:g} m/s^3, "
+            f"{move.duration:.6g} s")
+    if isinstance(move, ShapedMove):
+        text += f", shaped ({len(move.shaper.times)} impulses, {move.shaper.duration:.6g} s)"
+    return text
+
+
+def _describe_drive(drive: Actuator) -> str:
+    if drive.is_ideal:
+        return "the ideal drive of eq. (1)"
+    return (f"a drive with {'one sample of' if drive.computation_delay else 'no'} computation "
+            f"delay, a current loop of time constant {drive.current_loop_time_constant:.4g} s "
+            f"and a force limit of {drive.force_limit:g} N")

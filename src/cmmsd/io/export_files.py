@@ -1,0 +1,150 @@
+"""``cmmsd export``'s files: what a session or scenario holds for export, and the target
+folder written whole or not at all.
+
+The folder is assembled in a temporary folder beside the target (each file fsynced),
+then renamed into place, so an interrupted or failed export leaves nothing partial: the
+target is either absent, the previous export, or the new one. A target may be replaced
+only when it is a previous export holding nothing but the files its manifest lists
+(the user's own files in it are never deleted); anything else is refused, naming what
+is in the way.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from .atomic import _fsync_directory, current_umask
+from .outputs import MANIFEST, read_manifest
+
+EXPORT_KIND = "export"
+SCHEMA_FILE = "cmmsd_log_schema.json"
+
+
+def log_schema_document(n_masses: int, period: float) -> dict:
+    """The schema ``cmmsd learn --schema`` reads the generated logger's CSV with."""
+    signals = {"encoder": {"name": "encoder"}, "force": {"name": "force"},
+               "reference": {"name": "reference"}}
+    signals.update({f"accelerometer_{i}": {"name": f"accelerometer_{i}"}
+                    for i in range(2, n_masses + 1)})
+    return {"description": "The trial log written by cmmsd export's generated logger: t [s] = "
+                           "k Ts, encoder [m], force [N] (the motor force of each sample), "
+                           "reference [m], accelerometer_i [m/s^2] of masses 2..N.",
+            "period": period, "time": "t", "sampling_tolerance": 1e-6, "signals": signals}
+
+
+def read_session_for_export(folder: str | os.PathLike[str]):
+    """``(parameters, settings, period)`` of a learning session folder: its
+    ``parameters.json`` (checked to belong to its saved state), its settings, and the
+    sampling period of the last log it learned."""
+    from ..export.spec import ExportError
+    from ..sessions import open_session
+    from ..sessions.session import has_state
+
+    folder = Path(folder)
+    if not has_state(folder):
+        raise ExportError("SOURCE", str(folder), "is a folder without a learning session "
+                          "(no state.json): give a session folder (cmmsd learn) or a "
+                          "scenario file")
+    session = open_session(folder)  # checks the state's checksum, repairs parameters.json
+    if not session.history:
+        raise ExportError("session", str(folder), "has learned no log yet: no learned masses "
+                          "to export")
+    path = folder / "parameters.json"
+    try:
+        parameters = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise ExportError("session", str(path), f"could not be read ({error})") from None
+    if not isinstance(parameters, dict) or parameters.get("state_sha256") != session.seen:
+        raise ExportError("session", str(path), "does not belong to the session's saved "
+                          "state (another writer?): run cmmsd session show and export again")
+    if session.settings.has_map:
+        raise ExportError("session", str(folder), "learns a workspace map of the masses: its "
+                          "controller is scheduled per move (cmmsd.learning.schedule_move), "
+                          "not one set of masses to export")
+    return parameters, session.settings, float(session.history[-1]["period"])
+
+
+def _check_target(target: Path, kind: str) -> dict | None:
+    from ..export.spec import ExportError
+
+    if not target.exists():
+        return None
+    if not target.is_dir():
+        raise ExportError("--out", str(target), "is a file: give a folder to export into")
+    entries = sorted(e.name for e in target.iterdir())
+    if not entries:
+        return None
+    manifest = read_manifest(target)
+    if manifest is None or not str(manifest.get("kind")).startswith(EXPORT_KIND):
+        shown = ", ".join(entries[:5]) + (", ..." if len(entries) > 5 else "")
+        raise ExportError("--out", str(target), f"exists and holds other files ({shown}): "
+                          "export into a new folder (nothing was written)")
+    if manifest["kind"] != kind:
+        raise ExportError("--out", str(target), f"holds an {manifest['kind']!r} (of "
+                          f"`{manifest.get('command', '?')}`), not {kind!r}: the two would "
+                          "mix; export into another folder (nothing was written)")
+    listed = set(manifest.get("files", [])) | {MANIFEST}
+    extra = [e for e in entries if e not in listed]
+    if extra:
+        raise ExportError("--out", str(target), f"is an earlier export with files added to it "
+                          f"({', '.join(extra[:5])}); they would be lost: export into a new "
+                          "folder, or move them out (nothing was written)")
+    return manifest
+
+
+def write_export(target: str | os.PathLike[str], files: dict[str, str], *,
+                 command: str, kind: str = EXPORT_KIND) -> Path:
+    """Write ``files`` (name -> text) as the folder ``target``, whole or not at all;
+    ``kind`` (``export c``, ``export st``) keeps one target's code from replacing the
+    other's."""
+    from filelock import FileLock, Timeout
+
+    from .. import __version__
+    from ..export.spec import ExportError
+
+    target = Path(target)
+    parent = target.parent if str(target.parent) else Path(".")
+    parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(parent / f".{target.name}.export.lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise ExportError("--out", str(target), "is being written by another cmmsd export; "
+                          "wait for it to finish") from None
+    try:
+        previous = _check_target(target, kind)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
+        try:
+            os.chmod(staging, 0o777 & ~current_umask())
+            now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+            manifest = {"kind": kind, "command": command, "cmmsd_version": __version__,
+                        "created": (previous or {}).get("created", now), "updated": now,
+                        "files": sorted(files)}
+            for name, text in {**files, MANIFEST: json.dumps(manifest, indent=1) + "\n"}.items():
+                path = staging / name
+                with open(path, "w", encoding="utf-8") as handle:
+                    handle.write(text)
+                    handle.flush()
+                    os.fsync(handle.fileno())
+                os.chmod(path, 0o666 & ~current_umask())
+            _fsync_directory(staging)
+            if target.exists():
+                aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old",
+                                              dir=parent))
+                os.replace(target, aside / "export")
+                os.replace(staging, target)
+                shutil.rmtree(aside, ignore_errors=True)
+            else:
+                os.replace(staging, target)
+            _fsync_directory(parent)
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
+    finally:
+        lock.release()  # the lock file stays: unlinking it would let two writers in
+    return target
