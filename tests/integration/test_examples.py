@@ -14,6 +14,11 @@ EXAMPLES = sorted((Path(__file__).parents[2] / "examples").glob("*.py"))
 def test_example_runs(script):
     if script.name == "emps_identification.py":  # it reads the measured EMPS logs
         require_shared_data()
+    if script.name == "learn_through_files.py":  # it compiles the exported C code
+        from cmmsd.export.sil import find_compiler
+
+        if find_compiler() is None:
+            pytest.skip("no C compiler (cc, gcc, clang or $CC) on this machine")
     completed = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                                timeout=300, env={**os.environ, "CMMSD_EXAMPLE_QUICK": "1"})
     assert completed.returncode == 0, completed.stderr
