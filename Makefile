@@ -28,6 +28,7 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/sweep.py
 	$(BIN)/python bench/guard.py
 	$(BIN)/python bench/cli_startup.py
+	$(BIN)/python bench/export_step.py
 
 fuzz: $(VENV)/.installed-test
 	$(BIN)/python bench/fuzz.py
