@@ -442,9 +442,11 @@ def _export(args: argparse.Namespace) -> int:
     from .export.documents import SCHEMA_FILE, export_document, target_readme
     from .export.spec import ExportError, export_from_paper_scenario, export_from_session
     from .export.st_code import generate_st
-    from .io.export_files import log_schema_document, read_session_for_export, write_export
+    from .io.export_files import (log_schema_document, read_session_for_export, read_shaping,
+                                  write_export)
 
     source = Path(args.source)
+    shaping = None if args.shaper is None else read_shaping(args.shaper)
     move_options = {"--distance": args.distance, "--v-max": args.v_max,
                     "--a-max": args.a_max, "--start": args.start}
     for name, value in move_options.items():
@@ -466,7 +468,7 @@ def _export(args: argparse.Namespace) -> int:
             start=args.start or 0.0,
             force_limit=math.inf if args.force_limit is None else args.force_limit,
             drive=drive, precision=args.precision, cascades=not args.no_cascades,
-            version=__version__)
+            version=__version__, shaping=shaping)
     else:
         from .io.catalog import load_scenario
 
@@ -494,7 +496,7 @@ def _export(args: argparse.Namespace) -> int:
             raise ExportError("--start", args.start, "applies to a session; a scenario's "
                               "move starts at 0")
         spec = export_from_paper_scenario(scenario, f"scenario {source}", args.precision,
-                                          cascades=not args.no_cascades)
+                                          cascades=not args.no_cascades, shaping=shaping)
     files = generate_c(spec, __version__) if args.target == "c" else generate_st(
         spec, __version__)
     files[SCHEMA_FILE] = json.dumps(log_schema_document(spec.n_masses, spec.period),
@@ -1078,6 +1080,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the drive the session's cascade baselines are tuned for "
                              "(default realistic: one sample of delay, a 1.5 kHz current "
                              "loop)")
+    export.add_argument("--shaper", default=None,
+                        help="shape the move as cmmsd calibrate recommends (its shaper.toml): "
+                             "a shaper on the bang-bang move, or its jerk ramp")
     export.add_argument("--no-cascades", action="store_true",
                         help="export acceleration feedback only (no baseline tuning)")
     _json_option(export)

@@ -18,8 +18,9 @@ import pytest
 from hypothesis import given, strategies as st
 
 from cmmsd import AccelerationFeedback, Chain, MotorFriction, Sensors, plan_move, simulate
+from cmmsd.cli import main
 from cmmsd.experiments import PaperScenario
-from cmmsd.export import export_from_paper_scenario
+from cmmsd.export import ExportError, export_from_paper_scenario
 from cmmsd.export.c_code import generate_c
 from cmmsd.export.documents import export_document
 from cmmsd.export.sil import STRICT_FLAGS, CompiledController, compile_c, find_compiler, \
@@ -256,3 +257,40 @@ def test_a_comment_cannot_be_closed_by_a_source_name(tmp_path, paper_spec):
         is None
     if COMPILER is not None:
         compile_c(write_c(tmp_path / "c", spec), tmp_path / "c.o", shared=False)
+
+
+@needs_compiler
+@pytest.mark.parametrize("shaping", ['kind = "zvd"\nfrequency_hz = 5.3\ndamping = 0.02',
+                                     'kind = "jerk"\nramp_time_s = 0.118'],
+                         ids=["zvd", "jerk-ramp"])
+def test_a_shaped_move_from_calibrate_runs_in_the_loop_as_simulated(tmp_path, shaping):
+    from cmmsd.io.export_files import read_shaping
+    from cmmsd.trajectory.shapers import ShapedMove, design_shaper, shape_move
+
+    (tmp_path / "shaper.toml").write_text("# as cmmsd calibrate writes it\n[shaping]\n"
+                                          + shaping + "\n")
+    assert main(["export", "paper-axis", "--target", "c", "--out", str(tmp_path / "c"),
+                 "--no-cascades", "--shaper", str(tmp_path / "shaper.toml")]) == 0
+    document = json.loads((tmp_path / "c" / "export.json").read_text())
+    s = SCENARIO
+    if "zvd" in shaping:
+        assert "shaped" in document["move"]["description"]
+        move = shape_move(plan_move(s.distance, s.v_max, s.a_max),
+                          design_shaper("zvd", 5.3, 0.02))
+        assert isinstance(move, ShapedMove) and len(document["move"]["segments"]["rows"]) > 8
+    else:
+        move = plan_move(s.distance, s.v_max, s.a_max, s.a_max / 0.118)
+        assert "jerk ramp" in document["provenance"]["jerk"]
+    assert np.array_equal(np.array(document["move"]["segments"]["rows"]), move.segments())
+    law = AccelerationFeedback.from_bandwidth(s.initial_masses, s.bandwidth)
+    compiled = CompiledController.build(tmp_path / "c", "double")
+    kwargs = dict(period=s.period, friction=s.friction, sensors=s.sensors, actuator=s.drive)
+    expected = simulate(s.chain, law, move, s.n_samples, rng=np.random.default_rng(8), **kwargs)
+    plant = PlantStepper(s.chain, compiled.segments, s.n_samples,
+                         rng=np.random.default_rng(8), **kwargs)
+    got = run_in_the_loop(compiled, plant)
+    for name in SIGNALS:
+        assert relative_deviation(getattr(got, name), getattr(expected, name)) <= 1e-12, name
+    with pytest.raises(ExportError, match="is not a shaper.toml"):
+        (tmp_path / "bad.toml").write_text("[other]\n")
+        read_shaping(tmp_path / "bad.toml")

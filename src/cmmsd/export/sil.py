@@ -95,12 +95,16 @@ class CompiledController:
                               "export.json): run cmmsd export --target c")
         document = json.loads((folder / "export.json").read_text(encoding="utf-8"))
         precision = precision or document["precision"]
-        build = Path(tempfile.mkdtemp(prefix="cmmsd-sil-"))
-        library = compile_c(folder, build / f"libcmmsd_controller_{precision}.so",
-                            precision=precision)
         ffi = cffi.FFI()
         ffi.cdef(cffi_declarations((folder / HEADER).read_text(encoding="utf-8"), precision))
-        return cls(folder, document, precision, ffi, ffi.dlopen(str(library)), library)
+        build = Path(tempfile.mkdtemp(prefix="cmmsd-sil-"))
+        try:
+            library = compile_c(folder, build / f"libcmmsd_controller_{precision}.so",
+                                precision=precision)
+            lib = ffi.dlopen(str(library))
+        finally:
+            shutil.rmtree(build, ignore_errors=True)  # a loaded library stays mapped
+        return cls(folder, document, precision, ffi, lib, library)
 
     @property
     def n_masses(self) -> int:

@@ -24,7 +24,7 @@ from ..control.baselines import BASELINE_DESCRIPTIONS, BASELINES, MarginRule, ba
 from ..errors import ControlError, ParameterError
 from ..model import Actuator, Chain
 from ..trajectory import Move, plan_move
-from ..trajectory.shapers import ShapedMove
+from ..trajectory.shapers import Shaper, ShapedMove, shape_move
 from ..validation import positive
 
 PRECISIONS = ("double", "float")
@@ -113,6 +113,40 @@ class ControllerExport:
         return int(math.ceil(self.segments[-1, 0] / self.period)) + 1
 
 
+@dataclass(frozen=True)
+class Shaping:
+    """How the move is shaped, as ``cmmsd calibrate`` recommends it (``shaper.toml``):
+    an input shaper convolved with the bang-bang move (the shaper replaces the jerk
+    limit, as in Klipper and the reproduction's shaper learning), or the jerk ramp of
+    ``ramp_time`` [s] (the jerk becomes a_max / ramp_time). ``source`` says where it
+    came from."""
+
+    shaper: Shaper | None = None
+    ramp_time: float | None = None
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        if (self.shaper is None) == (self.ramp_time is None):
+            raise ExportError("shaping", self.source, "must give a shaper or a ramp time")
+        if self.ramp_time is not None:
+            positive("shaping.ramp_time", self.ramp_time, ExportError)
+
+
+def planned_move(distance: float, v_max: float, a_max: float, jerk: float, start: float,
+                 shaping: Shaping | None) -> tuple[Move | ShapedMove, str]:
+    """The move to export, and what set its jerk or shape."""
+    if shaping is None:
+        return plan_move(distance, v_max, a_max, jerk, start=start), ""
+    if shaping.shaper is not None:
+        move = shape_move(plan_move(distance, v_max, a_max, start=start), shaping.shaper)
+        return move, (f"shaped by {shaping.shaper.name} from {shaping.source} (a bang-bang "
+                      "move convolved with it; the jerk limit is the shaper's)")
+    ramp_jerk = a_max / shaping.ramp_time
+    return plan_move(distance, v_max, a_max, ramp_jerk, start=start), (
+        f"the jerk ramp of {shaping.ramp_time:.6g} s from {shaping.source}: "
+        f"{ramp_jerk:.6g} m/s^3 at {a_max:g} m/s^2")
+
+
 def _check_finite(name: str, value) -> float:
     try:
         number = float(value)
@@ -153,7 +187,8 @@ def tuned_cascades(chain: Chain, period: float, drive: Actuator, rule: MarginRul
 
 
 def export_from_paper_scenario(scenario, source: str, precision: str = "double",
-                               cascades: bool = True) -> ControllerExport:
+                               cascades: bool = True,
+                               shaping: Shaping | None = None) -> ControllerExport:
     """The Section V controller before any learning: acceleration feedback with the
     scenario's initial masses and bandwidth, the eq. (6) jerk of those masses, and the
     baselines tuned on the scenario's chain and drive."""
@@ -164,7 +199,7 @@ def export_from_paper_scenario(scenario, source: str, precision: str = "double",
     controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
     jerk = jerk_from_masses(masses, s.chain.stiffnesses, s.a_max) if s.chain.n_masses > 1 \
         else math.inf
-    move = plan_move(s.distance, s.v_max, s.a_max, jerk)
+    move, shaped = planned_move(s.distance, s.v_max, s.a_max, jerk, 0.0, shaping)
     family, rule = (tuned_cascades(s.chain, s.period, s.drive, s.margin_rule,
                                    s.friction.viscous) if cascades else ((), "not exported"))
     provenance = (
@@ -172,8 +207,9 @@ def export_from_paper_scenario(scenario, source: str, precision: str = "double",
         ("masses", f"the scenario's initial_masses {list(masses)} kg (nothing learned yet)"),
         ("PD gains", f"k_1 = 2 w m_1, k_2 = w^2 m_1 at w = {s.bandwidth:.6g} rad/s"),
         ("move", _describe_move(move)),
-        ("jerk", f"eq. (6) with the initial masses and stiffness {list(s.chain.stiffnesses)} N/m"
-                 if math.isfinite(jerk) else "none (a rigid axis)"),
+        ("jerk", shaped or (f"eq. (6) with the initial masses and stiffness "
+                            f"{list(s.chain.stiffnesses)} N/m" if math.isfinite(jerk)
+                            else "none (a rigid axis)")),
         ("cascades", f"tuned on the scenario's chain and drive: {rule}"),
         ("drive", f"force limit {s.drive.force_limit:g} N"),
     )
@@ -188,7 +224,8 @@ def export_from_session(parameters: dict, settings, period: float, *, source: st
                         distance: float, v_max: float, a_max: float | None,
                         start: float = 0.0, force_limit: float = math.inf,
                         drive: Actuator | None = None, precision: str = "double",
-                        cascades: bool = True, version: str = "") -> ControllerExport:
+                        cascades: bool = True, version: str = "",
+                        shaping: Shaping | None = None) -> ControllerExport:
     """The controller a learning session applies (its ``parameters.json``), the move it
     plans (``distance``, ``v_max``, ``a_max`` [m, m/s, m/s^2] with the session's eq. (6)
     jerk, or a trapezoid when the session has none), and the baselines tuned on the
@@ -207,7 +244,7 @@ def export_from_session(parameters: dict, settings, period: float, *, source: st
         raise ExportError("--a-max", None, "the session has no planner acceleration: give one")
     jerk = controller.get("jerk")
     jerk = math.inf if jerk is None else _check_finite("controller.jerk", jerk)
-    move = plan_move(distance, v_max, a_max, jerk, start=start)
+    move, shaped = planned_move(distance, v_max, a_max, jerk, start, shaping)
     notes = []
     refused = controller.get("refused")
     if refused:
@@ -237,8 +274,9 @@ def export_from_session(parameters: dict, settings, period: float, *, source: st
                      f" (bandwidth {controller.get('bandwidth')} rad/s)"),
         ("stability", str(controller.get("stability"))),
         ("move", _describe_move(move)),
-        ("jerk", "the session's eq. (6) jerk" if math.isfinite(jerk)
-         else "none recorded by the session: a trapezoid (bang-bang jerk)"),
+        ("jerk", shaped or ("the session's eq. (6) jerk" if math.isfinite(jerk)
+                            else "none recorded by the session: a trapezoid (bang-bang "
+                                 "jerk)")),
         ("cascades", rule_text),
         ("drive", f"force limit {force_limit:g} N; cascades tuned for {_describe_drive(drive)}"),
         ("cmmsd", version),

@@ -37,6 +37,36 @@ def log_schema_document(n_masses: int, period: float) -> dict:
             "period": period, "time": "t", "sampling_tolerance": 1e-6, "signals": signals}
 
 
+def read_shaping(path: str | os.PathLike[str]):
+    """The shaping ``cmmsd calibrate`` recommends (its ``shaper.toml``), as a
+    :class:`cmmsd.export.spec.Shaping`: the shaper designed anew from its kind,
+    frequency, damping, tolerance and EI definition (exact, where the file's impulses
+    have 9 digits), or the jerk ramp's time."""
+    import tomllib
+
+    from ..export.spec import ExportError, Shaping
+    from ..trajectory.shapers import design_shaper
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        shaping = data["shaping"]
+        kind = shaping["kind"]
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError) as error:
+        raise ExportError("--shaper", str(path), f"is not a shaper.toml of cmmsd calibrate "
+                          f"({error})") from None
+    try:
+        if kind == "jerk":
+            return Shaping(ramp_time=float(shaping["ramp_time_s"]), source=str(path))
+        shaper = design_shaper(kind, float(shaping["frequency_hz"]),
+                               float(shaping.get("damping", 0.0)),
+                               float(shaping.get("tolerance", 0.05)),
+                               str(shaping.get("ei_definition", "cmmsd")))
+    except (KeyError, TypeError, ValueError) as error:
+        raise ExportError("--shaper", str(path), f"holds no usable shaping ({error})") from None
+    return Shaping(shaper=shaper, source=str(path))
+
+
 def read_session_for_export(folder: str | os.PathLike[str]):
     """``(parameters, settings, period)`` of a learning session folder: its
     ``parameters.json`` (checked to belong to its saved state), its settings, and the
