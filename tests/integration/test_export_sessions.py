@@ -241,3 +241,24 @@ def test_three_iterations_through_files_learn_what_the_reproduction_learns(tmp_p
     assert codes == ["code-0", "code-1", "code-2", "code-3"]
     final = json.loads((tmp_path / "code-3" / "export.json").read_text())
     assert final["acceleration_feedback"]["masses"] == parameters["controller"]["masses"]
+
+
+def test_an_export_while_cmmsd_learn_writes_the_session_is_refused(tmp_path, refused_session,
+                                                                   capsys):
+    import subprocess
+    import sys
+
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom cmmsd.io.locking import exclusive\n"
+         f"with exclusive({str(refused_session)!r}, 'session'):\n"
+         "    print('locked', flush=True)\n    time.sleep(30)\n"],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        assert export(refused_session, tmp_path / "out", "--target", "c", "--distance",
+                      "0.9", "--v-max", "2", "--no-cascades") == 2
+        assert "is being written by process" in capsys.readouterr().err
+        assert not (tmp_path / "out").exists()
+    finally:
+        holder.kill()
+        holder.wait()

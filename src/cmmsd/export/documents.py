@@ -163,6 +163,8 @@ encoder and of the reference over one sample. The move: {spec.move_description}.
   execution time (the step's cost is in cmmsd's BENCHMARKS.md).
 - Safety: limits, enable and stop logic, watchdogs. The exported clip is the only
   limit the code applies.
-- Storage of the logs, and running `cmmsd learn SESSION LOG --schema {SCHEMA_FILE}`
-  then `cmmsd export` again after each trial.
+- Storage of the logs, and running `cmmsd learn SESSION LOG` then `cmmsd export` again
+  after each trial. A session reads logs with the schema it was created with: create it
+  with `--schema {SCHEMA_FILE}`, or change an existing one's once with
+  `cmmsd learn SESSION LOG --schema {SCHEMA_FILE} --reconfigure`.
 """

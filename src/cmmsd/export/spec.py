@@ -259,7 +259,12 @@ def export_from_session(parameters: dict, settings, period: float, *, source: st
         learned = parameters.get("parameters", {})
         viscous = max(float(learned.get("viscous", 0.0)), 0.0) if isinstance(learned, dict) \
             else 0.0
-        family, rule_text = tuned_cascades(chain, period, drive, MarginRule(), viscous)
+        try:
+            family, rule_text = tuned_cascades(chain, period, drive, MarginRule(), viscous)
+        except ControlError as error:
+            raise ExportError("cascades", f"{error.name}={error.value}", f"{error.allowed}; "
+                              "pass --no-cascades to export acceleration feedback "
+                              "alone") from None
         rule_text = f"tuned on the learned chain and the drive given: {rule_text}"
     elif cascades:
         notes.append("no cascade baseline: the session knows no stiffnesses and dampings to "

@@ -80,15 +80,19 @@ def read_session_for_export(folder: str | os.PathLike[str]):
         raise ExportError("SOURCE", str(folder), "is a folder without a learning session "
                           "(no state.json): give a session folder (cmmsd learn) or a "
                           "scenario file")
-    session = open_session(folder)  # checks the state's checksum, repairs parameters.json
+    from .locking import exclusive
+
+    # under the session's lock: a cmmsd learn running now is named, not raced
+    with exclusive(folder, "session"):
+        session = open_session(folder)  # checks the state's checksum
+        path = folder / "parameters.json"
+        try:
+            parameters = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as error:
+            raise ExportError("session", str(path), f"could not be read ({error})") from None
     if not session.history:
         raise ExportError("session", str(folder), "has learned no log yet: no learned masses "
                           "to export")
-    path = folder / "parameters.json"
-    try:
-        parameters = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as error:
-        raise ExportError("session", str(path), f"could not be read ({error})") from None
     if not isinstance(parameters, dict) or parameters.get("state_sha256") != session.seen:
         raise ExportError("session", str(path), "does not belong to the session's saved "
                           "state (another writer?): run cmmsd session show and export again")
