@@ -101,12 +101,52 @@ END_FUNCTION_BLOCK
 """
 
 
+# the per-sample statements both controllers share, as the C code's step functions do:
+# the backward differences of the encoder and of the reference, then the clip
+_DIFFERENCES = """Velocity := (Encoder - PreviousEncoder) / Period;
+ReferenceVelocity := (ReferencePosition - PreviousReference) / Period;
+PreviousEncoder := Encoder;
+PreviousReference := ReferencePosition;
+"""
+_CLIP = """IF Command > ForceLimit THEN
+    Command := ForceLimit;
+ELSIF Command < -ForceLimit THEN
+    Command := -ForceLimit;
+END_IF;
+Force := Command;
+END_FUNCTION_BLOCK
+"""
+
+
+AF_LOCALS = (("Velocity", "LREAL"), ("ReferenceVelocity", "LREAL"), ("Command", "LREAL"))
+CASCADE_LOCALS = (("FilteredVelocity", "LREAL"), ("Integral", "LREAL"),
+                  ("Velocity", "LREAL"), ("ReferenceVelocity", "LREAL"),
+                  ("VelocityError", "LREAL"), ("Command", "LREAL"))
+
+
+def _declarations_after_gains(spec: ControllerExport, locals_) -> str:
+    """The force limit (the last input), the output, the period and the locals of a
+    controller block: the states of the backward differences, then ``locals_``."""
+    return (f"""    ForceLimit : LREAL := {st_real(spec.force_limit)};  (* [N] *)
+END_VAR
+VAR_OUTPUT
+    Force : LREAL;  (* the command to hold over [t_k, t_k+1) [N] *)
+END_VAR
+VAR CONSTANT
+    Period : LREAL := {st_real(spec.period)};
+END_VAR
+VAR
+    PreviousEncoder : LREAL;
+    PreviousReference : LREAL;
+""" + "".join(f"    {name} : {kind};\n" for name, kind in locals_) + "END_VAR\n")
+
+
 def _af_block(spec: ControllerExport) -> str:
     af = spec.acceleration_feedback
     n = spec.n_masses
     accelerometer_input = "" if n == 1 else (
         f"    Accelerometers : ARRAY[2..{n}] OF LREAL;  (* masses 2..N at t_k [m/s^2] *)\n")
-    loop_var = "" if n == 1 else "    i : DINT;\n"
+    af_locals = AF_LOCALS + (() if n == 1 else (("i", "DINT"),))
     accelerometer_sum = "" if n == 1 else f"""FOR i := 2 TO {n} DO
     Command := Command + Masses[i] * Accelerometers[i];
 END_FOR;
@@ -124,40 +164,14 @@ VAR_INPUT
 {accelerometer_input}    Masses : ARRAY[1..{n}] OF LREAL := {_array(af.masses)};  (* [kg] *)
     DerivativeGain : LREAL := {st_real(af.derivative_gain)};  (* k_1 [N s/m] *)
     ProportionalGain : LREAL := {st_real(af.proportional_gain)};  (* k_2 [N/m] *)
-    ForceLimit : LREAL := {st_real(spec.force_limit)};  (* [N] *)
-END_VAR
-VAR_OUTPUT
-    Force : LREAL;  (* the command to hold over [t_k, t_k+1) [N] *)
-END_VAR
-VAR CONSTANT
-    Period : LREAL := {st_real(spec.period)};
-END_VAR
-VAR
-    PreviousEncoder : LREAL;
-    PreviousReference : LREAL;
-    Velocity : LREAL;
-    ReferenceVelocity : LREAL;
-    Command : LREAL;
-{loop_var}END_VAR
-IF Reset THEN
+{_declarations_after_gains(spec, af_locals)}IF Reset THEN
     PreviousEncoder := Encoder;
     PreviousReference := ReferencePosition;
 END_IF;
-Velocity := (Encoder - PreviousEncoder) / Period;
-ReferenceVelocity := (ReferencePosition - PreviousReference) / Period;
-PreviousEncoder := Encoder;
-PreviousReference := ReferencePosition;
-Command := Masses[1] * ReferenceAcceleration
+{_DIFFERENCES}Command := Masses[1] * ReferenceAcceleration
     + DerivativeGain * (ReferenceVelocity - Velocity)
     + ProportionalGain * (ReferencePosition - Encoder);
-{accelerometer_sum}IF Command > ForceLimit THEN
-    Command := ForceLimit;
-ELSIF Command < -ForceLimit THEN
-    Command := -ForceLimit;
-END_IF;
-Force := Command;
-END_FUNCTION_BLOCK
-"""
+{accelerometer_sum}{_CLIP}"""
 
 
 def _cascade_block(spec: ControllerExport) -> str:
@@ -190,48 +204,19 @@ VAR_INPUT
     VelocityFeedforward : LREAL := {st_real(p[3])};  (* c_v, 1 or 0 *)
     AccelerationFeedforward : LREAL := {st_real(p[4])};  (* m_ff [kg] *)
     FilterCoefficient : LREAL := {st_real(alpha)};  (* alpha = 1 - exp(-Ts / T_f) *)
-    ForceLimit : LREAL := {st_real(spec.force_limit)};  (* [N] *)
-END_VAR
-VAR_OUTPUT
-    Force : LREAL;  (* [N] *)
-END_VAR
-VAR CONSTANT
-    Period : LREAL := {st_real(spec.period)};
-END_VAR
-VAR
-    PreviousEncoder : LREAL;
-    PreviousReference : LREAL;
-    FilteredVelocity : LREAL;
-    Integral : LREAL;
-    Velocity : LREAL;
-    ReferenceVelocity : LREAL;
-    VelocityError : LREAL;
-    Command : LREAL;
-END_VAR
-IF Reset THEN
+{_declarations_after_gains(spec, CASCADE_LOCALS)}IF Reset THEN
     PreviousEncoder := Encoder;
     PreviousReference := ReferencePosition;
     FilteredVelocity := 0.0;
     Integral := 0.0;
 END_IF;
-Velocity := (Encoder - PreviousEncoder) / Period;
-ReferenceVelocity := (ReferencePosition - PreviousReference) / Period;
-PreviousEncoder := Encoder;
-PreviousReference := ReferencePosition;
-FilteredVelocity := FilteredVelocity + FilterCoefficient * (Velocity - FilteredVelocity);
+{_DIFFERENCES}FilteredVelocity := FilteredVelocity + FilterCoefficient * (Velocity - FilteredVelocity);
 VelocityError := PositionGain * (ReferencePosition - Encoder)
     + VelocityFeedforward * ReferenceVelocity - FilteredVelocity;
 Integral := Integral + VelocityError * Period;
 Command := VelocityGain * VelocityError + IntegralGain * Integral
     + AccelerationFeedforward * ReferenceAcceleration;
-IF Command > ForceLimit THEN
-    Command := ForceLimit;
-ELSIF Command < -ForceLimit THEN
-    Command := -ForceLimit;
-END_IF;
-Force := Command;
-END_FUNCTION_BLOCK
-"""
+{_CLIP}"""
 
 
 def generate_st(spec: ControllerExport, version: str) -> dict[str, str]:
