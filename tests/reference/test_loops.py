@@ -15,12 +15,13 @@ import math
 import control
 import numpy as np
 import pytest
+from hypothesis import given, strategies as st
 
 from cmmsd import AccelerationFeedback, CascadeController, Chain
 from cmmsd.control import closed_loop_matrix, loop_at_force, loop_figures, margins, pd_loop
 from cmmsd.control.baselines import (BASELINES, MarginRule, baseline, tune_for_margins)
 from cmmsd.control.loops import (analysis_grid, crossover_frequencies, frequency_grid,
-                                 velocity_loop)
+                                 spectral_radius, velocity_loop)
 from cmmsd.model import Actuator
 
 AXIS = Chain((200.0, 40.0), (0.95e5,), (80.0,))
@@ -208,3 +209,28 @@ def test_the_margin_rule_reproduces_its_stated_margins(drive):
     assert [baseline(n, tuned).velocity_feedforward for n in BASELINES] == [False, True, True]
     assert [baseline(n, tuned).acceleration_feedforward for n in BASELINES] == [
         0.0, 0.0, AXIS.total_mass]
+
+
+@given(st.integers(1, 4), st.integers(0, 2), st.sampled_from(["af", "cascade"]),
+       st.integers(0, 2**31 - 1))
+def test_the_batched_closed_loop_is_each_plants_own_bit_for_bit(n, drive_kind, law_kind, seed):
+    """closed_loop_matrices (the stability check's batch) against closed_loop_matrix, one
+    plant at a time: the same matrices and spectral radii, bit for bit."""
+    from cmmsd.control.loops import closed_loop_matrices, spectral_radii
+
+    rng = np.random.default_rng(seed)
+    drive = (Actuator(), Actuator.realistic(),
+             Actuator(current_loop_time_constant=3e-4))[drive_kind]
+    stiffnesses = tuple(rng.uniform(2e4, 3e5, n - 1))
+    dampings = tuple(rng.uniform(0.0, 200.0, n - 1))
+    masses = rng.uniform(5.0, 400.0, (9, n))
+    law = (AccelerationFeedback.from_bandwidth(masses[0] * 0.9, 2 * np.pi * 8)
+           if law_kind == "af" else CascadeController(14.0, 4000.0, 0.04, True, 50.0, 1e-3))
+    chain = Chain(tuple(masses[0]), stiffnesses, dampings)
+    batch = closed_loop_matrices(chain, masses, law, 1e-3, drive, 3.0)
+    for plant, matrix in zip(masses, batch):
+        alone = closed_loop_matrix(Chain(tuple(plant), stiffnesses, dampings), law, 1e-3,
+                                   drive, 3.0)
+        assert np.array_equal(matrix, alone)
+    radii = spectral_radii(batch)
+    assert np.array_equal(radii, [spectral_radius(m) for m in batch])

@@ -79,38 +79,52 @@ def plant_with_drive(chain: Chain, period: float, actuator: Actuator = Actuator(
     computes one sample late. ``viscous`` [N s/m] is the motor's viscous friction."""
     if not isinstance(chain, Chain):
         raise ControlError("chain", chain, "must be a cmmsd.model.Chain")
+    ad, bd, c = _sampled_plants(np.array([chain.masses]), chain, period, actuator, viscous)
+    return DiscreteSystem(ad[0], bd[0], c[0], np.zeros((chain.n_masses, 1)), period)
+
+
+def _sampled_plants(masses: np.ndarray, chain: Chain, period: float, actuator: Actuator,
+                    viscous: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Ad, Bd, C)`` of :func:`plant_with_drive` for plants that differ from ``chain``
+    only in their masses, ``masses (P, N)``: one batched matrix exponential (the same
+    Pade approximant per matrix, so each plant's matrices are those of its own call)."""
     if not isinstance(actuator, Actuator):
         raise ControlError("actuator", actuator, "must be a cmmsd.model.Actuator")
-    n = chain.n_masses
-    a, b = chain.state_space()
-    a = a.copy()
-    a[n, n] -= viscous / chain.masses[0]
+    p, n = masses.shape
+    m_inv = 1.0 / masses
+    a = np.zeros((p, 2 * n, 2 * n))  # Chain.state_space, for every mass set at once
+    a[:, :n, n:] = np.eye(n)
+    a[:, n:, :n] = -m_inv[:, :, None] * chain.stiffness_matrix()
+    a[:, n:, n:] = -m_inv[:, :, None] * chain.damping_matrix()
+    a[:, n, n] -= viscous / masses[:, 0]
     lag = actuator.current_loop_time_constant
     if lag > 0.0:
         nz = 2 * n + 1
-        a_full = np.zeros((nz, nz))
-        a_full[:2 * n, :2 * n] = a
-        a_full[n, 2 * n] = 1.0 / chain.masses[0]
-        a_full[2 * n, 2 * n] = -1.0 / lag
-        b_full = np.zeros((nz, 1))
-        b_full[2 * n, 0] = 1.0 / lag
+        a_full = np.zeros((p, nz, nz))
+        a_full[:, :2 * n, :2 * n] = a
+        a_full[:, n, 2 * n] = 1.0 / masses[:, 0]
+        a_full[:, 2 * n, 2 * n] = -1.0 / lag
+        b_full = np.zeros((p, nz, 1))
+        b_full[:, 2 * n, 0] = 1.0 / lag
     else:
         nz = 2 * n
-        a_full, b_full = a, b.reshape(nz, 1)
+        a_full = a
+        b_full = np.zeros((p, nz, 1))
+        b_full[:, n, 0] = m_inv[:, 0]
     ad, bd = zoh(a_full, b_full, period)
     # measured at t_k: the motor position and the load accelerations, which depend on
     # positions and velocities only (the drive's force acts on mass 1)
-    c = np.zeros((n, nz))
-    c[0, 0] = 1.0
-    c[1:, :2 * n] = a[n + 1:, :]
+    c = np.zeros((p, n, nz))
+    c[:, 0, 0] = 1.0
+    c[:, 1:, :2 * n] = a[:, n + 1:, :]
     if actuator.computation_delay:
-        ad2 = np.zeros((nz + 1, nz + 1))
-        ad2[:nz, :nz] = ad
-        ad2[:nz, nz] = bd[:, 0]
-        bd2 = np.zeros((nz + 1, 1))
-        bd2[nz, 0] = 1.0
-        ad, bd, c = ad2, bd2, np.hstack((c, np.zeros((n, 1))))
-    return DiscreteSystem(ad, bd, c, np.zeros((n, 1)), period)
+        ad2 = np.zeros((p, nz + 1, nz + 1))
+        ad2[:, :nz, :nz] = ad
+        ad2[:, :nz, nz] = bd[:, :, 0]
+        bd2 = np.zeros((p, nz + 1, 1))
+        bd2[:, nz, 0] = 1.0
+        ad, bd, c = ad2, bd2, np.concatenate((c, np.zeros((p, n, 1))), axis=2)
+    return ad, bd, c
 
 
 def controller_system(controller: AccelerationFeedback | CascadeController, n_masses: int,
@@ -259,8 +273,44 @@ def closed_loop_matrix(chain: Chain, controller: AccelerationFeedback | CascadeC
     return loop.a - loop.b @ loop.c
 
 
+def closed_loop_matrices(chain: Chain, masses, controller: AccelerationFeedback |
+                         CascadeController, period: float, actuator: Actuator = Actuator(),
+                         viscous: float = 0.0) -> np.ndarray:
+    """``A_cl`` of :func:`closed_loop_matrix` for many plants at once, ``(P, n, n)``: the
+    chain's springs and dampers with each row of ``masses (P, N)`` [kg], under one
+    controller. Built in one batch (one matrix exponential call, stacked products),
+    each matrix equal to its own :func:`closed_loop_matrix` (tested bit for bit)."""
+    if not isinstance(chain, Chain):
+        raise ControlError("chain", chain, "must be a cmmsd.model.Chain")
+    masses = np.asarray(masses, dtype=float)
+    n = chain.n_masses
+    if masses.ndim != 2 or masses.shape[1] != n or not np.all(np.isfinite(masses)) \
+            or np.any(masses <= 0):
+        raise ControlError("masses", masses.tolist() if masses.size < 20 else masses.shape,
+                           f"must be finite masses > 0 kg, shape (P, {n})")
+    ad, bd, c = _sampled_plants(masses, chain, period, actuator, viscous)
+    law = controller_system(controller, n, period)
+    p, n_p = ad.shape[:2]
+    n_c = law.a.shape[0]
+    # _series(plant, law, -1) and u = u_in - L u, stacked
+    a = np.zeros((p, n_p + n_c, n_p + n_c))
+    a[:, :n_p, :n_p] = ad
+    a[:, n_p:, :n_p] = law.b[:, :n] @ c
+    a[:, n_p:, n_p:] = law.a
+    b = np.zeros((p, n_p + n_c, 1))
+    b[:, :n_p] = bd
+    feedback = -1.0 * np.concatenate((law.d[:, :n] @ c,
+                                      np.broadcast_to(law.c, (p,) + law.c.shape)), axis=2)
+    return a - b @ feedback
+
+
 def spectral_radius(matrix: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(matrix))))
+
+
+def spectral_radii(matrices: np.ndarray) -> np.ndarray:
+    """The spectral radius of each matrix of a stack ``(P, n, n)``."""
+    return np.max(np.abs(np.linalg.eigvals(matrices)), axis=-1)
 
 
 @dataclass(frozen=True)

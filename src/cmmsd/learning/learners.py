@@ -9,6 +9,8 @@ it followed and returns the masses the controller and the planner use next.
 
 from __future__ import annotations
 
+import functools
+
 import dataclasses
 
 import numpy as np
@@ -41,6 +43,14 @@ class PaperFilter:
         self.estimator.update(accelerations, force)
         return stop_stage_mean(self.estimator.masses, trial.time, move.deceleration_start,
                                move.duration)
+
+
+@functools.lru_cache(maxsize=16)
+def _chi2_gate(probability: float) -> float:
+    # scipy.stats' quantile costs more than the rest of a gate; it is a constant
+    import scipy.stats
+
+    return float(np.sqrt(scipy.stats.chi2.isf(probability, 1)))
 
 
 class PooledLearner:
@@ -108,9 +118,7 @@ class PooledLearner:
     @property
     def gate(self) -> float:
         """The gate in robust standard deviations, from ``outlier_probability``."""
-        import scipy.stats
-
-        return float(np.sqrt(scipy.stats.chi2.isf(self.outlier_probability, 1)))
+        return _chi2_gate(self.outlier_probability)
 
     def update(self, trial: Trial, move) -> np.ndarray:
         """Learn from one trial; return the masses to use next [kg]."""

@@ -23,7 +23,7 @@ import scipy.signal
 from ..errors import LearningError
 from ..sim import Trial
 from ..validation import finite_array, float_tuple, positive
-from .regression import force_signal
+from .regression import force_signal, lowpass
 
 
 @dataclass(frozen=True)
@@ -98,7 +98,7 @@ def identification_samples(trial: Trial, terms: FrictionTerms | None = None,
     if trial.n_samples <= 2 * drop + 64 * decimation:
         raise LearningError("trial.n_samples", trial.n_samples,
                             f"must exceed {2 * drop + 64 * decimation} for this preprocessing")
-    sos = scipy.signal.butter(4, fc, fs=1.0 / trial.period, output="sos")
+    sos = lowpass(4, fc, 1.0 / trial.period)
     position = scipy.signal.sosfiltfilt(sos, trial.encoder)
     velocity = np.gradient(position, trial.period)
     acceleration = np.gradient(velocity, trial.period)

@@ -23,8 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..control import AccelerationFeedback
-from ..control.closed_loop import closed_loop_matrix
-from ..control.loops import spectral_radius
+from ..control.loops import closed_loop_matrices, spectral_radii
 from ..errors import LearningError
 from ..model import Actuator, Chain
 from ..validation import float_tuple, non_negative, positive
@@ -86,11 +85,18 @@ class StabilityGuard:
             raise LearningError("margin", self.margin, "must be in [0, 1)")
 
     def spectral_radius(self, controller_masses, plant_masses) -> float:
+        return float(self.spectral_radii(controller_masses, [plant_masses])[0])
+
+    def spectral_radii(self, controller_masses, plants) -> np.ndarray:
+        """The spectral radius of the sampled loop of the controller placed from
+        ``controller_masses`` on each plant of ``plants (P, N)`` [kg], all in one batch
+        (:func:`cmmsd.control.loops.closed_loop_matrices`)."""
         controller = AccelerationFeedback.from_bandwidth(controller_masses, self.bandwidth,
                                                          self.damping_ratio)
-        plant = Chain(tuple(float(m) for m in plant_masses), self.stiffnesses, self.dampings)
-        return spectral_radius(closed_loop_matrix(plant, controller, self.period,
-                                                  self.actuator, self.viscous))
+        plants = np.asarray(plants, dtype=float)
+        chain = Chain(tuple(float(m) for m in plants[0]), self.stiffnesses, self.dampings)
+        return spectral_radii(closed_loop_matrices(chain, plants, controller, self.period,
+                                                   self.actuator, self.viscous))
 
     def box_plants(self, candidate: np.ndarray, std: np.ndarray) -> list[np.ndarray]:
         """The plants of the box candidate +- spread * std that are checked, by a stated
@@ -136,12 +142,13 @@ class StabilityGuard:
             plants.append(np.asarray(accepted, dtype=float))
         plants += [np.asarray(r, dtype=float) for r in references]
         limit = 1.0 - self.margin
-        for plant in plants:
-            radius = self.spectral_radius(candidate, plant)
-            if not radius < limit:
-                return (f"the loop with masses {np.round(candidate, 2).tolist()} would be "
-                        f"unstable on a plant of masses {np.round(plant, 2).tolist()} "
-                        f"(spectral radius {radius:.6f} >= {limit})")
+        radii = self.spectral_radii(candidate, np.array(plants))
+        failing = np.flatnonzero(~(radii < limit))
+        if failing.size:  # the first in the order above, as a loop over them would find
+            plant, radius = plants[failing[0]], radii[failing[0]]
+            return (f"the loop with masses {np.round(candidate, 2).tolist()} would be "
+                    f"unstable on a plant of masses {np.round(plant, 2).tolist()} "
+                    f"(spectral radius {radius:.6f} >= {limit})")
         return None
 
     def describe(self, n_masses: int) -> str:

@@ -14,13 +14,20 @@ from ..validation import positive
 
 
 def zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``(Ad, Bd)`` of ``x' = A x + B u`` with ``u`` held for ``period`` [s]."""
+    """Return ``(Ad, Bd)`` of ``x' = A x + B u`` with ``u`` held for ``period`` [s].
+
+    ``a (..., n, n)`` and ``b (..., n, m)`` may carry leading batch axes: every system
+    of the stack is discretised in one ``scipy.linalg.expm`` call, each exactly as it
+    would be alone."""
     period = positive("period", period, SimulationError)
-    a = np.atleast_2d(np.asarray(a, dtype=float))
-    b = np.asarray(b, dtype=float).reshape(a.shape[0], -1)
-    n, m = b.shape
-    augmented = np.zeros((n + m, n + m))
-    augmented[:n, :n] = a
-    augmented[:n, n:] = b
+    a = np.asarray(a, dtype=float)
+    if a.ndim < 2:
+        a = np.atleast_2d(a)
+    batch, n = a.shape[:-2], a.shape[-1]
+    b = np.asarray(b, dtype=float).reshape(batch + (n, -1))
+    m = b.shape[-1]
+    augmented = np.zeros(batch + (n + m, n + m))
+    augmented[..., :n, :n] = a
+    augmented[..., :n, n:] = b
     exponential = scipy.linalg.expm(augmented * period)
-    return exponential[:n, :n], exponential[:n, n:]
+    return exponential[..., :n, :n], exponential[..., :n, n:]
