@@ -99,15 +99,16 @@ def identification_samples(trial: Trial, terms: FrictionTerms | None = None,
         raise LearningError("trial.n_samples", trial.n_samples,
                             f"must exceed {2 * drop + 64 * decimation} for this preprocessing")
     sos = lowpass(4, fc, 1.0 / trial.period)
-    position = scipy.signal.sosfiltfilt(sos, trial.encoder)
+    # the same low-pass on every signal, the force included, keeps u = X theta true for
+    # constant parameters; one call on the stacked columns (each column's result is the
+    # same as alone, and the filter's start-up is computed once)
+    filtered = scipy.signal.sosfiltfilt(sos, np.column_stack(
+        (trial.encoder, trial.accelerometers, force_signal(trial))), axis=0)
+    position, others, force = filtered[:, 0], filtered[:, 1:-1], filtered[:, -1].copy()
     velocity = np.gradient(position, trial.period)
     acceleration = np.gradient(velocity, trial.period)
-    others = scipy.signal.sosfiltfilt(sos, trial.accelerometers, axis=0) \
-        if trial.accelerometers.shape[1] else np.empty((trial.n_samples, 0))
     observation, names = observation_matrix(np.column_stack((acceleration, others)), velocity,
                                             terms)
-    # the same low-pass on the force keeps u = X theta true for constant parameters
-    force = scipy.signal.sosfiltfilt(sos, force_signal(trial))
     keep = np.zeros(trial.n_samples, dtype=bool)
     keep[drop:trial.n_samples - drop] = True
     if moving_only and terms is not None:
