@@ -29,6 +29,8 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/guard.py
 	$(BIN)/python bench/cli_startup.py
 	$(BIN)/python bench/export_step.py
+	$(BIN)/python bench/learning_point.py
+	$(BIN)/python bench/anchor.py
 
 fuzz: $(VENV)/.installed-test
 	$(BIN)/python bench/fuzz.py

@@ -35,6 +35,7 @@ Phi, Gamma are recomputed from the matrix exponential (Pade 13, scaling and squa
 
 from __future__ import annotations
 
+import collections
 import math
 
 import numba
@@ -61,6 +62,22 @@ METRIC_MAX_FORCE = 5
 METRIC_FINAL_MOTOR_ERROR = 6
 METRIC_FINAL_LOAD_ERROR = 7
 N_METRICS = 8
+
+# The kernel's inputs, grouped by what they describe: an effect added to the simulator
+# changes one record (and the code that fills it), not every call site. Named tuples
+# compile to plain structs in numba, and run_trial unpacks them once, before its loop.
+Controller = collections.namedtuple("Controller", "kind params open_loop_force feedforward")
+Plant = collections.namedtuple("Plant", "phi gamma masses stiffnesses dampings hardening "
+                                        "viscous coulomb static levels n_sub")
+Drive = collections.namedtuple("Drive", "lag force_limit delay")
+Sensing = collections.namedtuple("Sensing", "encoder_resolution accelerometer_bias "
+                                            "filter_rate accelerometer_noise force_noise")
+Workspace = collections.namedtuple("Workspace", "nodes offsets values own_dimension schedule")
+Settling = collections.namedtuple("Settling", "target start rise_tolerance cycle_tolerance "
+                                              "divergence_limit")
+Signals = collections.namedtuple("Signals", "store positions velocities accelerations "
+                                            "encoder accelerometers force motor_force "
+                                            "force_measured stuck reference")
 
 # Pade 13 of Higham (2005), "The scaling and squaring method for the matrix exponential
 # revisited", SIAM J. Matrix Anal. Appl. 26(4), Table 2.3 and eq. (2.3).
@@ -329,17 +346,36 @@ def settle(last_out, deviation_out, deviation_after, tolerance, period, n_sample
     return (last_out + fraction) * period
 
 @jit
-def run_trial(z0, direction0, n_samples, period, segments, open_loop_force, feedforward,
-              accelerometer_noise, force_noise, kind, params,
-              phi_in, gamma_in, masses_in, stiffnesses_in, dampings_in, hardening,
-              viscous, coulomb, static, lag, filter_rate, force_limit, delay,
-              encoder_resolution, accelerometer_bias, levels, n_sub,
-              map_nodes, map_offsets, map_values, own_dimension, schedule,
-              target, start, rise_tolerance, cycle_tolerance, divergence_limit,
-              store, positions, velocities, accelerations, encoder, accelerometers,
-              force, motor_force, force_measured, stuck, reference, metrics):
+def run_trial(z0, direction0, n_samples, period, segments, controller, plant, drive, sensing,
+              workspace, settling, signals, metrics):
     """Run one trial. Returns (status, sample): STATUS_OK, or the status and the
-    sample at which the trial stopped. ``metrics`` is filled in every case."""
+    sample at which the trial stopped. ``metrics`` is filled in every case.
+
+    The records (:data:`Controller`, :data:`Plant`, :data:`Drive`, :data:`Sensing`,
+    :data:`Workspace`, :data:`Settling`, :data:`Signals`) are unpacked here, once: the
+    per-sample loop below works on their fields as locals."""
+    kind, params = controller.kind, controller.params
+    open_loop_force, feedforward = controller.open_loop_force, controller.feedforward
+    phi_in, gamma_in = plant.phi, plant.gamma
+    masses_in, stiffnesses_in, dampings_in = plant.masses, plant.stiffnesses, plant.dampings
+    hardening, viscous, coulomb, static = (plant.hardening, plant.viscous, plant.coulomb,
+                                           plant.static)
+    levels, n_sub = plant.levels, plant.n_sub
+    lag, force_limit, delay = drive.lag, drive.force_limit, drive.delay
+    encoder_resolution, accelerometer_bias, filter_rate = (
+        sensing.encoder_resolution, sensing.accelerometer_bias, sensing.filter_rate)
+    accelerometer_noise, force_noise = sensing.accelerometer_noise, sensing.force_noise
+    map_nodes, map_offsets, map_values = workspace.nodes, workspace.offsets, workspace.values
+    own_dimension, schedule = workspace.own_dimension, workspace.schedule
+    target, start, rise_tolerance, cycle_tolerance, divergence_limit = (
+        settling.target, settling.start, settling.rise_tolerance, settling.cycle_tolerance,
+        settling.divergence_limit)
+    store = signals.store
+    positions, velocities, accelerations = (signals.positions, signals.velocities,
+                                            signals.accelerations)
+    encoder, accelerometers, force = signals.encoder, signals.accelerometers, signals.force
+    motor_force, force_measured = signals.motor_force, signals.force_measured
+    stuck, reference = signals.stuck, signals.reference
     n = masses_in.shape[0]
     nz = z0.shape[0]
     has_lag = lag > 0.0
@@ -600,35 +636,34 @@ def run_trial(z0, direction0, n_samples, period, segments, open_loop_force, feed
     return status, stop_sample
 
 @parallel_jit
-def run_batch(z0, direction0, n_samples, period, segments, segment_index,
-              accelerometer_noise, force_noise, kind, params,
-              phi, gamma, masses, stiffnesses, dampings, plant_index, hardening,
-              viscous, coulomb, static, lag, filter_rate, force_limit, delay,
-              encoder_resolution, accelerometer_bias, levels, n_sub,
-              target, start, rise_tolerance, cycle_tolerance, divergence_limit,
-              metrics, status, stop_sample):
-    # n_sub: sub-steps per sample of each plant
+def run_batch(z0, direction0, n_samples, period, segments, segment_index, plants, plant_index,
+              kind, params, accelerometer_noise, force_noise, drive, sensing, settling,
+              target, start, metrics, status, stop_sample):
     """Metrics of many trials in parallel; no signal is kept. Per-trial arrays have
-    a leading trial axis; plants and references are shared through their index."""
+    a leading trial axis; ``plants`` is a :data:`Plant` whose fields have a leading axis
+    of the distinct plants (each trial's through ``plant_index``; ``levels`` is shared),
+    references are shared through ``segment_index``; ``settling``'s target and start are
+    replaced by each trial's."""
     n_trials = z0.shape[0]
-    n = masses.shape[1]
-    empty_map_nodes = np.empty(0)
-    empty_map_offsets = np.zeros(2, dtype=np.int64)
-    empty_map_values = np.empty((0, 1))
-    empty_schedule = np.empty((0, 1))
+    n = plants.masses.shape[1]
+    workspace = Workspace(np.empty(0), np.zeros(2, dtype=np.int64), np.empty((0, 1)), 0,
+                          np.empty((0, 1)))
+    signals = Signals(False, np.empty((0, n)), np.empty((0, n)), np.empty((0, n)),
+                      np.empty(0), np.empty((0, max(n - 1, 0))), np.empty(0), np.empty(0),
+                      np.empty(0), np.empty(0, dtype=np.bool_), np.empty((0, 3)))
     for t in prange(n_trials):
+        own = Settling(target[t], start[t], settling.rise_tolerance,
+                       settling.cycle_tolerance, settling.divergence_limit)
+        trial_sensing = Sensing(sensing.encoder_resolution, sensing.accelerometer_bias,
+                                sensing.filter_rate, accelerometer_noise[t], force_noise[t])
         p = plant_index[t]
+        plant = Plant(plants.phi[p], plants.gamma[p], plants.masses[p], plants.stiffnesses[p],
+                      plants.dampings[p], plants.hardening[p], plants.viscous[p],
+                      plants.coulomb[p], plants.static[p], plants.levels, plants.n_sub[p])
         outcome = run_trial(
             z0[t], direction0[t], n_samples, period, segments[segment_index[t]],
-            np.empty(0), np.empty(0), accelerometer_noise[t], force_noise[t], kind[t], params[t],
-            phi[p], gamma[p], masses[p], stiffnesses[p], dampings[p], hardening[p],
-            viscous[p], coulomb[p], static[p], lag, filter_rate, force_limit, delay,
-            encoder_resolution, accelerometer_bias, levels, n_sub[p],
-            empty_map_nodes, empty_map_offsets, empty_map_values, 0, empty_schedule,
-            target[t], start[t], rise_tolerance, cycle_tolerance, divergence_limit,
-            False, np.empty((0, n)), np.empty((0, n)), np.empty((0, n)), np.empty(0),
-            np.empty((0, max(n - 1, 0))), np.empty(0), np.empty(0), np.empty(0),
-            np.empty(0, dtype=np.bool_), np.empty((0, 3)), metrics[t])
+            Controller(kind[t], params[t], np.empty(0), np.empty(0)), plant,
+            drive, trial_sensing, workspace, own, signals, metrics[t])
         status[t] = outcome[0]
         stop_sample[t] = outcome[1]
 

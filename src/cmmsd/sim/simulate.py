@@ -159,6 +159,11 @@ def _engine(name: str):
     return kernels if name == "compiled" else kernels.reference_module()
 
 
+def _drive_record(kernel, actuator: Actuator):
+    return kernel.Drive(actuator.current_loop_time_constant, actuator.force_limit,
+                        actuator.computation_delay)
+
+
 def _check_n_samples(n_samples) -> int:
     if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
         raise SimulationError("n_samples", n_samples, "must be an integer >= 1")
@@ -258,21 +263,24 @@ def simulate(
     # an open-loop force may push the plant anywhere by design: only the loose bound
     bound = 1e9 * max(1.0, float(np.max(np.abs(z0)))) if open_loop is not None else \
         excursion_bound(segments, z0[:n], start)
-    loop = _engine(engine).run_trial
-    status, stop = loop(
+    kernel = _engine(engine)
+    status, stop = kernel.run_trial(
         z0, direction0, n_samples, ts, segments,
-        open_loop if open_loop is not None else np.empty(0),
-        np.empty(0) if feedforward is None else finite_array(
-            "feedforward", feedforward, SimulationError, shape=(n_samples,)),
-        accelerometer_noise, force_noise, kind, params, phi, gamma,
-        np.array(masses), np.array(stiffnesses), np.array(dampings), np.array(chain.hardening),
-        friction.viscous, friction.coulomb, friction.static,
-        actuator.current_loop_time_constant, _filter_rate(sensors), actuator.force_limit,
-        actuator.computation_delay, sensors.encoder_resolution, sensors.accelerometer_bias,
-        FRICTION_LEVELS, 1 if chain.is_linear else NONLINEAR_SUBSTEPS, *map_args,
-        target, start, RISE_TOLERANCE, CYCLE_TOLERANCE, bound,
-        True, positions, velocities, accelerations, encoder, accelerometers, force,
-        motor_force, force_measured, stuck, reference_signals, metrics)
+        kernel.Controller(kind, params, open_loop if open_loop is not None else np.empty(0),
+                          np.empty(0) if feedforward is None else finite_array(
+                              "feedforward", feedforward, SimulationError, shape=(n_samples,))),
+        kernel.Plant(phi, gamma, np.array(masses), np.array(stiffnesses), np.array(dampings),
+                     np.array(chain.hardening), friction.viscous, friction.coulomb,
+                     friction.static, FRICTION_LEVELS,
+                     1 if chain.is_linear else NONLINEAR_SUBSTEPS),
+        _drive_record(kernel, actuator),
+        kernel.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
+                       _filter_rate(sensors), accelerometer_noise, force_noise),
+        kernel.Workspace(*map_args),
+        kernel.Settling(target, start, RISE_TOLERANCE, CYCLE_TOLERANCE, bound),
+        kernel.Signals(True, positions, velocities, accelerations, encoder, accelerometers,
+                       force, motor_force, force_measured, stuck, reference_signals),
+        metrics)
     _raise_for_status(status, stop, ts, controller, parameter_map, map_coordinate)
     return Trial(
         period=ts,
@@ -440,19 +448,19 @@ def simulate_batch(
     nz = _state_size(n, actuator, sensors)
     nw = 2 + max(n - 1, 0)
     all_metrics = np.empty((len(specs), kernels.N_METRICS))
-    loop = _engine(engine).run_batch
+    kernel = _engine(engine)
     # one noise buffer for every chunk, filled by threads (numpy releases the GIL)
     capacity = min(chunk_size, len(specs))
     acc_buffer = np.empty((capacity, n_samples, n - 1))
     force_buffer = np.empty((capacity, n_samples))
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
         _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
-                    acc_buffer, force_buffer, pool, loop, all_metrics)
+                    acc_buffer, force_buffer, pool, kernel, all_metrics)
     return BatchResult({name: all_metrics[:, i].copy() for i, name in enumerate(METRIC_NAMES)})
 
 
 def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
-                acc_buffer, force_buffer, pool, loop, all_metrics) -> None:
+                acc_buffer, force_buffer, pool, kernel, all_metrics) -> None:
 
     for first in range(0, len(specs), chunk_size):
         chunk = specs[first:first + chunk_size]
@@ -520,13 +528,15 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
                     for j, i in enumerate(segment_index))
         status = np.empty(m, dtype=np.int64)
         stop = np.empty(m, dtype=np.int64)
-        loop(z0, direction0, n_samples, ts, segments, segment_index, acc_noise, force_noise,
-             kinds, params, phi, gamma, masses, stiffnesses, dampings, plant_index, hardening,
-             viscous, coulomb, static, actuator.current_loop_time_constant,
-             _filter_rate(sensors), actuator.force_limit, actuator.computation_delay,
-             sensors.encoder_resolution, sensors.accelerometer_bias, FRICTION_LEVELS,
-             n_sub, targets, starts, RISE_TOLERANCE,
-             CYCLE_TOLERANCE, bound, all_metrics[first:first + m], status, stop)
+        kernel.run_batch(
+            z0, direction0, n_samples, ts, segments, segment_index,
+            kernel.Plant(phi, gamma, masses, stiffnesses, dampings, hardening, viscous, coulomb,
+                         static, FRICTION_LEVELS, n_sub),
+            plant_index, kinds, params, acc_noise, force_noise, _drive_record(kernel, actuator),
+            kernel.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
+                           _filter_rate(sensors), np.empty((0, 0)), np.empty(0)),
+            kernel.Settling(0.0, 0.0, RISE_TOLERANCE, CYCLE_TOLERANCE, bound),
+            targets, starts, all_metrics[first:first + m], status, stop)
         for j in range(m):
             if status[j] != kernels.STATUS_OK:
                 _raise_for_status(int(status[j]), int(stop[j]), ts,
