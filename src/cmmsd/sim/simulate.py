@@ -293,6 +293,34 @@ def simulate(
     )
 
 
+def _run_lockstep(pool, z0, direction0, n_samples, ts, segments, kind, params, plants, drive,
+                  sensors, acc_noise, force_noise, settling, metrics, status, stop) -> None:
+    """One chunk in lockstep, its trials split in contiguous slices over numba's
+    threads (the kernel releases the GIL)."""
+    import numba
+
+    from . import lockstep
+
+    plant = kernels.Plant(plants.phi[0], plants.gamma[0], plants.masses[0],
+                          plants.stiffnesses[0], plants.dampings[0], plants.hardening[0],
+                          float(plants.viscous[0]), float(plants.coulomb[0]),
+                          float(plants.static[0]), plants.levels, int(plants.n_sub[0]))
+    m = z0.shape[0]
+    slices = max(1, min(numba.get_num_threads(), m // 8))
+    bounds = np.linspace(0, m, slices + 1).astype(int)
+    noisy = sensors.accelerometer_noise > 0.0
+
+    def run(a: int, b: int) -> None:
+        sensing = kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
+                                  _filter_rate(sensors), acc_noise[a:b], force_noise[a:b])
+        lockstep.run_lockstep(np.ascontiguousarray(z0[a:b].T), direction0[a:b].copy(),
+                              n_samples, ts, segments, kind,
+                              np.ascontiguousarray(params[a:b].T), plant, drive, sensing,
+                              noisy, settling, metrics[a:b], status[a:b], stop[a:b])
+
+    list(pool.map(lambda i: run(bounds[i], bounds[i + 1]), range(slices)))
+
+
 EXCURSION_FACTOR = 100.0  # a mass 100 spans (plus 1 m) from the start has diverged
 
 
@@ -411,6 +439,7 @@ def simulate_batch(
     actuator: Actuator = Actuator(),
     chunk_size: int = 512,
     engine: Literal["compiled", "reference"] = "compiled",
+    lockstep: bool = True,
 ) -> BatchResult:
     """Run many trials on all cores and keep only their metrics.
 
@@ -418,6 +447,11 @@ def simulate_batch(
     so its metrics are bit for bit those of ``simulate`` with that generator. Trials
     are run ``chunk_size`` at a time: only one chunk's noise is in memory at once, and
     no signal is kept.
+
+    ``lockstep``: a chunk whose trials share one linear plant, one reference and one
+    controller kind runs them side by side in the CPU's vector lanes
+    (:mod:`cmmsd.sim.lockstep`), split over numba's threads; the metrics are bit for
+    bit the same as one trial at a time (``lockstep=False``, and any other chunk).
     """
     specs = list(specs)
     if not specs:
@@ -452,15 +486,16 @@ def simulate_batch(
     # one noise buffer for every chunk, filled by threads (numpy releases the GIL)
     capacity = min(chunk_size, len(specs))
     acc_buffer = np.empty((capacity, n_samples, n - 1))
-    force_buffer = np.empty((capacity, n_samples))
+    force_buffer = np.empty((capacity, 0))  # no signal is kept: the force noise is unused
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
         _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
-                    acc_buffer, force_buffer, pool, kernel, all_metrics)
+                    acc_buffer, force_buffer, pool, kernel, all_metrics,
+                    lockstep and engine == "compiled")
     return BatchResult({name: all_metrics[:, i].copy() for i, name in enumerate(METRIC_NAMES)})
 
 
 def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
-                acc_buffer, force_buffer, pool, kernel, all_metrics) -> None:
+                acc_buffer, force_buffer, pool, kernel, all_metrics, lockstep) -> None:
 
     for first in range(0, len(specs), chunk_size):
         chunk = specs[first:first + chunk_size]
@@ -478,8 +513,6 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
         starts = np.empty(m)
         acc_noise = acc_buffer[:m]
         force_noise = force_buffer[:m]
-        list(pool.map(lambda j: _fill_noise(sensors, np.random.default_rng(children[first + j]),
-                                            acc_noise[j], force_noise[j]), range(m)))
         for j, spec in enumerate(chunk):
             kind, p, open_loop = _controller_parameters(spec.controller, n, n_samples)
             if open_loop is not None:
@@ -528,15 +561,33 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
                     for j, i in enumerate(segment_index))
         status = np.empty(m, dtype=np.int64)
         stop = np.empty(m, dtype=np.int64)
-        kernel.run_batch(
-            z0, direction0, n_samples, ts, segments, segment_index,
-            kernel.Plant(phi, gamma, masses, stiffnesses, dampings, hardening, viscous, coulomb,
-                         static, FRICTION_LEVELS, n_sub),
-            plant_index, kinds, params, acc_noise, force_noise, _drive_record(kernel, actuator),
-            kernel.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
-                           _filter_rate(sensors), np.empty((0, 0)), np.empty(0)),
-            kernel.Settling(0.0, 0.0, RISE_TOLERANCE, CYCLE_TOLERANCE, bound),
-            targets, starts, all_metrics[first:first + m], status, stop)
+        plants = kernel.Plant(phi, gamma, masses, stiffnesses, dampings, hardening, viscous,
+                              coulomb, static, FRICTION_LEVELS, n_sub)
+        drive = _drive_record(kernel, actuator)
+        settling = kernel.Settling(0.0, 0.0, RISE_TOLERANCE, CYCLE_TOLERANCE, bound)
+        in_lockstep = lockstep and n_plants == 1 and len(segment_tables) == 1 \
+            and n_sub[0] == 1 and bool(np.all(kinds == kinds[0]))
+        # the accelerometers' noise, drawn first from each trial's generator as simulate
+        # draws it (the force's noise, drawn after it, changes no metric: not drawn);
+        # noise-free, the lockstep kernel reads none, the one-trial kernel adds zeros
+        if sensors.accelerometer_noise > 0.0:
+            list(pool.map(lambda j: _fill_noise(
+                sensors, np.random.default_rng(children[first + j]), acc_noise[j],
+                np.empty(0)), range(m)))
+        elif not in_lockstep:
+            acc_noise[...] = 0.0
+        if in_lockstep:
+            _run_lockstep(pool, z0, direction0, n_samples, ts, segment_tables[0], int(kinds[0]),
+                          params, plants, drive, sensors, acc_noise, force_noise,
+                          settling._replace(target=targets[0], start=starts[0]),
+                          all_metrics[first:first + m], status, stop)
+        else:
+            kernel.run_batch(
+                z0, direction0, n_samples, ts, segments, segment_index, plants, plant_index,
+                kinds, params, acc_noise, force_noise, drive,
+                kernel.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
+                               _filter_rate(sensors), np.empty((0, 0)), np.empty(0)),
+                settling, targets, starts, all_metrics[first:first + m], status, stop)
         for j in range(m):
             if status[j] != kernels.STATUS_OK:
                 _raise_for_status(int(status[j]), int(stop[j]), ts,

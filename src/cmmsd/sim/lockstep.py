@@ -1,0 +1,315 @@
+"""Many trials of one plant, one reference and one controller kind, in lockstep.
+
+:func:`cmmsd.sim.kernels.run_batch` runs each trial's whole loop before the next. Here
+every phase of a sample (the reference, the measurements, the control law, the streaming
+metrics, the exact step) is one loop over the trials, on arrays laid out trials-last
+(``z[i, t]``), so the compiler runs the trials side by side in the CPU's vector lanes.
+The reference is evaluated once per sample for all of them.
+
+Each trial does exactly the operations of :func:`cmmsd.sim.kernels.run_trial`, in the
+same order: the metrics are bit for bit those of the one-trial-at-a-time kernel (tested).
+A friction event (a velocity reversal, a break-away) needs the halving search of
+:func:`cmmsd.sim.kernels.advance_piece`: the few trials that have one in a sample are
+peeled off to that scalar path and put back. Linear chains only (hardening springs take
+sub-steps; their trials run in ``run_batch``), no parameter map, no stored signals.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from . import kernels
+from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, METRIC_CYCLE_TIME,
+                      METRIC_FINAL_LOAD_ERROR, METRIC_FINAL_MOTOR_ERROR, METRIC_LOAD_OVERSHOOT,
+                      METRIC_MAX_FORCE, METRIC_MOTOR_OVERSHOOT, METRIC_RISE_TIME,
+                      METRIC_RMS_TRACKING_ERROR, REGIME_SLIP, REGIME_STUCK, STATUS_DIVERGED,
+                      STATUS_OK)
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plant, drive,
+                 sensing, noisy, settling, metrics, status, stop_sample):
+    """Run trials ``z0 (nz, T)`` (trials last) of one plant (:data:`kernels.Plant`, its
+    tables for every level valid), one reference ``segments`` and one controller
+    ``kind`` with their own ``params (P, T)`` and noise (``sensing.accelerometer_noise
+    (T, n_samples, N-1)``, read only when ``noisy``); fill ``metrics (T, N_METRICS)``,
+    ``status`` and ``stop_sample``."""
+    nz, n_trials = z0.shape
+    n = plant.masses.shape[0]
+    nw = 2 + max(n - 1, 0)
+    phi, gamma = plant.phi, plant.gamma
+    stiffnesses, dampings = plant.stiffnesses, plant.dampings
+    coulomb, static, levels = plant.coulomb, plant.static, plant.levels
+    lag, force_limit, delay = drive.lag, drive.force_limit, drive.delay
+    resolution, bias = sensing.encoder_resolution, sensing.accelerometer_bias
+    filter_rate = sensing.filter_rate
+    noise = sensing.accelerometer_noise
+    target, start = settling.target, settling.start
+    rise_tolerance, cycle_tolerance = settling.rise_tolerance, settling.cycle_tolerance
+    divergence_limit = settling.divergence_limit
+    has_lag = lag > 0.0
+    has_filter = math.isfinite(filter_rate)
+    i_filter = 2 * n + (1 if has_lag else 0)
+    dry = coulomb > 0.0 or static > 0.0
+    k_first = stiffnesses[0] if n > 1 else 0.0
+    c_first = dampings[0] if n > 1 else 0.0
+
+    a_cont = np.zeros((2, nz, nz))
+    g_cont = np.zeros((2, nz, nw))
+    kernels.build_continuous(plant.masses.copy(), stiffnesses.copy(), dampings.copy(),
+                             plant.viscous, lag, filter_rate, a_cont, g_cont)
+    valid = np.ones((2, levels + 1), dtype=np.bool_)
+
+    z = z0.copy()
+    step = np.empty((nz, n_trials))
+    measured = np.empty((max(n - 1, 1), n_trials))
+    previous_encoder = np.empty(n_trials)
+    encoder = np.empty(n_trials)
+    applied = np.empty(n_trials)
+    pending = np.zeros(n_trials)
+    integral = np.zeros(n_trials)
+    filtered_velocity = np.zeros(n_trials)
+    alpha = np.ones(n_trials)
+    direction = direction0.copy()
+    stuck = np.empty(n_trials, dtype=np.bool_)
+    event = np.zeros(n_trials, dtype=np.bool_)
+    diverged = np.zeros(n_trials, dtype=np.bool_)
+    sliding = np.zeros(n_trials)
+    last_out_motor = np.full(n_trials, -1, dtype=np.int64)
+    last_out_load = np.full(n_trials, -1, dtype=np.int64)
+    dev_out_motor = np.zeros(n_trials)
+    dev_after_motor = np.zeros(n_trials)
+    dev_out_load = np.zeros(n_trials)
+    dev_after_load = np.zeros(n_trials)
+    over_motor = np.zeros(n_trials)
+    over_load = np.zeros(n_trials)
+    squared_error = np.zeros(n_trials)
+    max_force = np.zeros(n_trials)
+    # scratch of the scalar event path
+    column = np.empty(nz)
+    column_trial = np.empty(nz)
+    w = np.zeros(nw)
+    stack = np.empty(2 * levels + 4, dtype=np.int64)
+    for t in range(n_trials):
+        previous_encoder[t] = kernels.quantise(z[0, t], resolution)
+        status[t] = STATUS_OK
+        stop_sample[t] = n_samples
+        if kind == CONTROLLER_CASCADE and params[5, t] > 0.0:
+            alpha[t] = -math.expm1(-period / params[5, t])
+    previous_reference = segments[0, 1]
+    sign = 1.0 if target >= start else -1.0
+    segment = 0
+    running = n_trials
+    for k in range(n_samples):
+        if running == 0:
+            break
+        # the reference at t_k, once for every trial (run_trial's expressions)
+        time_k = k * period
+        while segment + 1 < segments.shape[0] and time_k >= segments[segment + 1, 0]:
+            segment += 1
+        tau = time_k - segments[segment, 0]
+        if tau < 0.0:
+            x_ref, a_ref = segments[0, 1], 0.0
+        else:
+            jerk = segments[segment, 4]
+            a0 = segments[segment, 3]
+            v0 = segments[segment, 2]
+            x_ref = segments[segment, 1] + v0 * tau + a0 * tau * tau / 2.0 \
+                + jerk * tau * tau * tau / 6.0
+            a_ref = a0 + jerk * tau
+        reference_velocity = (x_ref - previous_reference) / period
+        previous_reference = x_ref
+        # measure at t_k (kernels.quantise, its branch taken once for every trial; the
+        # floor as a float: the value of math.floor's integer below 2^53 counts, and it
+        # stays in the vector lanes)
+        motor_positions = z[0]
+        if resolution > 0.0:
+            for t in range(n_trials):
+                encoder[t] = resolution * np.floor(motor_positions[t] / resolution + 0.5)
+        else:
+            for t in range(n_trials):
+                encoder[t] = motor_positions[t]
+        for i in range(1, n):
+            row = measured[i - 1]
+            for t in range(n_trials):
+                row[t] = 0.0
+            for j in range(nz):
+                coefficient = a_cont[REGIME_SLIP, n + i, j]
+                zj = z[j]
+                for t in range(n_trials):
+                    row[t] += coefficient * zj[t]
+            # (cubic forces: none, the chain is linear; their zero terms are skipped)
+            if has_filter:
+                filtered = z[i_filter + i - 1]
+                for t in range(n_trials):
+                    row[t] = filtered[t]
+            if noisy:
+                for t in range(n_trials):
+                    row[t] = row[t] + bias + noise[t, k, i - 1]
+            else:
+                for t in range(n_trials):
+                    row[t] = row[t] + bias + 0.0
+        # the control law of t_k
+        if kind == CONTROLLER_ACCELERATION_FEEDBACK:
+            for t in range(n_trials):
+                velocity = (encoder[t] - previous_encoder[t]) / period
+                previous_encoder[t] = encoder[t]
+                applied[t] = params[2, t] * a_ref + params[0, t] * (
+                    reference_velocity - velocity) + params[1, t] * (x_ref - encoder[t])
+            for i in range(n - 1):
+                mass, row = params[3 + i], measured[i]
+                for t in range(n_trials):
+                    applied[t] += mass[t] * row[t]
+        else:
+            for t in range(n_trials):
+                velocity = (encoder[t] - previous_encoder[t]) / period
+                previous_encoder[t] = encoder[t]
+                filtered_velocity[t] += alpha[t] * (velocity - filtered_velocity[t])
+                velocity_error = params[0, t] * (x_ref - encoder[t]) \
+                    + params[3, t] * reference_velocity - filtered_velocity[t]
+                integral[t] += velocity_error * period
+                applied[t] = params[1, t] * velocity_error + params[2, t] * integral[t] \
+                    + params[4, t] * a_ref
+        for t in range(n_trials):
+            # min(max(.)) as selects (the same values; numba's min and max are calls)
+            command = applied[t]
+            command = -force_limit if command < -force_limit else command
+            command = force_limit if command > force_limit else command
+            if delay:
+                applied[t] = pending[t]
+                pending[t] = command
+            else:
+                applied[t] = command
+        # streaming metrics of t_k: kernels.track_band for both bands written as selects
+        # over the trials (the same values, without a branch per trial), in one pass
+        motors, loads = z[0], z[n - 1]
+        for t in range(n_trials):
+            motor, load = motors[t], loads[t]
+            deviation = abs(motor - target)
+            outside = deviation > rise_tolerance
+            after = (not outside) & (k == last_out_motor[t] + 1)
+            last_out_motor[t] = k if outside else last_out_motor[t]
+            dev_out_motor[t] = deviation if outside else dev_out_motor[t]
+            dev_after_motor[t] = deviation if after else dev_after_motor[t]
+            deviation = abs(load - target)
+            outside = deviation > cycle_tolerance
+            after = (not outside) & (k == last_out_load[t] + 1)
+            last_out_load[t] = k if outside else last_out_load[t]
+            dev_out_load[t] = deviation if outside else dev_out_load[t]
+            dev_after_load[t] = deviation if after else dev_after_load[t]
+            excess_motor, excess_load = sign * (motor - target), sign * (load - target)
+            over_motor[t] = excess_motor if excess_motor > over_motor[t] else over_motor[t]
+            over_load[t] = excess_load if excess_load > over_load[t] else over_load[t]
+            squared_error[t] += (x_ref - motor) ** 2
+            magnitude = abs(applied[t])
+            max_force[t] = magnitude if magnitude > max_force[t] else max_force[t]
+        # a stuck motor breaks away when the net force exceeds the break-away force
+        if dry:
+            for t in range(n_trials):
+                drive_force = z[2 * n, t] if has_lag else applied[t]
+                f_net = drive_force if n == 1 else kernels.net_force(
+                    drive_force, z[0, t], z[1, t], z[n, t], z[n + 1, t], k_first, c_first, 0.0)
+                breaks = direction[t] == 0 and abs(f_net) > static
+                direction[t] = (1 if f_net > 0.0 else -1) if breaks else direction[t]
+        for t in range(n_trials):
+            stuck[t] = direction[t] == 0
+            sliding[t] = -direction[t] * coulomb  # w[1]: the sliding friction force
+        # the exact step of each trial's regime: Gamma w + Phi z, in run_trial's order;
+        # w = (applied, -direction * coulomb, 0 ..): the terms of its zeros (the cubic
+        # forces of a linear chain) are left out, which changes no value but the sign
+        # of a zero
+        for i in range(nz):
+            out = step[i]
+            gs0 = gamma[REGIME_STUCK, 0, i, 0]
+            gp0 = gamma[REGIME_SLIP, 0, i, 0]
+            gs1 = gamma[REGIME_STUCK, 0, i, 1]
+            gp1 = gamma[REGIME_SLIP, 0, i, 1]
+            for t in range(n_trials):
+                s = stuck[t]
+                out[t] = 0.0
+                out[t] += (gs0 if s else gp0) * applied[t]
+                out[t] += (gs1 if s else gp1) * sliding[t]
+            for j in range(nz):
+                ps = phi[REGIME_STUCK, 0, i, j]
+                pp = phi[REGIME_SLIP, 0, i, j]
+                zj = z[j]
+                for t in range(n_trials):
+                    out[t] += (ps if stuck[t] else pp) * zj[t]
+        any_event = False
+        if dry:
+            for t in range(n_trials):
+                end_drive = step[2 * n, t] if has_lag else applied[t]
+                f_end = end_drive if n == 1 else kernels.net_force(
+                    end_drive, step[0, t], step[1, t], step[n, t], step[n + 1, t],
+                    k_first, c_first, 0.0)
+                happens = (abs(f_end) > static) if stuck[t] else (
+                    direction[t] * step[n, t] < 0.0)
+                event[t] = happens and status[t] == STATUS_OK
+            for t in range(n_trials):
+                if event[t]:
+                    any_event = True
+        # the trials without an event take their step; the others keep their state for
+        # the scalar path below (put back into the step, then everything copied)
+        if any_event:
+            for t in range(n_trials):
+                if event[t]:
+                    for i in range(nz):
+                        step[i, t] = z[i, t]
+        # the step taken, and checked as run_trial checks it: diverged is a state not
+        # finite (value - value is nan: math.isfinite as a vector operation), or beyond
+        # 1e9 times the bound, or a mass beyond the bound from the start
+        huge = 1e9 * divergence_limit
+        for t in range(n_trials):
+            diverged[t] = False
+        for i in range(nz):
+            zi, si = z[i], step[i]
+            position = i < n
+            for t in range(n_trials):
+                value = si[t]
+                zi[t] = value
+                diverged[t] = diverged[t] | (not (value - value == 0.0)) \
+                    | (abs(value) > huge) | (position & (abs(value - start) > divergence_limit))
+        if any_event:  # the few trials with an event in this sample, one by one
+            for t in range(n_trials):
+                if event[t]:
+                    for i in range(nz):
+                        column[i] = z[i, t]
+                    w[0] = applied[t]
+                    for j in range(2, nw):
+                        w[j] = 0.0
+                    direction[t] = kernels.advance_piece(
+                        column, direction[t], w, phi, gamma, valid, a_cont, g_cont, period,
+                        stiffnesses, dampings, n, has_lag, coulomb, static, levels, 0,
+                        column_trial, stack)
+                    bad = False
+                    for i in range(nz):
+                        z[i, t] = column[i]
+                        bad = bad or not math.isfinite(column[i]) or abs(column[i]) > huge \
+                            or (i < n and abs(column[i] - start) > divergence_limit)
+                    diverged[t] = bad
+        flagged = 0
+        for t in range(n_trials):
+            flagged += diverged[t]
+        if flagged:
+            for t in range(n_trials):
+                if diverged[t] and status[t] == STATUS_OK:
+                    status[t] = STATUS_DIVERGED
+                    stop_sample[t] = k
+                    running -= 1
+    for t in range(n_trials):
+        m = metrics[t]
+        m[METRIC_RISE_TIME] = kernels.settle(last_out_motor[t], dev_out_motor[t],
+                                             dev_after_motor[t], rise_tolerance, period,
+                                             n_samples)
+        m[METRIC_CYCLE_TIME] = kernels.settle(last_out_load[t], dev_out_load[t],
+                                              dev_after_load[t], cycle_tolerance, period,
+                                              n_samples)
+        m[METRIC_MOTOR_OVERSHOOT] = over_motor[t]
+        m[METRIC_LOAD_OVERSHOOT] = over_load[t]
+        m[METRIC_RMS_TRACKING_ERROR] = math.sqrt(squared_error[t] / max(stop_sample[t], 1))
+        m[METRIC_MAX_FORCE] = max_force[t]
+        m[METRIC_FINAL_MOTOR_ERROR] = z[0, t] - target
+        m[METRIC_FINAL_LOAD_ERROR] = z[n - 1, t] - target

@@ -1,0 +1,105 @@
+"""The lockstep batch kernel (cmmsd.sim.lockstep) against the one-trial-at-a-time kernel:
+the same metrics bit for bit, over randomised batches of one plant, one reference and
+one controller kind (friction events peeled to the scalar path included), and the same
+refusal for a trial that diverges."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from cmmsd import (AccelerationFeedback, CascadeController, Chain, MotorFriction, Sensors,
+                   SimulationError, TrialSpec, plan_move, simulate, simulate_batch)
+from cmmsd.model import Actuator
+
+DRIVES = (Actuator(), Actuator.realistic(force_limit=900.0),
+          Actuator(current_loop_time_constant=2e-4))
+SENSORS = (Sensors.ideal(), Sensors(encoder_resolution=1e-6, accelerometer_noise=0.05,
+                                    force_noise=1.0, accelerometer_bias=0.01),
+           Sensors(encoder_resolution=5e-7, accelerometer_noise=0.02,
+                   accelerometer_bandwidth=200.0))
+
+
+def _chain(n: int, rng) -> Chain:
+    masses = tuple(rng.uniform(20.0, 250.0, n))
+    return Chain(masses, tuple(rng.uniform(3e4, 2e5, n - 1)), tuple(rng.uniform(5.0, 120.0,
+                                                                                n - 1)))
+
+
+@settings(max_examples=25)
+@given(n=st.integers(1, 3), drive=st.integers(0, 2), sensors=st.integers(0, 2),
+       dry=st.booleans(), cascade=st.booleans(), seed=st.integers(0, 2**31 - 1),
+       n_trials=st.integers(1, 40))
+def test_lockstep_metrics_are_those_of_one_trial_at_a_time(n, drive, sensors, dry, cascade,
+                                                            seed, n_trials):
+    rng = np.random.default_rng(seed)
+    chain = _chain(n, rng)
+    friction = MotorFriction(coulomb=rng.uniform(2, 15), viscous=rng.uniform(0, 8),
+                             static=rng.uniform(15, 25)) if dry else MotorFriction()
+    move = plan_move(rng.uniform(-0.5, 0.5) or 0.1, 1.5, 3.0, rng.choice([math.inf, 40.0]))
+    specs = []
+    for _ in range(n_trials):
+        if cascade:
+            law = CascadeController(rng.uniform(8, 20), chain.total_mass * rng.uniform(20, 60),
+                                    rng.uniform(0.02, 0.1), bool(rng.integers(2)),
+                                    rng.uniform(0, 1) * chain.total_mass,
+                                    rng.choice([0.0, 1e-3]))
+        else:
+            law = AccelerationFeedback.from_bandwidth(
+                tuple(np.array(chain.masses) * rng.uniform(0.7, 1.05, n)), 2 * np.pi * 6)
+        specs.append(TrialSpec(chain, law, move, friction))
+    kwargs = dict(sensors=SENSORS[sensors], actuator=DRIVES[drive],
+                  chunk_size=int(rng.integers(1, 64)))
+    # a SeedSequence per call: spawning from one twice gives other children
+    try:
+        one_at_a_time = simulate_batch(specs, 1200, lockstep=False,
+                                       seeds=np.random.SeedSequence(seed), **kwargs)
+    except SimulationError as error:  # a diverging draw: both refuse it alike
+        with pytest.raises(SimulationError) as second:
+            simulate_batch(specs, 1200, lockstep=True, seeds=np.random.SeedSequence(seed),
+                           **kwargs)
+        assert str(second.value) == str(error)
+        return
+    together = simulate_batch(specs, 1200, lockstep=True, seeds=np.random.SeedSequence(seed),
+                              **kwargs)
+    for name, values in one_at_a_time.metrics.items():
+        assert np.array_equal(together.metrics[name], values, equal_nan=True), name
+
+
+def test_friction_events_are_peeled_and_match_single_runs():
+    """The Section V axis with stick-slip: many events in the lockstep's scalar path, and
+    each trial's metrics equal simulate's own."""
+    chain = Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    friction = MotorFriction(coulomb=10.0, viscous=5.0, static=12.0)
+    move = plan_move(0.9, 2.0, 4.0, 34.0)
+    sensors = Sensors(encoder_resolution=1e-6, accelerometer_noise=0.02, force_noise=2.0)
+    rng = np.random.default_rng(1)
+    specs = [TrialSpec(chain, AccelerationFeedback.from_bandwidth(
+        (rng.uniform(120, 210), rng.uniform(20, 42)), 2 * np.pi * 10), move, friction)
+        for _ in range(16)]
+    seeds = np.random.SeedSequence(5)
+    batch = simulate_batch(specs, 2500, seeds=seeds, sensors=sensors)
+    for i, (spec, child) in enumerate(zip(specs, np.random.SeedSequence(5).spawn(len(specs)))):
+        trial = simulate(chain, spec.controller, move, 2500, friction=friction, sensors=sensors,
+                         rng=np.random.default_rng(child))
+        assert trial.stuck.any()  # the motor did stick: events happened
+        for name, value in trial.metrics.items():
+            assert batch.metrics[name][i] == value, (i, name)
+
+
+def test_a_diverging_trial_is_refused_as_one_at_a_time_refuses_it():
+    chain = Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    move = plan_move(0.9, 2.0, 4.0, 34.0)
+    good = AccelerationFeedback.from_bandwidth((200.0, 40.0), 2 * np.pi * 10)
+    bad = AccelerationFeedback.from_bandwidth((200.0, 200.0), 2 * np.pi * 10)  # m2 5x: unstable
+    specs = [TrialSpec(chain, good, move)] * 5 + [TrialSpec(chain, bad, move)] * 3
+    messages = []
+    for lockstep in (False, True):
+        with pytest.raises(SimulationError, match=r"specs\[5\].controller") as error:
+            simulate_batch(specs, 3000, seeds=np.random.SeedSequence(0), lockstep=lockstep)
+        # (a fresh SeedSequence each time)
+        messages.append(str(error.value))
+    assert messages[0] == messages[1]
