@@ -279,6 +279,25 @@ def track_band(k, deviation, tolerance, last_out, deviation_out, deviation_after
 
 
 @hot
+def reference_at(segments, segment, t):
+    """The reference at time t [s]: ``(segment, position, velocity, acceleration)`` of
+    the piecewise-constant jerk profile, rows (start, p0, v0, a0, jerk), searched on from
+    ``segment`` (times never decrease); before the first row it rests at the start.
+    (The code generator of cmmsd.export writes these expressions, in this order.)"""
+    while segment + 1 < segments.shape[0] and t >= segments[segment + 1, 0]:
+        segment += 1
+    tau = t - segments[segment, 0]
+    if tau < 0.0:
+        return segment, segments[0, 1], 0.0, 0.0
+    jerk = segments[segment, 4]
+    a0 = segments[segment, 3]
+    v0 = segments[segment, 2]
+    position = segments[segment, 1] + v0 * tau + a0 * tau * tau / 2.0 \
+        + jerk * tau * tau * tau / 6.0
+    return segment, position, v0 + a0 * tau + jerk * tau * tau / 2.0, a0 + jerk * tau
+
+
+@hot
 def quantise(x, resolution):
     if resolution > 0.0:
         return resolution * math.floor(x / resolution + 0.5)
@@ -459,23 +478,12 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
             build_continuous(masses, stiffnesses, dampings, viscous, lag, filter_rate,
                              a_cont, g_cont)
             valid[:, :] = False
-        # The reference, the control law and the exact step are written out in this loop
-        # rather than called: numba reference-counts every array passed to a helper, which
-        # cost 4x the whole step (see BENCHMARKS.md).
-        # reference at t_k: piecewise-constant jerk, rows (start, p0, v0, a0, jerk)
-        while segment + 1 < segments.shape[0] and t >= segments[segment + 1, 0]:
-            segment += 1
-        tau = t - segments[segment, 0]
-        if tau < 0.0:
-            x_ref, v_ref, a_ref = segments[0, 1], 0.0, 0.0
-        else:
-            jerk = segments[segment, 4]
-            a0 = segments[segment, 3]
-            v0 = segments[segment, 2]
-            x_ref = segments[segment, 1] + v0 * tau + a0 * tau * tau / 2.0 \
-                + jerk * tau * tau * tau / 6.0
-            v_ref = v0 + a0 * tau + jerk * tau * tau / 2.0
-            a_ref = a0 + jerk * tau
+        # The control law and the exact step are written out in this loop rather than
+        # called: numba reference-counts every array passed to a helper, which cost 4x the
+        # whole step (see BENCHMARKS.md). The reference is a helper inlined at numba's IR
+        # level (``hot``), which costs nothing (measured), and is shared with the
+        # lockstep kernel.
+        segment, x_ref, v_ref, a_ref = reference_at(segments, segment, t)
         # measure at t_k
         enc = quantise(z[0], encoder_resolution)
         if nonlinear:

@@ -107,19 +107,7 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
         if running == 0:
             break
         # the reference at t_k, once for every trial (run_trial's expressions)
-        time_k = k * period
-        while segment + 1 < segments.shape[0] and time_k >= segments[segment + 1, 0]:
-            segment += 1
-        tau = time_k - segments[segment, 0]
-        if tau < 0.0:
-            x_ref, a_ref = segments[0, 1], 0.0
-        else:
-            jerk = segments[segment, 4]
-            a0 = segments[segment, 3]
-            v0 = segments[segment, 2]
-            x_ref = segments[segment, 1] + v0 * tau + a0 * tau * tau / 2.0 \
-                + jerk * tau * tau * tau / 6.0
-            a_ref = a0 + jerk * tau
+        segment, x_ref, _, a_ref = kernels.reference_at(segments, segment, k * period)
         reference_velocity = (x_ref - previous_reference) / period
         previous_reference = x_ref
         # measure at t_k (kernels.quantise, its branch taken once for every trial; the
