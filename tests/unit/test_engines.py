@@ -65,3 +65,27 @@ def test_same_seed_same_bits():
             for _ in range(2))
     np.testing.assert_array_equal(a.positions, b.positions)
     np.testing.assert_array_equal(a.force_measured, b.force_measured)
+
+
+def test_a_long_chains_column_sums_are_the_row_sums_bit_for_bit(monkeypatch):
+    """From COLUMN_SUMS_FROM states the compiled step sums down the columns of transposed
+    matrices; the reference engine, made to sum rows, gives the same bits."""
+    from cmmsd import AccelerationFeedback, Chain, MotorFriction, Sensors, plan_move, simulate
+    from cmmsd.sim import kernels
+
+    reference = kernels.reference_module()
+    monkeypatch.setattr(reference, "COLUMN_SUMS_FROM", 10**9)
+    n = 10
+    assert 2 * n >= kernels.COLUMN_SUMS_FROM
+    chain = Chain(tuple([200.0] + [30.0] * (n - 1)), (1e5,) * (n - 1), (60.0,) * (n - 1))
+    controller = AccelerationFeedback.from_bandwidth(chain.masses, 2 * np.pi * 8)
+    kwargs = dict(friction=MotorFriction(coulomb=10.0, viscous=5.0, static=12.0),
+                  sensors=Sensors(encoder_resolution=1e-6, accelerometer_noise=0.02,
+                                  force_noise=1.0, accelerometer_bandwidth=300.0))
+    move = plan_move(0.2, 1.0, 4.0, 40.0)
+    compiled = simulate(chain, controller, move, 400, rng=np.random.default_rng(3), **kwargs)
+    rows = simulate(chain, controller, move, 400, rng=np.random.default_rng(3),
+                    engine="reference", **kwargs)
+    for name in ("positions", "velocities", "accelerations", "accelerometers", "force"):
+        assert np.array_equal(getattr(compiled, name), getattr(rows, name)), name
+    assert compiled.stuck.any()  # friction events on the way

@@ -49,6 +49,7 @@ REGIME_SLIP = 0
 REGIME_STUCK = 1
 
 STATUS_OK = 0
+COLUMN_SUMS_FROM = 16  # states from which the sums run down columns (measured: N >= 8)
 STATUS_DIVERGED = 1
 STATUS_OUTSIDE_MAP = 2
 
@@ -278,6 +279,16 @@ def track_band(k, deviation, tolerance, last_out, deviation_out, deviation_after
     return last_out, deviation_out, deviation_after
 
 
+@jit
+def _acceleration_rows(a_cont, g_cont, n, acc_t, acc_w_t):
+    """The rows of masses 2..N's accelerations in the slipping regime, transposed."""
+    for i in range(n - 1):
+        for j in range(acc_t.shape[0]):
+            acc_t[j, i] = a_cont[REGIME_SLIP, n + 1 + i, j]
+        for j in range(acc_w_t.shape[0]):
+            acc_w_t[j, i] = g_cont[REGIME_SLIP, n + 1 + i, j]
+
+
 @hot
 def reference_at(segments, segment, t):
     """The reference at time t [s]: ``(segment, position, velocity, acceleration)`` of
@@ -430,6 +441,16 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
         parameters = np.empty(0)
         point = np.empty(0)
 
+    # transposed copies for the hot sums of a long chain: the base level's step of each
+    # regime (made when the regime is first used) and the rows of the accelerations
+    by_columns = nz >= COLUMN_SUMS_FROM
+    phi_t = np.empty((2, nz, nz) if by_columns else (2, 0, 0))
+    gamma_t = np.empty((2, nw, nz) if by_columns else (2, 0, 0))
+    transposed = np.zeros(2, dtype=np.bool_)
+    acc_t = np.empty((nz, max(n - 1, 0)))
+    acc_w_t = np.empty((nw, max(n - 1, 0)))
+    acc_sum = np.empty(max(n - 1, 0))
+    _acceleration_rows(a_cont, g_cont, n, acc_t, acc_w_t)
     z = z0.copy()
     trial = np.empty(nz)
     predicted = np.empty(nz)
@@ -478,6 +499,8 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
             build_continuous(masses, stiffnesses, dampings, viscous, lag, filter_rate,
                              a_cont, g_cont)
             valid[:, :] = False
+            transposed[:] = False
+            _acceleration_rows(a_cont, g_cont, n, acc_t, acc_w_t)
         # The control law and the exact step are written out in this loop rather than
         # called: numba reference-counts every array passed to a helper, which cost 4x the
         # whole step (see BENCHMARKS.md). The reference is a helper inlined at numba's IR
@@ -488,12 +511,29 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
         enc = quantise(z[0], encoder_resolution)
         if nonlinear:
             cubic_forces(z, hardening, w)
-        for i in range(1, n):
-            a_i = 0.0
+        # the accelerations of masses 2..N; a long chain runs their sums down the columns
+        # of the transposed rows (each one's terms in its row's order: the same bits),
+        # the masses in vector lanes
+        if by_columns:
+            for i in range(n - 1):
+                acc_sum[i] = 0.0
             for j in range(nz):
-                a_i += a_cont[REGIME_SLIP, n + i, j] * z[j]
+                zj = z[j]
+                for i in range(n - 1):
+                    acc_sum[i] += acc_t[j, i] * zj
             for j in range(2, nw):
-                a_i += g_cont[REGIME_SLIP, n + i, j] * w[j]
+                wj = w[j]
+                for i in range(n - 1):
+                    acc_sum[i] += acc_w_t[j, i] * wj
+        for i in range(1, n):
+            if by_columns:
+                a_i = acc_sum[i - 1]
+            else:
+                a_i = 0.0
+                for j in range(nz):
+                    a_i += a_cont[REGIME_SLIP, n + i, j] * z[j]
+                for j in range(2, nw):
+                    a_i += g_cont[REGIME_SLIP, n + i, j] * w[j]
             if store:
                 accelerations[k, i] = a_i
             sensed = z[i_filter + i - 1] if has_filter else a_i
@@ -591,14 +631,36 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
                 cubic_forces(predicted, hardening, w)
                 for s in range(2, nw):
                     w[s] = 0.5 * (w[s] + w_start[s])
-            # the exact step of this regime (the sum of linear_step, written out)
-            for i in range(nz):
-                acc = 0.0
+            # the exact step of this regime: the sums of linear_step, each element's terms
+            # in the same order (the same bits). A long chain runs them down the columns
+            # of the transposed matrices, so that the rows go through the vector lanes
+            # (N = 20: 2.7x faster); a short one as row sums (faster below 16 states)
+            if by_columns:
+                if not transposed[regime]:
+                    for i in range(nz):
+                        for j in range(nz):
+                            phi_t[regime, j, i] = phi[regime, base_level, i, j]
+                        for j in range(nw):
+                            gamma_t[regime, j, i] = gamma[regime, base_level, i, j]
+                    transposed[regime] = True
+                for i in range(nz):
+                    trial[i] = 0.0
                 for j in range(nw):
-                    acc += gamma[regime, base_level, i, j] * w[j]
+                    wj = w[j]
+                    for i in range(nz):
+                        trial[i] += gamma_t[regime, j, i] * wj
                 for j in range(nz):
-                    acc += phi[regime, base_level, i, j] * z[j]
-                trial[i] = acc
+                    zj = z[j]
+                    for i in range(nz):
+                        trial[i] += phi_t[regime, j, i] * zj
+            else:
+                for i in range(nz):
+                    acc = 0.0
+                    for j in range(nw):
+                        acc += gamma[regime, base_level, i, j] * w[j]
+                    for j in range(nz):
+                        acc += phi[regime, base_level, i, j] * z[j]
+                    trial[i] = acc
             event = False
             if dry:
                 if direction == 0:
