@@ -31,6 +31,12 @@ SOURCE = "cmmsd_controller.c"
 NUMBER_WIDTH = 26  # characters of one formatted number, separator included
 
 
+def log_row_capacity(n_masses: int) -> int:
+    """Bytes of one log row (CMMSD_LOG_ROW_CAPACITY): t, encoder, force, reference and
+    the N - 1 accelerometers, each with its separator, then the newline and the NUL."""
+    return (4 + n_masses - 1) * NUMBER_WIDTH + 2
+
+
 def c_real(value: float) -> str:
     """The exact double as a C99 literal (hexadecimal; INFINITY for inf)."""
     value = float(value)
@@ -107,7 +113,7 @@ typedef CMMSD_REAL cmmsd_real;
 #define CMMSD_ACCELEROMETER_SLOTS {accelerometers}  /* array length (at least 1) */
 #define CMMSD_N_SEGMENTS {spec.segments.shape[0]}
 #define CMMSD_MOVE_SAMPLES {spec.move_samples}L  /* samples until the move has ended */
-#define CMMSD_LOG_ROW_CAPACITY {(4 + n - 1) * NUMBER_WIDTH + 2}  /* bytes for one row */
+#define CMMSD_LOG_ROW_CAPACITY {log_row_capacity(n)}  /* bytes for one row */
 #define CMMSD_LOG_HEADER_CAPACITY {len(_log_columns(n)) + 2}
 
 extern const cmmsd_real CMMSD_PERIOD;  /* Ts [s] */

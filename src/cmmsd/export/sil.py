@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import CmmsdError, MissingDependencyError
 from ..sim.stepper import PlantStepper
 from ..sim.trial import Trial
-from .c_code import HEADER, SOURCE, cffi_declarations
+from .c_code import HEADER, SOURCE, cffi_declarations, log_row_capacity
 from .spec import ExportError
 
 # what a controls engineer compiles drive code with: any warning is an error
@@ -76,7 +76,6 @@ class CompiledController:
     precision: str
     ffi: object
     lib: object
-    library: Path
 
     @classmethod
     def build(cls, folder: str | os.PathLike[str],
@@ -104,7 +103,7 @@ class CompiledController:
             lib = ffi.dlopen(str(library))
         finally:
             shutil.rmtree(build, ignore_errors=True)  # a loaded library stays mapped
-        return cls(folder, document, precision, ffi, lib, library)
+        return cls(folder, document, precision, ffi, lib)
 
     @property
     def n_masses(self) -> int:
@@ -114,11 +113,6 @@ class CompiledController:
     def segments(self) -> np.ndarray:
         """The exported move's segment table (the plant starts at its start)."""
         return np.array(self.document["move"]["segments"]["rows"], dtype=float)
-
-    def reference(self, k: int) -> tuple[float, float, float]:
-        r = self.ffi.new("cmmsd_reference *")
-        self.lib.cmmsd_move_reference(k, r)
-        return float(r.position), float(r.velocity), float(r.acceleration)
 
 
 def run_in_the_loop(compiled: CompiledController, plant: PlantStepper, *,
@@ -153,7 +147,7 @@ def run_in_the_loop(compiled: CompiledController, plant: PlantStepper, *,
 
         def step(encoder: float) -> float:
             return lib.cmmsd_cascade_step(state, params, reference, encoder)
-    capacity = (4 + n - 1) * 26 + 2
+    capacity = log_row_capacity(n)
     row = ffi.new("char[]", capacity)
     lines: list[bytes] = []
     if log is not None:

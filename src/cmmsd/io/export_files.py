@@ -22,7 +22,6 @@ from .atomic import _fsync_directory, current_umask
 from .outputs import MANIFEST, read_manifest
 
 EXPORT_KIND = "export"
-SCHEMA_FILE = "cmmsd_log_schema.json"
 
 
 def log_schema_document(n_masses: int, period: float) -> dict:
