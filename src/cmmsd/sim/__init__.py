@@ -2,9 +2,10 @@
 
 from ..model import Actuator
 from .sensors import Sensors
-from .simulate import (DEFAULT_PERIOD, METRIC_NAMES, BatchResult, OpenLoopForce, TrialSpec,
-                       check_sampling, simulate, simulate_batch)
+from .simulate import (DEFAULT_PERIOD, METRIC_NAMES, BatchResult, ModalTrace, OpenLoopForce,
+                       TrialSpec, check_sampling, simulate, simulate_batch, simulate_in_modes)
 from .trial import Trial
 
-__all__ = ["Actuator", "BatchResult", "DEFAULT_PERIOD", "METRIC_NAMES", "OpenLoopForce",
-           "Sensors", "Trial", "TrialSpec", "check_sampling", "simulate", "simulate_batch"]
+__all__ = ["Actuator", "BatchResult", "DEFAULT_PERIOD", "METRIC_NAMES", "ModalTrace",
+           "OpenLoopForce", "Sensors", "Trial", "TrialSpec", "check_sampling", "simulate",
+           "simulate_batch", "simulate_in_modes"]

@@ -18,7 +18,7 @@ from ..errors import SimulationError
 from ..model import Chain, MotorFriction, ParameterMap
 from ..trajectory import Move, Path, ShapedMove
 from ..validation import finite_array, positive
-from . import kernels
+from . import kernels, modal
 from ..model import Actuator
 from .sensors import Sensors
 from .trial import Trial
@@ -91,6 +91,25 @@ def _tables(masses: tuple[float, ...], stiffnesses: tuple[float, ...],
     phi.setflags(write=False)
     gamma.setflags(write=False)
     return phi, gamma
+
+
+@lru_cache(maxsize=256)
+def _modal_form(masses: tuple[float, ...], stiffnesses: tuple[float, ...],
+                dampings: tuple[float, ...], viscous: float, lag: float, filter_rate: float,
+                period: float, nz: int):
+    """The plant's modal form (:mod:`cmmsd.sim.modal`), or the reason it has none."""
+    n = len(masses)
+    phi, gamma = _tables(masses, stiffnesses, dampings, viscous, lag, filter_rate, period,
+                         FRICTION_LEVELS, nz)
+    a = np.zeros((2, nz, nz))
+    g = np.zeros((2, nz, 2 + max(n - 1, 0)))
+    kernels.build_continuous(np.array(masses), np.array(stiffnesses), np.array(dampings),
+                             viscous, lag, filter_rate, a, g)
+    try:
+        return modal.modal_form(phi[:, 0], gamma[:, 0], a[kernels.REGIME_SLIP], n, lag > 0,
+                                math.isfinite(filter_rate))
+    except modal.ModalRefusal as refusal:
+        return str(refusal)
 
 
 def _controller_parameters(controller: Controller, n: int, n_samples: int):
@@ -293,6 +312,91 @@ def simulate(
     )
 
 
+@dataclass(frozen=True, eq=False)
+class ModalTrace:
+    """What the modal step (:mod:`cmmsd.sim.modal`) computes at every sample t_k of one
+    trial, ``(n_samples,)`` each [m, m/s, N]: the motor's and the second mass's position
+    and velocity, the drive's force (0 without a current-loop lag) and the load's
+    position, and the trial's metrics. The second mass's velocity and position and the
+    drive's force are those of the modes at every sample (the batch reads them only while
+    the motor is stuck)."""
+
+    motor_position: np.ndarray
+    second_position: np.ndarray
+    motor_velocity: np.ndarray
+    second_velocity: np.ndarray
+    drive_force: np.ndarray
+    load_position: np.ndarray
+    metrics: dict[str, float]
+
+
+def simulate_in_modes(
+    chain: Chain,
+    controller: AccelerationFeedback | CascadeController,
+    reference: Reference | None,
+    n_samples: int,
+    *,
+    period: float = DEFAULT_PERIOD,
+    friction: MotorFriction = MotorFriction(),
+    sensors: Sensors = Sensors.ideal(),
+    actuator: Actuator = Actuator(),
+    rng: np.random.Generator | None = None,
+    initial_state: np.ndarray | None = None,
+) -> ModalTrace:
+    """One trial stepped in the chain's modes, as ``simulate_batch(step="modal")`` steps
+    it, with the quantities it computes at every sample: to check the modal step against
+    :func:`simulate` (the dense step) on a plant before trusting a batch of it. The
+    noise is drawn from ``rng`` as :func:`simulate` draws it. Raises
+    :class:`~cmmsd.errors.SimulationError` for a chain without an accurate modal form,
+    with hardening springs, or a trial that diverges."""
+    if not isinstance(chain, Chain):
+        raise SimulationError("chain", chain, "must be a cmmsd.model.Chain")
+    if not chain.is_linear:
+        raise SimulationError("chain.hardening", chain.hardening,
+                              "must be zero: the modal step is for linear chains")
+    n_samples = _check_n_samples(n_samples)
+    ts = check_sampling(chain, period)
+    n = chain.n_masses
+    _check_sensors_rng(sensors, rng)
+    kind, params, open_loop = _controller_parameters(controller, n, n_samples)
+    if open_loop is not None:
+        raise SimulationError("controller", controller,
+                              "must be AccelerationFeedback or CascadeController")
+    nz = _state_size(n, actuator, sensors)
+    z0, direction0 = _initial(n, nz, reference, initial_state, friction)
+    key = (chain.masses, chain.stiffnesses, chain.dampings, friction.viscous,
+           actuator.current_loop_time_constant, _filter_rate(sensors), ts)
+    form = _modal_form(*key, nz)
+    if isinstance(form, str):
+        raise SimulationError("chain", "no accurate modal form", f"must decompose: {form}")
+    phi, gamma = (np.array(table) for table in _tables(*key, FRICTION_LEVELS, nz))
+    segments = _segments(reference, 0.0)
+    accelerometer_noise, force_noise = np.empty((n_samples, n - 1)), np.empty(n_samples)
+    _fill_noise(sensors, rng, accelerometer_noise, force_noise)
+    target, start = float(segments[-1, 1]), float(segments[0, 1])
+    trace = np.empty((n_samples, modal.N_OUTPUTS))
+    metrics = np.empty(kernels.N_METRICS)
+    status, stop = modal.run_trial_modal(
+        z0, direction0, n_samples, ts, segments,
+        kernels.Controller(kind, params, np.empty(0), np.empty(0)),
+        kernels.Plant(phi, gamma, np.array(chain.masses), np.array(chain.stiffnesses),
+                      np.array(chain.dampings), np.array(chain.hardening), friction.viscous,
+                      friction.coulomb, friction.static, FRICTION_LEVELS, 1),
+        _drive_record(kernels, actuator),
+        kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
+                        _filter_rate(sensors), accelerometer_noise, force_noise),
+        kernels.Settling(target, start, RISE_TOLERANCE, CYCLE_TOLERANCE,
+                         excursion_bound(segments, z0[:n], start)),
+        form, trace, metrics)
+    _raise_for_status(status, stop, ts, controller, None, None)
+    positions = trace[:, [modal.OUT_MOTOR_POSITION, modal.OUT_SECOND_POSITION,
+                          modal.OUT_LOAD_POSITION]] + target  # the trace is target-relative
+    return ModalTrace(positions[:, 0], positions[:, 1], trace[:, modal.OUT_MOTOR_VELOCITY],
+                      trace[:, modal.OUT_SECOND_VELOCITY], trace[:, modal.OUT_DRIVE_FORCE],
+                      positions[:, 2],
+                      {name: float(metrics[i]) for i, name in enumerate(METRIC_NAMES)})
+
+
 def _run_lockstep(pool, z0, direction0, n_samples, ts, segments, kind, params, plants, drive,
                   sensors, acc_noise, force_noise, settling, metrics, status, stop) -> None:
     """One chunk in lockstep, its trials split in contiguous slices over numba's
@@ -420,9 +524,12 @@ class TrialSpec:
 @dataclass(frozen=True, eq=False)
 class BatchResult:
     """Metrics of every trial, ``(n_trials,)`` each (names in METRIC_NAMES; times in s,
-    overshoots and errors in m, force in N); ``inf`` for a time that never settled."""
+    overshoots and errors in m, force in N); ``inf`` for a time that never settled.
+    ``in_modes[i]``: trial i was stepped in its plant's modes (:mod:`cmmsd.sim.modal`),
+    not by the dense step."""
 
     metrics: dict[str, np.ndarray]
+    in_modes: np.ndarray | None = None
 
     @property
     def n_trials(self) -> int:
@@ -440,6 +547,7 @@ def simulate_batch(
     chunk_size: int = 512,
     engine: Literal["compiled", "reference"] = "compiled",
     lockstep: bool = True,
+    step: Literal["auto", "dense", "modal"] = "auto",
 ) -> BatchResult:
     """Run many trials on all cores and keep only their metrics.
 
@@ -452,6 +560,18 @@ def simulate_batch(
     controller kind runs them side by side in the CPU's vector lanes
     (:mod:`cmmsd.sim.lockstep`), split over numba's threads; the metrics are bit for
     bit the same as one trial at a time (``lockstep=False``, and any other chunk).
+
+    ``step``: how a linear plant is advanced. ``"dense"``: the dense exact step, bit for
+    bit ``simulate``'s. ``"modal"``: in the plant's modes (:mod:`cmmsd.sim.modal`), linear
+    in N; it equals the dense step to about 1e-13 of the states' scale with an exact
+    encoder, and within the loop's own rounding sensitivity with a quantised one (see
+    the module); a plant without an accurate modal form, or with hardening springs, is
+    refused. ``"auto"`` (default): the faster of the two where it matters, measured: a
+    chunk that fits the lockstep batch runs it up to 25 states (N <= 12) and in modes
+    from there; any other chunk runs in modes from ``modal.MODAL_FROM`` = 16 states
+    (N >= 8), where the modal step is 2-3.5x faster than the dense one; dense below, and
+    wherever a plant has hardening springs or no accurate modal form.
+    ``BatchResult.in_modes`` says which trials were stepped in modes.
     """
     specs = list(specs)
     if not specs:
@@ -460,6 +580,11 @@ def simulate_batch(
     ts = positive("period", period, SimulationError)
     if not isinstance(seeds, np.random.SeedSequence):
         raise SimulationError("seeds", seeds, "must be a numpy.random.SeedSequence")
+    if step not in ("auto", "dense", "modal"):
+        raise SimulationError("step", step, "must be 'auto', 'dense' or 'modal'")
+    if step == "modal" and engine != "compiled":
+        raise SimulationError("step", step, "the modal step exists in the compiled engine "
+                                            "only; use step='dense' with engine='reference'")
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
         raise SimulationError("chunk_size", chunk_size, "must be an integer >= 1")
     n = None
@@ -482,6 +607,7 @@ def simulate_batch(
     nz = _state_size(n, actuator, sensors)
     nw = 2 + max(n - 1, 0)
     all_metrics = np.empty((len(specs), kernels.N_METRICS))
+    in_modes = np.zeros(len(specs), dtype=bool)
     kernel = _engine(engine)
     # one noise buffer for every chunk, filled by threads (numpy releases the GIL)
     capacity = min(chunk_size, len(specs))
@@ -490,12 +616,42 @@ def simulate_batch(
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
         _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
                     acc_buffer, force_buffer, pool, kernel, all_metrics,
-                    lockstep and engine == "compiled")
-    return BatchResult({name: all_metrics[:, i].copy() for i, name in enumerate(METRIC_NAMES)})
+                    lockstep and engine == "compiled", step if engine == "compiled" else "dense",
+                    in_modes)
+    return BatchResult({name: all_metrics[:, i].copy() for i, name in enumerate(METRIC_NAMES)},
+                       in_modes)
+
+
+def _chunk_forms(plant_keys, step, long_enough, actuator, sensors, ts, nz, n_sub, first,
+                 plant_index):
+    """The stacked modal forms of a chunk's plants when the chunk is stepped in modes,
+    else None (``step``: see :func:`simulate_batch`; ``long_enough``: the chain is long
+    enough for ``auto`` to choose the modes)."""
+    if step == "dense" or (step == "auto" and not long_enough):
+        return None
+    forms = []
+    for index, (ms, ks, cs, k3, fr) in enumerate(plant_keys):
+        trial = first + int(np.argmax(plant_index == index))
+        if n_sub[index] != 1:
+            if step == "modal":
+                raise SimulationError(f"specs[{trial}].chain.hardening", k3,
+                                      "must be zero with step='modal' (hardening springs "
+                                      "are not linear; use step='dense' or 'auto')")
+            return None
+        form = _modal_form(ms, ks, cs, fr.viscous, actuator.current_loop_time_constant,
+                           _filter_rate(sensors), ts, nz)
+        if isinstance(form, str):
+            if step == "modal":
+                raise SimulationError(f"specs[{trial}].chain", "no accurate modal form",
+                                      f"must decompose for step='modal': {form}")
+            return None
+        forms.append(form)
+    return modal.stack_forms(forms)
 
 
 def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
-                acc_buffer, force_buffer, pool, kernel, all_metrics, lockstep) -> None:
+                acc_buffer, force_buffer, pool, kernel, all_metrics, lockstep, step,
+                in_modes) -> None:
 
     for first in range(0, len(specs), chunk_size):
         chunk = specs[first:first + chunk_size]
@@ -534,6 +690,7 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
             targets[j] = table[-1, 1]
             starts[j] = table[0, 1]
         n_plants = len(plants)
+        plant_keys = list(plants)  # in index order (dicts keep insertion order)
         phi = np.empty((n_plants, 2, FRICTION_LEVELS + 1, nz, nz))
         gamma = np.empty((n_plants, 2, FRICTION_LEVELS + 1, nz, nw))
         masses = np.empty((n_plants, n))
@@ -565,8 +722,14 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
                               coulomb, static, FRICTION_LEVELS, n_sub)
         drive = _drive_record(kernel, actuator)
         settling = kernel.Settling(0.0, 0.0, RISE_TOLERANCE, CYCLE_TOLERANCE, bound)
-        in_lockstep = lockstep and n_plants == 1 and len(segment_tables) == 1 \
+        lockstep_fits = lockstep and n_plants == 1 and len(segment_tables) == 1 \
             and n_sub[0] == 1 and bool(np.all(kinds == kinds[0]))
+        # auto: the lockstep batch where it fits and is faster (measured: up to N = 12),
+        # else the modal step from MODAL_FROM states
+        modal_from = modal.MODAL_OVER_LOCKSTEP_FROM if lockstep_fits else modal.MODAL_FROM
+        forms = _chunk_forms(plant_keys, step, nz >= modal_from, actuator, sensors, ts, nz,
+                             n_sub, first, plant_index)
+        in_lockstep = forms is None and lockstep_fits
         # the accelerometers' noise, drawn first from each trial's generator as simulate
         # draws it (the force's noise, drawn after it, changes no metric: not drawn);
         # noise-free, the lockstep kernel reads none, the one-trial kernel adds zeros
@@ -576,7 +739,15 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
                 np.empty(0)), range(m)))
         elif not in_lockstep:
             acc_noise[...] = 0.0
-        if in_lockstep:
+        if forms is not None:
+            in_modes[first:first + m] = True
+            modal.run_batch_modal(
+                z0, direction0, n_samples, ts, segments, segment_index, plants, plant_index,
+                forms, kinds, params, acc_noise, drive,
+                kernel.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
+                               _filter_rate(sensors), np.empty((0, 0)), np.empty(0)),
+                settling, targets, starts, all_metrics[first:first + m], status, stop)
+        elif in_lockstep:
             _run_lockstep(pool, z0, direction0, n_samples, ts, segment_tables[0], int(kinds[0]),
                           params, plants, drive, sensors, acc_noise, force_noise,
                           settling._replace(target=targets[0], start=starts[0]),

@@ -1,0 +1,616 @@
+"""The exact step of a long linear chain in modal coordinates: linear cost in N.
+
+The dense step ``z <- Phi z + Gamma w`` of :mod:`cmmsd.sim.kernels` costs O(nz^2) per
+sample. Between friction events ``Phi`` is constant, so in the coordinates ``q = W^-1 z``
+of its invariant subspaces it is block diagonal: ``q <- D q + W^-1 Gamma w`` with 1x1
+blocks (real modes), 2x2 blocks (a vibration mode's complex pair, or the rigid body's
+position and velocity, which form a Jordan block when there is no viscous friction):
+D is tridiagonal. Eigenvalues are kept together in one block when they are close and
+their eigenvectors nearly parallel; a cluster of more than two that does not split is
+refused. A metrics-only trial then needs from ``q`` just a few physical quantities per
+sample (the motor's and the second mass's position and velocity, the drive's force, the
+load's position, the accelerometers' weighted sum in the AF law): O(nz) each.
+
+The motor's friction regimes are handled exactly: each regime (slipping, stuck) has its
+own decomposition, and a sample whose step shows an event (a reversal, a break-away)
+goes back to the physical state and to the dense halving search
+(:func:`cmmsd.sim.kernels.advance_piece`), and comes back in the new regime's modes.
+
+The modal step is not the same floating-point sums as the dense one (and its sums are
+reassociated, to run in vector lanes). Measured (tests/reference/test_modal.py):
+
+- in a loop that does not amplify rounding (an exact encoder, no saturation, no chatter)
+  it equals the dense step to 2e-12 of the states' scale over 10^5 samples (1e-11 for
+  the second mass's velocity); against a long-double truth its error is at most 2e-12,
+  up to 100x the dense step's own in some chains (it rounds in a basis of cond 1e2-1e3);
+- where the loop amplifies rounding (a quantised encoder leaves it open inside a count;
+  stick-slip chatter, PI hunting and saturation decide on rounding) the two differ by a
+  few times what the dense step differs from itself when the same physics is run from
+  another origin: 1e-11 of the scale, up to 4e-5 when a PI hunts; far below a count.
+
+The decomposition is refused (and the dense step used) when its residual exceeds
+MAX_RESIDUAL or its basis is ill-conditioned. The dense step remains the reference and
+is what :func:`cmmsd.sim.simulate` runs.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import numba
+import numpy as np
+import scipy.linalg
+
+from . import kernels
+from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, METRIC_CYCLE_TIME,
+                      METRIC_FINAL_LOAD_ERROR, METRIC_FINAL_MOTOR_ERROR, METRIC_LOAD_OVERSHOOT,
+                      METRIC_MAX_FORCE, METRIC_MOTOR_OVERSHOOT, METRIC_RISE_TIME,
+                      METRIC_RMS_TRACKING_ERROR, REGIME_SLIP, REGIME_STUCK, STATUS_DIVERGED,
+                      STATUS_OK)
+
+# The sums over the modes may be reassociated, so that they run in vector lanes (the
+# modal step is not the dense step's sums anyway); no flag that assumes finite values:
+# divergence is still detected by non-finite states
+FASTMATH = {"reassoc", "contract"}
+MODAL_FROM = 16  # states from which a metrics-only trial steps in modes (measured: N >= 8)
+# states from which the modal step beats the lockstep batch (dense, trials in vector
+# lanes) per trial-sample (measured: N = 12 161 against 156 ns, N = 14 181 against 204)
+MODAL_OVER_LOCKSTEP_FROM = 26
+CLUSTER_DISTANCE = 1e-3  # eigenvalues of Phi closer than this share one block when
+PARALLEL_LIMIT = 0.9  # ... the cosine between their eigenvectors exceeds this
+MAX_RESIDUAL = 1e-14  # |W D W^-1 - Phi| / |Phi| (max norms) allowed
+MAX_CONDITION = 1e6  # cond(W) of the balanced decomposition allowed
+
+# rows of ModalForm.outputs: the physical quantities a metrics-only sample needs
+OUT_MOTOR_POSITION = 0
+OUT_SECOND_POSITION = 1
+OUT_MOTOR_VELOCITY = 2
+OUT_SECOND_VELOCITY = 3
+OUT_DRIVE_FORCE = 4
+OUT_LOAD_POSITION = 5
+N_OUTPUTS = 6
+
+# Per regime (leading axis: REGIME_SLIP, REGIME_STUCK), over the core of the state
+# (nz = 2N, +1 with a lagging drive). lower, diagonal, upper: the three diagonals of the
+# block-diagonal D (blocks of one or two); inputs: W^-1 Gamma's force and friction
+# columns (nz, 2); to_state: W; to_modal: W^-1; change[r]: W_r^-1 W_other (a regime
+# switch without an event); outputs (N_OUTPUTS, nz): rows of the physical quantities in
+# modes; sensed (N-1, nz): the unfiltered accelerometers' readings (before bias and
+# noise) in modes; filter_rows (N-1, nz), filter_inputs (N-1, 2), filter_pole: how the
+# filtered readings advance over a sample (zero-sized without filters);
+# divergence_bound: per mode, max(max over the position rows of |W|, max over all rows of
+# |W| / 1e9), for a cheap sufficient divergence test.
+ModalForm = collections.namedtuple(
+    "ModalForm", "lower diagonal upper inputs to_state to_modal change outputs sensed "
+                 "filter_rows filter_inputs filter_pole divergence_bound")
+
+
+class ModalRefusal(ValueError):
+    """The decomposition would not reproduce the dense step to the stated accuracy."""
+
+
+def _clusters(eigenvalues: np.ndarray, vectors: np.ndarray) -> list[list[int]]:
+    """Indices of eigenvalues grouped with their conjugates and with the eigenvalues that
+    are close to them and whose eigenvectors are nearly parallel (a defective or nearly
+    defective cluster, such as the rigid body's position and velocity)."""
+    m = eigenvalues.shape[0]
+    parent = list(range(m))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    distance = np.abs(eigenvalues[:, None] - eigenvalues[None, :])
+    unit = vectors / np.linalg.norm(vectors, axis=0)
+    parallel = np.abs(unit.conj().T @ unit)
+    for i in range(m):
+        for j in range(i + 1, m):
+            conjugates = abs(eigenvalues[i] - np.conj(eigenvalues[j])) \
+                <= 1e-12 * abs(eigenvalues[i]) and eigenvalues[i].imag != 0.0
+            if conjugates or (distance[i, j] <= CLUSTER_DISTANCE
+                              and parallel[i, j] > PARALLEL_LIMIT):
+                parent[root(i)] = root(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(m):
+        groups.setdefault(root(i), []).append(i)
+    return sorted(groups.values(), key=lambda g: -float(np.max(np.abs(eigenvalues[g]))))
+
+
+def block_diagonal(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(W, lower, diagonal, upper)`` with ``phi = W D W^-1``, D block diagonal with
+    blocks of one or two, held as its three diagonals (``lower[i] = D[i, i-1]``,
+    ``upper[i] = D[i, i+1]``). Raises :class:`ModalRefusal`."""
+    nz = phi.shape[0]
+    # balancing first: the states mix metres, m/s, N and m/s^2, and the eigenvectors of
+    # the unbalanced matrix are needlessly ill-conditioned (cond 2e4 with filters)
+    balanced, (scale, _) = scipy.linalg.matrix_balance(phi, permute=False, separate=True)
+    eigenvalues, vectors = scipy.linalg.eig(balanced)
+    columns = []
+    blocks = []
+    unit = vectors / np.linalg.norm(vectors, axis=0)
+    for group in _clusters(eigenvalues, vectors):
+        values = eigenvalues[group]
+        simple_real = len(group) == 1 and values[0].imag == 0.0
+        # a conjugate pair whose eigenvectors are well apart (a nearly real pair with
+        # nearly parallel ones, e.g. a defective rigid body split by rounding, takes the
+        # Schur path)
+        simple_pair = (len(group) == 2 and values[0].imag != 0.0
+                       and abs(values[0] - np.conj(values[1])) <= 1e-12 * abs(values[0])
+                       and abs(np.vdot(unit[:, group[0]], unit[:, group[1]]))
+                       <= PARALLEL_LIMIT)
+        if simple_real:
+            basis = vectors[:, group[0]].real[:, None]
+        elif simple_pair:
+            # the pair's real invariant plane, orthonormalised: Re v and Im v themselves
+            # can be far from orthogonal, and every such pair costs digits
+            v = vectors[:, group[0]]
+            basis, _ = np.linalg.qr(np.stack([v.real, v.imag], axis=1))
+        else:
+            # an orthonormal basis of the cluster's invariant subspace, from the real
+            # Schur form ordered to put the cluster's eigenvalues first
+            def selected(re, im, values=values):
+                point = complex(re, im)
+                nearest = np.argmin(np.abs(eigenvalues - point))
+                return nearest in group
+
+            _, schur_vectors, count = scipy.linalg.schur(balanced, output="real",
+                                                         sort=selected)
+            if count != len(group):
+                raise ModalRefusal(f"the Schur reordering kept {count} of a cluster of "
+                                   f"{len(group)} eigenvalues")
+            basis = schur_vectors[:, :count]
+        first = len(columns)
+        columns.extend(basis.T)
+        blocks.extend([(first, first + basis.shape[1])] * basis.shape[1])
+    w_balanced = np.array(columns).T
+    condition = np.linalg.cond(w_balanced)
+    if not condition <= MAX_CONDITION:
+        raise ModalRefusal(f"the modal basis is ill-conditioned (cond {condition:.3g} > "
+                           f"{MAX_CONDITION:g})")
+    w = scale[:, None] * w_balanced
+    w_inverse = np.linalg.inv(w)
+    full = w_inverse @ phi @ w
+    dynamics = np.zeros((nz, nz))
+    for i, (a, b) in enumerate(blocks):
+        block = full[a:b, a:b]
+        if b - a > 2:
+            # a cluster of equal, non-defective eigenvalues: its block is that eigenvalue
+            # times the identity, up to rounding, and its diagonal is kept
+            off = np.abs(block - np.diag(np.diag(block)))
+            if np.max(off) > 64 * np.finfo(float).eps * np.max(np.abs(block)):
+                raise ModalRefusal(f"a cluster of {b - a} eigenvalues does not split into "
+                                   f"blocks of at most two")
+            dynamics[i, i] = full[i, i]
+        else:
+            dynamics[i, a:b] = full[i, a:b]
+    residual = np.max(np.abs(w @ dynamics @ w_inverse - phi)) / np.max(np.abs(phi))
+    if not residual <= MAX_RESIDUAL:
+        raise ModalRefusal(f"the block-diagonal form misses Phi by {residual:.3g} "
+                           f"(> {MAX_RESIDUAL:g})")
+    # blocks of one or two: D is tridiagonal
+    lower = np.concatenate([[0.0], np.diag(dynamics, -1)])
+    upper = np.concatenate([np.diag(dynamics, 1), [0.0]])
+    return w, lower, np.diag(dynamics).copy(), upper
+
+
+def modal_form(phi: np.ndarray, gamma: np.ndarray, a_slip: np.ndarray, n: int,
+               has_lag: bool, has_filter: bool) -> ModalForm:
+    """The modal form of both regimes of a linear chain from its base-level tables
+    ``phi (2, nz, nz)``, ``gamma (2, nz, nw)`` and its continuous slipping ``a_slip``.
+
+    Only the core of the state (the masses and the drive's force) is decomposed. The
+    accelerometers' filters do not act back on it and share one pole, so the AF law,
+    which reads them only through their weighted sum, needs that one sum: it is
+    advanced as a scalar (its rows are ``filter_rows``, ``filter_inputs`` and
+    ``filter_pole``). Decomposing the filters with the core would mix their equal poles
+    into the modes and lose three digits (cond 3e6, measured).
+    Raises :class:`ModalRefusal` when a regime cannot be decomposed accurately."""
+    nz = phi.shape[1]
+    core = 2 * n + (1 if has_lag else 0)
+    n_filters = (n - 1) if has_filter else 0
+    lower = np.empty((2, core))
+    diagonal = np.empty((2, core))
+    upper = np.empty((2, core))
+    inputs = np.empty((2, core, 2))
+    to_state = np.empty((2, core, core))
+    to_modal = np.empty((2, core, core))
+    outputs = np.zeros((2, N_OUTPUTS, core))
+    sensed = np.zeros((2, max(n - 1, 0), core))
+    filter_rows = np.zeros((2, n_filters, core))
+    filter_inputs = np.zeros((2, n_filters, 2))
+    filter_pole = np.zeros(2)
+    divergence_bound = np.empty((2, core))
+    physical = np.zeros((N_OUTPUTS, core))
+    physical[OUT_MOTOR_POSITION, 0] = 1.0
+    physical[OUT_MOTOR_VELOCITY, n] = 1.0
+    if n > 1:
+        physical[OUT_SECOND_POSITION, 1] = 1.0
+        physical[OUT_SECOND_VELOCITY, n + 1] = 1.0
+    if has_lag:
+        physical[OUT_DRIVE_FORCE, 2 * n] = 1.0
+    physical[OUT_LOAD_POSITION, n - 1] = 1.0
+    for regime in (REGIME_SLIP, REGIME_STUCK):
+        if nz > core and np.any(phi[regime, :core, core:] != 0.0):
+            raise ModalRefusal("the accelerometer filters act back on the chain")
+        w, lower[regime], diagonal[regime], upper[regime] = block_diagonal(
+            phi[regime, :core, :core])
+        w_inverse = np.linalg.inv(w)
+        to_state[regime], to_modal[regime] = w, w_inverse
+        inputs[regime] = w_inverse @ gamma[regime][:core, :2]
+        outputs[regime] = physical @ w
+        if has_filter:
+            rows = phi[regime, core:, :core]
+            filter_rows[regime] = rows @ w
+            filter_inputs[regime] = gamma[regime][core:, :2]
+            poles = np.diag(phi[regime, core:, core:])
+            off = phi[regime, core:, core:] - np.diag(poles)
+            if np.any(off != 0.0) or np.ptp(poles) > 4 * np.finfo(float).eps * poles[0]:
+                raise ModalRefusal("the accelerometer filters do not share one pole")
+            filter_pole[regime] = poles[0]
+        else:
+            sensed[regime] = a_slip[n + 1:2 * n, :core] @ w
+        divergence_bound[regime] = np.maximum(np.max(np.abs(w[:n]), axis=0),
+                                              np.max(np.abs(w), axis=0) / 1e9)
+    change = np.stack([to_modal[REGIME_SLIP] @ to_state[REGIME_STUCK],
+                       to_modal[REGIME_STUCK] @ to_state[REGIME_SLIP]])
+    return ModalForm(lower, diagonal, upper, inputs, to_state, to_modal, change, outputs,
+                     sensed, filter_rows, filter_inputs, filter_pole, divergence_bound)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _observe(form, regime, q, weighted, y):
+    """The outputs ``y`` of the modes ``q[1:-1]`` (q is padded with a zero at each end)
+    and ``(weighted row . q, divergence bound)``: the slow path, after an event and at
+    the start."""
+    core = q.shape[0] - 2
+    readings = bound = 0.0
+    for r in range(N_OUTPUTS):
+        y[r] = 0.0
+    for j in range(core):
+        v = q[j + 1]
+        for r in range(N_OUTPUTS):
+            y[r] += form.outputs[regime, r, j] * v
+        readings += weighted[regime, j] * v
+        bound += form.divergence_bound[regime, j] * abs(v)
+    return readings, bound
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _mode_step(inputs, lower, diagonal, upper, regime, j, q, applied, friction):
+    """Mode j at the end of the sample (q padded: q[j + 1] is mode j)."""
+    return inputs[regime, j, 0] * applied + inputs[regime, j, 1] * friction \
+        + lower[regime, j] * q[j] + diagonal[regime, j] * q[j + 1] \
+        + upper[regime, j] * q[j + 2]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _to_modes(form, regime, z, origin, n, q):
+    """q[1:-1] = W^-1 (z - origin on the positions), over the core of z."""
+    core = q.shape[0] - 2
+    for i in range(core):
+        acc = 0.0
+        for j in range(core):
+            acc += form.to_modal[regime, i, j] * (z[j] - origin if j < n else z[j])
+        q[i + 1] = acc
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+def run_trial_modal(z0, direction0, n_samples, period, segments, controller, plant, drive,
+                    sensing, settling, form, trace, metrics):
+    """:func:`cmmsd.sim.kernels.run_trial` for a linear chain without a parameter map,
+    one sub-step per sample and no stored signal, stepped in the modes of ``form`` (a
+    :data:`ModalForm`). Returns (status, sample) and fills ``metrics``; ``trace``
+    ``(n_samples, N_OUTPUTS)``, when it has rows, receives the outputs at each t_k,
+    positions relative to the target (for the tests)."""
+    kind, params = controller.kind, controller.params
+    open_loop_force, feedforward = controller.open_loop_force, controller.feedforward
+    phi, gamma = plant.phi, plant.gamma
+    stiffnesses, dampings = plant.stiffnesses, plant.dampings
+    coulomb, static, levels = plant.coulomb, plant.static, plant.levels
+    lag, force_limit, delay = drive.lag, drive.force_limit, drive.delay
+    encoder_resolution, accelerometer_bias = sensing.encoder_resolution, \
+        sensing.accelerometer_bias
+    accelerometer_noise = sensing.accelerometer_noise
+    target, start = settling.target, settling.start
+    rise_tolerance, cycle_tolerance = settling.rise_tolerance, settling.cycle_tolerance
+    divergence_limit = settling.divergence_limit
+    n = plant.masses.shape[0]
+    nz = z0.shape[0]
+    nw = 2 + max(n - 1, 0)
+    has_lag = lag > 0.0
+    core = 2 * n + (1 if has_lag else 0)
+    has_filter = nz > core
+    k_first = stiffnesses[0] if n > 1 else 0.0
+    c_first = dampings[0] if n > 1 else 0.0
+    dry = coulomb > 0.0 or static > 0.0
+    af = kind == CONTROLLER_ACCELERATION_FEEDBACK
+    tracing = trace.shape[0] > 0
+    lower, diagonal, upper, inputs = form.lower, form.diagonal, form.upper, form.inputs
+    outputs, divergence_bound = form.outputs, form.divergence_bound
+    to_state, change, filter_pole = form.to_state, form.change, form.filter_pole
+
+    a_cont = np.zeros((2, nz, nz))
+    g_cont = np.zeros((2, nz, nw))
+    kernels.build_continuous(plant.masses.copy(), stiffnesses.copy(), dampings.copy(),
+                             plant.viscous, lag, sensing.filter_rate, a_cont, g_cont)
+    valid = np.ones((2, levels + 1), dtype=np.bool_)
+    stack = np.empty(2 * levels + 4, dtype=np.int64)
+    w = np.zeros(nw)
+    z = np.empty(nz)
+    physical_trial = np.empty(nz)
+    # the modes, padded with a zero at each end for the tridiagonal step
+    q = np.zeros(core + 2)
+    trial = np.zeros(core + 2)
+    y = np.empty(N_OUTPUTS)
+    # The AF law reads the accelerometers only through sum_i m_i reading_i: one row of
+    # the modes per regime (unfiltered: of the state at t_k; filtered: the row that
+    # advances the filters' weighted sum, a scalar state, see modal_form)
+    weights = np.zeros(max(n - 1, 0))
+    if af:
+        for i in range(n - 1):
+            weights[i] = params[3 + i]
+    weighted = np.zeros((2, core))
+    weighted_input = np.zeros((2, 2))
+    for r in range(2):
+        for i in range(n - 1):
+            for j in range(core):
+                if has_filter:
+                    weighted[r, j] += weights[i] * form.filter_rows[r, i, j]
+                else:
+                    weighted[r, j] += weights[i] * form.sensed[r, i, j]
+            if has_filter:
+                weighted_input[r, 0] += weights[i] * form.filter_inputs[r, i, 0]
+                weighted_input[r, 1] += weights[i] * form.filter_inputs[r, i, 1]
+
+    # The modes hold the state relative to the target, every position shifted by it:
+    # the chain moves freely, so the shift is exact, and a state at rest on the target
+    # is near zero, where the modes' rounding is smallest (measured: with a quantised
+    # encoder, 10^4 samples of N = 2 track the dense step to 7e-13 shifted, 1.4e-11 not)
+    origin = target
+    direction = direction0
+    regime = REGIME_STUCK if direction == 0 else REGIME_SLIP
+    _to_modes(form, regime, z0, origin, n, q)
+    readings, bound = _observe(form, regime, q, weighted, y)
+    if has_filter:
+        readings = 0.0
+        for i in range(n - 1):
+            readings += weights[i] * z0[core + i]
+    filtered_sum = readings
+    # sum_j divergence_bound_j |q_j| <= divergence_margin implies every position within
+    # divergence_limit of the start and every state within 1e9 divergence_limit
+    divergence_margin = divergence_limit - abs(origin - start) - abs(origin) / 1e9
+
+    previous_encoder = kernels.quantise(z0[0], encoder_resolution)
+    previous_reference = segments[0, 1]
+    integral = 0.0
+    filtered_velocity = 0.0
+    filter_alpha = 1.0
+    if kind == CONTROLLER_CASCADE and params[5] > 0.0:
+        filter_alpha = -math.expm1(-period / params[5])
+    pending = 0.0
+    segment = 0
+    sign = 1.0 if target >= start else -1.0
+    last_out_motor, last_out_load = -1, -1
+    dev_out_motor = dev_after_motor = dev_out_load = dev_after_load = 0.0
+    over_motor = over_load = 0.0
+    squared_error = 0.0
+    max_force = 0.0
+    status = STATUS_OK
+    stop_sample = n_samples
+    for k in range(n_samples):
+        t = k * period
+        if tracing:
+            for r in range(N_OUTPUTS):
+                trace[k, r] = y[r]
+        segment, x_ref, v_ref, a_ref = kernels.reference_at(segments, segment, t)
+        enc = kernels.quantise(origin + y[OUT_MOTOR_POSITION], encoder_resolution)
+        velocity = (enc - previous_encoder) / period
+        previous_encoder = enc
+        reference_velocity = (x_ref - previous_reference) / period
+        previous_reference = x_ref
+        if af:
+            # eq. (2); sum_i m_i (reading_i + bias + noise_i) taken as the readings'
+            # weighted sum, then the bias's and the noise's
+            command = params[2] * a_ref + params[0] * (reference_velocity - velocity) \
+                + params[1] * (x_ref - enc)
+            command += readings
+            for i in range(n - 1):
+                command += weights[i] * (accelerometer_bias + accelerometer_noise[k, i])
+        elif kind == CONTROLLER_CASCADE:
+            filtered_velocity += filter_alpha * (velocity - filtered_velocity)
+            velocity_error = params[0] * (x_ref - enc) + params[3] * reference_velocity \
+                - filtered_velocity
+            integral += velocity_error * period
+            command = params[1] * velocity_error + params[2] * integral + params[4] * a_ref
+        else:
+            command = open_loop_force[k]
+        if feedforward.shape[0] > 0:
+            command += feedforward[k]
+        command = min(max(command, -force_limit), force_limit)
+        if delay:
+            applied = pending
+            pending = command
+        else:
+            applied = command
+        drive_force = y[OUT_DRIVE_FORCE] if has_lag else applied
+        motor, load = origin + y[OUT_MOTOR_POSITION], origin + y[OUT_LOAD_POSITION]
+        last_out_motor, dev_out_motor, dev_after_motor = kernels.track_band(
+            k, abs(motor - target), rise_tolerance, last_out_motor, dev_out_motor,
+            dev_after_motor)
+        last_out_load, dev_out_load, dev_after_load = kernels.track_band(
+            k, abs(load - target), cycle_tolerance, last_out_load, dev_out_load,
+            dev_after_load)
+        over_motor = max(over_motor, sign * (motor - target))
+        over_load = max(over_load, sign * (load - target))
+        squared_error += (x_ref - motor) ** 2
+        max_force = max(max_force, abs(applied))
+        # hold the command over [t_k, t_k+1) and advance
+        if dry and direction == 0:
+            f_net = drive_force if n == 1 else kernels.net_force(
+                drive_force, y[OUT_MOTOR_POSITION], y[OUT_SECOND_POSITION],
+                y[OUT_MOTOR_VELOCITY], y[OUT_SECOND_VELOCITY], k_first, c_first, 0.0)
+            if abs(f_net) > static:
+                direction = 1 if f_net > 0.0 else -1
+                # the motor breaks away at t_k: the same state in the slipping modes
+                for i in range(core):
+                    acc = 0.0
+                    for j in range(core):
+                        acc += change[REGIME_SLIP, i, j] * q[j + 1]
+                    trial[i + 1] = acc
+                q, trial = trial, q
+                regime = REGIME_SLIP
+        friction = -direction * coulomb
+        # the step and everything read from its end state, in one pass over the modes
+        # (D tridiagonal: each mode from itself and its block's partner). The second
+        # mass, its velocity and the drive's force are read only while the motor is
+        # stuck (the break-away test); slipping, the pass skips them
+        next_sum = filter_pole[regime] * filtered_sum + weighted_input[regime, 0] * applied \
+            + weighted_input[regime, 1] * friction
+        x1 = v1 = x_load = x2 = v2 = force_end = 0.0
+        end_bound = 0.0
+        if direction == 0 or tracing:
+            for j in range(core):
+                v = _mode_step(inputs, lower, diagonal, upper, regime, j, q, applied,
+                               friction)
+                trial[j + 1] = v
+                x1 += outputs[regime, OUT_MOTOR_POSITION, j] * v
+                v1 += outputs[regime, OUT_MOTOR_VELOCITY, j] * v
+                x_load += outputs[regime, OUT_LOAD_POSITION, j] * v
+                next_sum += weighted[regime, j] * (q[j + 1] if has_filter else v)
+                end_bound += divergence_bound[regime, j] * abs(v)
+                x2 += outputs[regime, OUT_SECOND_POSITION, j] * v
+                v2 += outputs[regime, OUT_SECOND_VELOCITY, j] * v
+                force_end += outputs[regime, OUT_DRIVE_FORCE, j] * v
+        else:
+            for j in range(core):
+                v = _mode_step(inputs, lower, diagonal, upper, regime, j, q, applied,
+                               friction)
+                trial[j + 1] = v
+                x1 += outputs[regime, OUT_MOTOR_POSITION, j] * v
+                v1 += outputs[regime, OUT_MOTOR_VELOCITY, j] * v
+                x_load += outputs[regime, OUT_LOAD_POSITION, j] * v
+                next_sum += weighted[regime, j] * (q[j + 1] if has_filter else v)
+                end_bound += divergence_bound[regime, j] * abs(v)
+        event = False
+        if dry:
+            if direction == 0:
+                end_drive = force_end if has_lag else applied
+                f_end = end_drive if n == 1 else kernels.net_force(
+                    end_drive, x1, x2, v1, v2, k_first, c_first, 0.0)
+                event = abs(f_end) > static
+            else:
+                event = direction * v1 < 0.0
+        if event:
+            # back to the physical state for the dense halving search (the filters
+            # from zero: they do not act back, and their own decay over the sample is
+            # filter_pole in either regime), then into the modes of the regime it ends in
+            for i in range(core):
+                acc = 0.0
+                for j in range(core):
+                    acc += to_state[regime, i, j] * q[j + 1]
+                z[i] = origin + acc if i < n else acc
+            for i in range(core, nz):
+                z[i] = 0.0
+            w[0] = applied
+            direction = kernels.advance_piece(z, direction, w, phi, gamma, valid, a_cont,
+                                              g_cont, period, stiffnesses, dampings, n,
+                                              has_lag, coulomb, static, levels, 0,
+                                              physical_trial, stack)
+            regime = REGIME_STUCK if direction == 0 else REGIME_SLIP
+            _to_modes(form, regime, z, origin, n, q)
+            next_sum, bound = _observe(form, regime, q, weighted, y)
+            if has_filter:
+                next_sum = filter_pole[REGIME_SLIP] * filtered_sum
+                for i in range(n - 1):
+                    next_sum += weights[i] * z[core + i]
+            # the outputs the search ended on exactly, not through the modes
+            y[OUT_MOTOR_POSITION] = z[0] - origin
+            y[OUT_SECOND_POSITION] = z[1] - origin if n > 1 else 0.0
+            y[OUT_MOTOR_VELOCITY] = z[n]
+            y[OUT_SECOND_VELOCITY] = z[n + 1] if n > 1 else 0.0
+            y[OUT_DRIVE_FORCE] = z[2 * n] if has_lag else 0.0
+            y[OUT_LOAD_POSITION] = z[n - 1] - origin
+        else:
+            q, trial = trial, q
+            y[OUT_MOTOR_POSITION] = x1
+            y[OUT_SECOND_POSITION] = x2
+            y[OUT_MOTOR_VELOCITY] = v1
+            y[OUT_SECOND_VELOCITY] = v2
+            y[OUT_DRIVE_FORCE] = force_end
+            y[OUT_LOAD_POSITION] = x_load
+            bound = end_bound
+        # the AF law's next readings: the filters' weighted sum, or the readings' row of
+        # the new state
+        readings = next_sum
+        filtered_sum = next_sum
+        # diverged (as run_trial, over the chain and the drive): a sufficient bound on
+        # |x_i - start| and |z_i| from the modes first, the physical state only when
+        # the bound does not clear it
+        if not bound <= divergence_margin:
+            diverged = False
+            for i in range(core):
+                acc = 0.0
+                for j in range(core):
+                    acc += to_state[regime, i, j] * q[j + 1]
+                if i < n:
+                    acc += origin
+                if not math.isfinite(acc) or abs(acc) > 1e9 * divergence_limit:
+                    diverged = True
+                if i < n and abs(acc - start) > divergence_limit:
+                    diverged = True
+            if diverged:
+                status = STATUS_DIVERGED
+                stop_sample = k
+                break
+    metrics[METRIC_RISE_TIME] = kernels.settle(last_out_motor, dev_out_motor, dev_after_motor,
+                                               rise_tolerance, period, n_samples)
+    metrics[METRIC_CYCLE_TIME] = kernels.settle(last_out_load, dev_out_load, dev_after_load,
+                                                cycle_tolerance, period, n_samples)
+    metrics[METRIC_MOTOR_OVERSHOOT] = over_motor
+    metrics[METRIC_LOAD_OVERSHOOT] = over_load
+    metrics[METRIC_RMS_TRACKING_ERROR] = math.sqrt(squared_error / max(stop_sample, 1))
+    metrics[METRIC_MAX_FORCE] = max_force
+    metrics[METRIC_FINAL_MOTOR_ERROR] = origin + y[OUT_MOTOR_POSITION] - target
+    metrics[METRIC_FINAL_LOAD_ERROR] = origin + y[OUT_LOAD_POSITION] - target
+    return status, stop_sample
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def run_batch_modal(z0, direction0, n_samples, period, segments, segment_index, plants,
+                    plant_index, forms, kind, params, accelerometer_noise, drive, sensing,
+                    settling, target, start, metrics, status, stop_sample):
+    """:func:`cmmsd.sim.kernels.run_batch` with every trial stepped in the modes of its
+    plant: ``forms`` is a :data:`ModalForm` whose fields have a leading axis of the
+    distinct plants, as ``plants``'."""
+    n_trials = z0.shape[0]
+    no_trace = np.empty((0, N_OUTPUTS))
+    for t in numba.prange(n_trials):
+        own = kernels.Settling(target[t], start[t], settling.rise_tolerance,
+                               settling.cycle_tolerance, settling.divergence_limit)
+        trial_sensing = kernels.Sensing(sensing.encoder_resolution,
+                                        sensing.accelerometer_bias, sensing.filter_rate,
+                                        accelerometer_noise[t], np.empty(0))
+        p = plant_index[t]
+        plant = kernels.Plant(plants.phi[p], plants.gamma[p], plants.masses[p],
+                              plants.stiffnesses[p], plants.dampings[p], plants.hardening[p],
+                              plants.viscous[p], plants.coulomb[p], plants.static[p],
+                              plants.levels, plants.n_sub[p])
+        form = ModalForm(forms.lower[p], forms.diagonal[p], forms.upper[p], forms.inputs[p],
+                         forms.to_state[p], forms.to_modal[p], forms.change[p],
+                         forms.outputs[p], forms.sensed[p], forms.filter_rows[p],
+                         forms.filter_inputs[p], forms.filter_pole[p],
+                         forms.divergence_bound[p])
+        outcome = run_trial_modal(
+            z0[t], direction0[t], n_samples, period, segments[segment_index[t]],
+            kernels.Controller(kind[t], params[t], np.empty(0), np.empty(0)), plant,
+            drive, trial_sensing, own, form, no_trace, metrics[t])
+        status[t] = outcome[0]
+        stop_sample[t] = outcome[1]
+
+
+def stack_forms(forms: list[ModalForm]) -> ModalForm:
+    """The forms of several plants as one :data:`ModalForm` with a leading plant axis."""
+    return ModalForm(*(np.ascontiguousarray(np.stack(fields)) for fields in zip(*forms)))
