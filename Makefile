@@ -31,6 +31,7 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/export_step.py
 	$(BIN)/python bench/learning_point.py
 	$(BIN)/python bench/anchor.py
+	$(BIN)/python bench/long_chains.py
 
 fuzz: $(VENV)/.installed-test
 	$(BIN)/python bench/fuzz.py

@@ -466,18 +466,19 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
         # the step and everything read from its end state, in one pass over the modes
         # (D tridiagonal: each mode from itself and its block's partner). The second
         # mass, its velocity and the drive's force are read only while the motor is
-        # stuck (the break-away test); slipping, the pass skips them
+        # stuck (the break-away test) or traced; slipping, the pass skips them
         next_sum = filter_pole[regime] * filtered_sum + weighted_input[regime, 0] * applied \
             + weighted_input[regime, 1] * friction
         x1 = v1 = x_load = x2 = v2 = force_end = 0.0
         end_bound = 0.0
-        if direction == 0 or tracing:
+        if direction == 0:
+            # stuck: the motor stays where it stuck, at rest, exactly (the dense step's
+            # rows for it are the identity), so only the rest is read from the modes
+            x1 = y[OUT_MOTOR_POSITION]
             for j in range(core):
                 v = _mode_step(inputs, lower, diagonal, upper, regime, j, q, applied,
                                friction)
                 trial[j + 1] = v
-                x1 += outputs[regime, OUT_MOTOR_POSITION, j] * v
-                v1 += outputs[regime, OUT_MOTOR_VELOCITY, j] * v
                 x_load += outputs[regime, OUT_LOAD_POSITION, j] * v
                 next_sum += weighted[regime, j] * (q[j + 1] if has_filter else v)
                 end_bound += divergence_bound[regime, j] * abs(v)
@@ -494,6 +495,11 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
                 x_load += outputs[regime, OUT_LOAD_POSITION, j] * v
                 next_sum += weighted[regime, j] * (q[j + 1] if has_filter else v)
                 end_bound += divergence_bound[regime, j] * abs(v)
+            if tracing:  # the tests' trace has every output at every sample
+                for j in range(core):
+                    x2 += outputs[regime, OUT_SECOND_POSITION, j] * trial[j + 1]
+                    v2 += outputs[regime, OUT_SECOND_VELOCITY, j] * trial[j + 1]
+                    force_end += outputs[regime, OUT_DRIVE_FORCE, j] * trial[j + 1]
         event = False
         if dry:
             if direction == 0:

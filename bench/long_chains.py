@@ -1,0 +1,89 @@
+"""Cost per step against the chain's length (issue 15, item 3): the dense exact step and
+the modal step (cmmsd.sim.modal) in the same run, on one thread, metrics only.
+
+Each row: ``simulate_batch`` of 100 trials x 10^4 samples, one trial at a time
+(``lockstep=False``), ``step="dense"`` and ``step="modal"``, per trial-sample; the best
+and the worst of 5 repeats (the run-to-run spread). The chains split the Section V load
+over N - 1 masses. Printed last: N = 20 against N = 2 as ``simulate_batch`` chooses by
+default (``step="auto"``: dense at N = 2, modes at N = 20), the issue's target being 4x.
+
+Run: python bench/long_chains.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numba
+import numpy as np
+
+from cmmsd import (AccelerationFeedback, Chain, MotorFriction, Sensors, TrialSpec, plan_move,
+                   simulate_batch)
+
+MOVE = plan_move(0.9, 2.0, 4.0, 34.0)
+N_SAMPLES = 10_000
+
+
+def chain_of(n: int) -> Chain:
+    if n == 2:
+        return Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    load = 40.0 / (n - 1)
+    return Chain((200.0,) + (load,) * (n - 1), (0.95e5 * (n - 1),) * (n - 1),
+                 (80.0,) * (n - 1))
+
+
+def per_trial_sample(n: int, friction: MotorFriction, step: str, n_trials: int,
+                     repeats: int) -> tuple[float, float]:
+    chain = chain_of(n)
+    controller = AccelerationFeedback.from_bandwidth(chain.masses, 2 * np.pi * 10)
+    specs = [TrialSpec(chain, controller, MOVE, friction) for _ in range(n_trials)]
+    sensors = Sensors(encoder_resolution=1e-6, accelerometer_noise=0.0, force_noise=0.0)
+
+    def run():
+        return simulate_batch(specs, N_SAMPLES, seeds=np.random.SeedSequence(1), step=step,
+                              lockstep=False, sensors=sensors)
+
+    run()  # compile, fill the caches
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = run()
+        times.append(time.perf_counter() - start)
+    expected_modes = step == "modal" or (step == "auto" and 2 * n >= 16)
+    assert bool(result.in_modes.all()) == expected_modes, (n, step)
+    scale = 1e9 / (n_trials * N_SAMPLES)
+    return min(times) * scale, max(times) * scale
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="fewer trials and repeats")
+    args = parser.parse_args()
+    n_trials, repeats = (30, 3) if args.quick else (100, 5)
+    numba.set_num_threads(1)
+    print("## Metrics-only step against N, one thread, per trial-sample "
+          f"(best / worst of {repeats}); lockstep off")
+    print("| N | friction | dense [ns] | modal [ns] | dense / modal |")
+    print("|---|---|---|---|---|")
+    best = {}
+    for label, friction in (("none", MotorFriction()),
+                            ("Coulomb 10 N, viscous 5, static 12 N",
+                             MotorFriction(coulomb=10.0, viscous=5.0, static=12.0))):
+        for n in (2, 5, 10, 20):
+            dense = per_trial_sample(n, friction, "dense", n_trials, repeats)
+            in_modes = per_trial_sample(n, friction, "modal", n_trials, repeats)
+            best[(label, n)] = (dense[0], in_modes[0])
+            print(f"| {n} | {label} | {dense[0]:.1f} / {dense[1]:.1f} | "
+                  f"{in_modes[0]:.1f} / {in_modes[1]:.1f} | {dense[0] / in_modes[0]:.2f}x |",
+                  flush=True)
+    for label, _ in (("none", None), ("Coulomb 10 N, viscous 5, static 12 N", None)):
+        default_2, default_20 = best[(label, 2)][0], best[(label, 20)][1]
+        print(f"friction {label}: N = 20 / N = 2 as simulate_batch chooses (dense at 2, modes "
+              f"at 20): {default_20:.1f} / {default_2:.1f} ns = {default_20 / default_2:.2f}x "
+              f"(target <= 4x); dense at both: {best[(label, 20)][0] / default_2:.2f}x")
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+
+if __name__ == "__main__":
+    main()
