@@ -16,6 +16,7 @@ identified from a log with ``cmmsd resonance``).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -31,6 +32,28 @@ from ..validation import float_tuple, non_negative, positive
 
 FULL_GRID_LIMIT = 343  # plants of the full grid (7 points on 3 masses)
 CORNER_LIMIT = 64  # corners of the box checked, beyond which they are sampled
+
+
+@functools.lru_cache(maxsize=64)
+def _box_steps(n: int, spread: float, points_per_mass: int) -> np.ndarray:
+    """The steps of :meth:`StabilityGuard.box_plants` in standard deviations, ``(S, n)``
+    (read-only)."""
+    offsets = np.linspace(-spread, spread, points_per_mass)
+    if points_per_mass ** n <= FULL_GRID_LIMIT:
+        # a grid over the box, not only its corners: the loop's stability is not
+        # monotonic in the plant's masses (a lighter load shifts its mode as well)
+        steps = [np.array(step) for step in itertools.product(offsets, repeat=n)]
+    else:
+        lines = [np.where(np.arange(n) == i, o, 0.0) for i in range(n) for o in offsets]
+        if 2 ** n <= CORNER_LIMIT:
+            corners = [np.array(c) for c in itertools.product((-spread, spread), repeat=n)]
+        else:
+            draws = np.random.default_rng(0).integers(0, 2, size=(CORNER_LIMIT, n))
+            corners = list(np.where(draws == 1, spread, -spread))
+        steps = lines + corners
+    table = np.array(steps, dtype=float).reshape(len(steps), n)
+    table.setflags(write=False)
+    return table
 
 
 @dataclass(frozen=True)
@@ -105,27 +128,11 @@ class StabilityGuard:
         beyond that, every mass's own line through the candidate (``points_per_mass``
         points, the others at the candidate) and the box's corners, all of them up to
         ``CORNER_LIMIT``, else that many drawn by a fixed-seed generator."""
-        plants = []
         if not np.any(std > 0):
-            return plants
-        offsets = np.linspace(-self.spread, self.spread, self.points_per_mass)
-        n = candidate.size
-        if self.points_per_mass ** n <= FULL_GRID_LIMIT:
-            # a grid over the box, not only its corners: the loop's stability is not
-            # monotonic in the plant's masses (a lighter load shifts its mode as well)
-            steps = itertools.product(offsets, repeat=n)
-        else:
-            lines = [np.where(np.arange(n) == i, o, 0.0) for i in range(n) for o in offsets]
-            if 2 ** n <= CORNER_LIMIT:
-                corners = [np.array(c) for c in itertools.product((-self.spread, self.spread),
-                                                                  repeat=n)]
-            else:
-                draws = np.random.default_rng(0).integers(0, 2, size=(CORNER_LIMIT, n))
-                corners = list(np.where(draws == 1, self.spread, -self.spread))
-            steps = lines + corners
-        for step in steps:
-            plants.append(np.maximum(candidate + np.asarray(step) * std, 1e-3 * candidate))
-        return plants
+            return []
+        steps = _box_steps(candidate.size, self.spread, self.points_per_mass)
+        # one broadcast over the steps: each row's elements are those of its own sum
+        return list(np.maximum(candidate + steps * std, 1e-3 * candidate))
 
     def refusal(self, candidate, std=None, accepted=None, references=()) -> str | None:
         """Why ``candidate`` must not be applied, or None when every plant it may meet

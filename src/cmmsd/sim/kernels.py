@@ -41,6 +41,8 @@ import math
 import numba
 import numpy as np
 
+from cmmsd.model import exponential
+
 CONTROLLER_ACCELERATION_FEEDBACK = 0
 CONTROLLER_CASCADE = 1
 CONTROLLER_OPEN_LOOP = 2
@@ -80,13 +82,6 @@ Signals = collections.namedtuple("Signals", "store positions velocities accelera
                                             "encoder accelerometers force motor_force "
                                             "force_measured stuck reference")
 
-# Pade 13 of Higham (2005), "The scaling and squaring method for the matrix exponential
-# revisited", SIAM J. Matrix Anal. Appl. 26(4), Table 2.3 and eq. (2.3).
-PADE13 = np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
-                   1187353796428800.0, 129060195264000.0, 10559470521600.0, 670442572800.0,
-                   33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0, 1.0])
-THETA13 = 5.371920351148152
-
 # The reference loader sets these before executing this file; normal import compiles.
 # error_model="numpy": a division by zero gives inf/nan (caught as divergence) instead of
 # a branch per division. Hot step functions are inlined into the loop at numba's IR level:
@@ -100,32 +95,9 @@ prange = numba.prange  # plain range when called outside numba
 
 
 
-@jit
-def expm(matrix):
-    """exp(matrix) by Pade 13 with scaling and squaring."""
-    n = matrix.shape[0]
-    norm = 0.0
-    for j in range(n):
-        column = 0.0
-        for i in range(n):
-            column += abs(matrix[i, j])
-        norm = max(norm, column)
-    squarings = 0
-    if norm > THETA13:
-        squarings = int(math.ceil(math.log2(norm / THETA13)))
-    a = np.ascontiguousarray(matrix) / 2.0**squarings
-    identity = np.eye(n)
-    a2 = a @ a
-    a4 = a2 @ a2
-    a6 = a4 @ a2
-    u = a @ (a6 @ (PADE13[13] * a6 + PADE13[11] * a4 + PADE13[9] * a2)
-             + PADE13[7] * a6 + PADE13[5] * a4 + PADE13[3] * a2 + PADE13[1] * identity)
-    v = (a6 @ (PADE13[12] * a6 + PADE13[10] * a4 + PADE13[8] * a2)
-         + PADE13[6] * a6 + PADE13[4] * a4 + PADE13[2] * a2 + PADE13[0] * identity)
-    result = np.ascontiguousarray(np.linalg.solve(v - u, v + u))
-    for _ in range(squarings):
-        result = result @ result
-    return result
+# exp(matrix) by Pade 13 with scaling and squaring (cmmsd.model.exponential), compiled
+# into the kernel here, or run by the interpreter in the reference module
+expm = jit(exponential.expm.py_func)
 
 @jit
 def build_continuous(masses, stiffnesses, dampings, viscous, lag, filter_rate,
