@@ -20,6 +20,7 @@ from ..sim import Trial
 from .kalman import ModalMassEstimator, stop_stage_mean
 from .pooled import FrictionTerms, PooledEstimator, identification_samples
 from .regression import DEFAULT_CUTOFF, regression_signals
+from .screening import median_filter, window_counts
 
 
 class PaperFilter:
@@ -200,12 +201,10 @@ class PooledLearner:
         are bridged by interpolation; accelerometer samples that are NaN or stuck (exactly
         constant for 50 samples while the motor accelerates) are bridged for the filters
         and returned as faulty, to be left out with the filters' reach around them."""
-        import scipy.signal
-
         accelerometers = trial.accelerometers.copy()
         faulty = np.zeros(trial.n_samples, dtype=bool)
         force = trial.force_measured.copy()
-        median = scipy.signal.medfilt(force, 9)
+        median = median_filter(force, 9)
         deviation = force - median
         # the scale is the larger of the robust deviation and what the 99th percentile
         # implies for a normal law: a drive's own single-sample force steps (its
@@ -224,11 +223,10 @@ class PooledLearner:
             flat = np.zeros(trial.n_samples, dtype=bool)
             for column in accelerometers.T:
                 same = np.concatenate(([False], np.diff(column) == 0))
-                run = np.convolve(same.astype(float), np.ones(window), mode="same") >= window - 1
-                flat |= run
+                flat |= window_counts(same, window) >= window - 1
             moving = np.abs(np.gradient(np.gradient(trial.encoder, trial.period),
                                         trial.period)) > 0.5
-            stuck = flat & np.convolve(moving, np.ones(window), mode="same").astype(bool)
+            stuck = flat & (window_counts(moving, window) > 0)
             faulty |= stuck
             if faulty.any():
                 self.events.append(f"trial {self.estimator.state.iterations}: "

@@ -23,7 +23,8 @@ import scipy.signal
 from ..errors import LearningError
 from ..sim import Trial
 from ..validation import finite_array, float_tuple, positive
-from .regression import force_signal, lowpass
+from .regression import force_signal
+from .zero_phase import zero_phase_lowpass
 
 
 @dataclass(frozen=True)
@@ -98,12 +99,11 @@ def identification_samples(trial: Trial, terms: FrictionTerms | None = None,
     if trial.n_samples <= 2 * drop + 64 * decimation:
         raise LearningError("trial.n_samples", trial.n_samples,
                             f"must exceed {2 * drop + 64 * decimation} for this preprocessing")
-    sos = lowpass(4, fc, 1.0 / trial.period)
     # the same low-pass on every signal, the force included, keeps u = X theta true for
     # constant parameters; one call on the stacked columns (each column's result is the
     # same as alone, and the filter's start-up is computed once)
-    filtered = scipy.signal.sosfiltfilt(sos, np.column_stack(
-        (trial.encoder, trial.accelerometers, force_signal(trial))), axis=0)
+    filtered = zero_phase_lowpass(4, fc, 1.0 / trial.period, np.column_stack(
+        (trial.encoder, trial.accelerometers, force_signal(trial))))
     position, others, force = filtered[:, 0], filtered[:, 1:-1], filtered[:, -1].copy()
     velocity = np.gradient(position, trial.period)
     acceleration = np.gradient(velocity, trial.period)

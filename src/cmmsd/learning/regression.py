@@ -10,29 +10,14 @@ removing the encoder's quantisation noise, which double differentiation amplifie
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
-import scipy.signal
 
 from ..errors import LearningError
 from ..sim import Trial
 from ..validation import positive
+from .zero_phase import zero_phase_lowpass
 
 DEFAULT_CUTOFF = 25.0  # [Hz] above the flexible modes of interest, below quantisation noise
-
-
-def lowpass(order: int, cutoff: float, sample_rate: float) -> np.ndarray:
-    """The Butterworth low-pass as second-order sections, designed once per
-    ``(order, cutoff [Hz], sample_rate [Hz])``: a learning point designs the same filter
-    at every update, and the design cost a fifth of the update. (A copy: scipy's
-    filters want it writable.)"""
-    return _lowpass(int(order), float(cutoff), float(sample_rate)).copy()
-
-
-@functools.lru_cache(maxsize=64)
-def _lowpass(order: int, cutoff: float, sample_rate: float) -> np.ndarray:
-    return scipy.signal.butter(order, cutoff, fs=sample_rate, output="sos")
 
 
 def regression_signals(trial: Trial, cutoff: float = DEFAULT_CUTOFF,
@@ -50,10 +35,8 @@ def regression_signals(trial: Trial, cutoff: float = DEFAULT_CUTOFF,
         raise LearningError("cutoff", fc, f"must be below the Nyquist frequency {nyquist} Hz")
     if trial.n_samples < 64:
         raise LearningError("trial.n_samples", trial.n_samples, "must be >= 64 to filter")
-    sos = lowpass(order, fc, 1.0 / trial.period)
-
     def smooth(x: np.ndarray) -> np.ndarray:
-        return scipy.signal.sosfiltfilt(sos, x, axis=0)
+        return zero_phase_lowpass(order, fc, 1.0 / trial.period, x)
 
     position = smooth(trial.encoder)
     motor_acceleration = np.gradient(np.gradient(position, trial.period), trial.period)
