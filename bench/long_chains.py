@@ -33,9 +33,15 @@ def chain_of(n: int) -> Chain:
                  (80.0,) * (n - 1))
 
 
+def heavy_chain(n: int) -> Chain:
+    """A 200 kg motor and n - 1 masses of 40 kg: with stiction it sticks and slips inside
+    most samples (each a friction event's halving search)."""
+    return Chain((200.0,) + (40.0,) * (n - 1), (0.95e5,) * (n - 1), (80.0,) * (n - 1))
+
+
 def per_trial_sample(n: int, friction: MotorFriction, step: str, n_trials: int,
-                     repeats: int) -> tuple[float, float]:
-    chain = chain_of(n)
+                     repeats: int, chain: Chain | None = None) -> tuple[float, float]:
+    chain = chain or chain_of(n)
     controller = AccelerationFeedback.from_bandwidth(chain.masses, 2 * np.pi * 10)
     specs = [TrialSpec(chain, controller, MOVE, friction) for _ in range(n_trials)]
     sensors = Sensors(encoder_resolution=1e-6, accelerometer_noise=0.0, force_noise=0.0)
@@ -77,6 +83,18 @@ def main() -> None:
             print(f"| {n} | {label} | {dense[0]:.1f} / {dense[1]:.1f} | "
                   f"{in_modes[0]:.1f} / {in_modes[1]:.1f} | {dense[0] / in_modes[0]:.2f}x |",
                   flush=True)
+    chatter = MotorFriction(coulomb=30.0, viscous=5.0, static=40.0)
+    print("\n## Chattering stick-slip (200 kg motor, 40 kg masses; Coulomb 30 N, static 40 N):"
+          " friction events in most samples")
+    print("| N | dense [ns] | modal [ns] | dense / modal |")
+    print("|---|---|---|---|")
+    for n in (10, 20):
+        dense = per_trial_sample(n, chatter, "dense", max(n_trials // 5, 6), repeats,
+                                 heavy_chain(n))
+        in_modes = per_trial_sample(n, chatter, "modal", max(n_trials // 5, 6), repeats,
+                                    heavy_chain(n))
+        print(f"| {n} | {dense[0]:.0f} / {dense[1]:.0f} | {in_modes[0]:.0f} / {in_modes[1]:.0f}"
+              f" | {dense[0] / in_modes[0]:.1f}x |", flush=True)
     for label, _ in (("none", None), ("Coulomb 10 N, viscous 5, static 12 N", None)):
         default_2, default_20 = best[(label, 2)][0], best[(label, 20)][1]
         print(f"friction {label}: N = 20 / N = 2 as simulate_batch chooses (dense at 2, modes "

@@ -59,7 +59,9 @@ MODAL_FROM = 16  # states from which a metrics-only trial steps in modes (measur
 MODAL_OVER_LOCKSTEP_FROM = 26
 CLUSTER_DISTANCE = 1e-3  # eigenvalues of Phi closer than this share one block when
 PARALLEL_LIMIT = 0.9  # ... the cosine between their eigenvectors exceeds this
-MAX_RESIDUAL = 1e-14  # |W D W^-1 - Phi| / |Phi| (max norms) allowed
+# |W D W^-1 - Phi| / |Phi| (max norms) allowed, for every piece length (measured: up to
+# 3e-15 for a sample, 1.1e-14 for the finest pieces of N = 20, where Phi is near I)
+MAX_RESIDUAL = 4e-14
 MAX_CONDITION = 1e6  # cond(W) of the balanced decomposition allowed
 
 # rows of ModalForm.outputs: the physical quantities a metrics-only sample needs
@@ -123,7 +125,13 @@ def block_diagonal(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     """``(W, lower, diagonal, upper)`` with ``phi = W D W^-1``, D block diagonal with
     blocks of one or two, held as its three diagonals (``lower[i] = D[i, i-1]``,
     ``upper[i] = D[i, i+1]``). Raises :class:`ModalRefusal`."""
-    nz = phi.shape[0]
+    w, blocks = _modal_basis(phi)
+    return (w,) + _tridiagonal(phi, w, np.linalg.inv(w), blocks)
+
+
+def _modal_basis(phi: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """W, whose columns span phi's invariant subspaces, and each column's block (first,
+    last column). Raises :class:`ModalRefusal`."""
     # balancing first: the states mix metres, m/s, N and m/s^2, and the eigenvectors of
     # the unbalanced matrix are needlessly ill-conditioned (cond 2e4 with filters)
     balanced, (scale, _) = scipy.linalg.matrix_balance(phi, permute=False, separate=True)
@@ -151,9 +159,8 @@ def block_diagonal(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
         else:
             # an orthonormal basis of the cluster's invariant subspace, from the real
             # Schur form ordered to put the cluster's eigenvalues first
-            def selected(re, im, values=values):
-                point = complex(re, im)
-                nearest = np.argmin(np.abs(eigenvalues - point))
+            def selected(re, im):
+                nearest = np.argmin(np.abs(eigenvalues - complex(re, im)))
                 return nearest in group
 
             _, schur_vectors, count = scipy.linalg.schur(balanced, output="real",
@@ -170,8 +177,14 @@ def block_diagonal(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     if not condition <= MAX_CONDITION:
         raise ModalRefusal(f"the modal basis is ill-conditioned (cond {condition:.3g} > "
                            f"{MAX_CONDITION:g})")
-    w = scale[:, None] * w_balanced
-    w_inverse = np.linalg.inv(w)
+    return scale[:, None] * w_balanced, blocks
+
+
+def _tridiagonal(phi, w, w_inverse, blocks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three diagonals of ``W^-1 phi W`` in the blocks of the basis (any phi that
+    shares the basis's invariant subspaces: every piece length of one regime does).
+    Raises :class:`ModalRefusal` when what is left out is more than rounding."""
+    nz = phi.shape[0]
     full = w_inverse @ phi @ w
     dynamics = np.zeros((nz, nz))
     for i, (a, b) in enumerate(blocks):
@@ -193,13 +206,16 @@ def block_diagonal(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     # blocks of one or two: D is tridiagonal
     lower = np.concatenate([[0.0], np.diag(dynamics, -1)])
     upper = np.concatenate([np.diag(dynamics, 1), [0.0]])
-    return w, lower, np.diag(dynamics).copy(), upper
+    return lower, np.diag(dynamics).copy(), upper
 
 
 def modal_form(phi: np.ndarray, gamma: np.ndarray, a_slip: np.ndarray, n: int,
                has_lag: bool, has_filter: bool) -> ModalForm:
-    """The modal form of both regimes of a linear chain from its base-level tables
-    ``phi (2, nz, nz)``, ``gamma (2, nz, nw)`` and its continuous slipping ``a_slip``.
+    """The modal form of both regimes of a linear chain from its exact-step tables of
+    every piece length, ``phi (2, L, nz, nz)``, ``gamma (2, L, nz, nw)`` (level l: the
+    period / 2^l), and its continuous slipping ``a_slip``. The pieces of one regime share
+    its modes (exp(A h) has A's invariant subspaces for every h), so one basis per regime
+    serves every level: the friction events' halving search runs in modes too.
 
     Only the core of the state (the masses and the drive's force) is decomposed. The
     accelerometers' filters do not act back on it and share one pole, so the AF law,
@@ -208,20 +224,21 @@ def modal_form(phi: np.ndarray, gamma: np.ndarray, a_slip: np.ndarray, n: int,
     ``filter_pole``). Decomposing the filters with the core would mix their equal poles
     into the modes and lose three digits (cond 3e6, measured).
     Raises :class:`ModalRefusal` when a regime cannot be decomposed accurately."""
-    nz = phi.shape[1]
+    nz = phi.shape[-1]
+    n_levels = phi.shape[1]
     core = 2 * n + (1 if has_lag else 0)
     n_filters = (n - 1) if has_filter else 0
-    lower = np.empty((2, core))
-    diagonal = np.empty((2, core))
-    upper = np.empty((2, core))
-    inputs = np.empty((2, core, 2))
+    lower = np.empty((2, n_levels, core))
+    diagonal = np.empty((2, n_levels, core))
+    upper = np.empty((2, n_levels, core))
+    inputs = np.empty((2, n_levels, core, 2))
     to_state = np.empty((2, core, core))
     to_modal = np.empty((2, core, core))
     outputs = np.zeros((2, N_OUTPUTS, core))
     sensed = np.zeros((2, max(n - 1, 0), core))
-    filter_rows = np.zeros((2, n_filters, core))
-    filter_inputs = np.zeros((2, n_filters, 2))
-    filter_pole = np.zeros(2)
+    filter_rows = np.zeros((2, n_levels, n_filters, core))
+    filter_inputs = np.zeros((2, n_levels, n_filters, 2))
+    filter_pole = np.zeros((2, n_levels))
     divergence_bound = np.empty((2, core))
     physical = np.zeros((N_OUTPUTS, core))
     physical[OUT_MOTOR_POSITION, 0] = 1.0
@@ -233,24 +250,25 @@ def modal_form(phi: np.ndarray, gamma: np.ndarray, a_slip: np.ndarray, n: int,
         physical[OUT_DRIVE_FORCE, 2 * n] = 1.0
     physical[OUT_LOAD_POSITION, n - 1] = 1.0
     for regime in (REGIME_SLIP, REGIME_STUCK):
-        if nz > core and np.any(phi[regime, :core, core:] != 0.0):
+        if nz > core and np.any(phi[regime, :, :core, core:] != 0.0):
             raise ModalRefusal("the accelerometer filters act back on the chain")
-        w, lower[regime], diagonal[regime], upper[regime] = block_diagonal(
-            phi[regime, :core, :core])
+        w, blocks = _modal_basis(phi[regime, 0, :core, :core])
         w_inverse = np.linalg.inv(w)
         to_state[regime], to_modal[regime] = w, w_inverse
-        inputs[regime] = w_inverse @ gamma[regime][:core, :2]
+        for level in range(n_levels):
+            lower[regime, level], diagonal[regime, level], upper[regime, level] = \
+                _tridiagonal(phi[regime, level, :core, :core], w, w_inverse, blocks)
+            inputs[regime, level] = w_inverse @ gamma[regime, level][:core, :2]
+            if has_filter:
+                filter_rows[regime, level] = phi[regime, level, core:, :core] @ w
+                filter_inputs[regime, level] = gamma[regime, level][core:, :2]
+                poles = np.diag(phi[regime, level, core:, core:])
+                off = phi[regime, level, core:, core:] - np.diag(poles)
+                if np.any(off != 0.0) or np.ptp(poles) > 4 * np.finfo(float).eps * poles[0]:
+                    raise ModalRefusal("the accelerometer filters do not share one pole")
+                filter_pole[regime, level] = poles[0]
         outputs[regime] = physical @ w
-        if has_filter:
-            rows = phi[regime, core:, :core]
-            filter_rows[regime] = rows @ w
-            filter_inputs[regime] = gamma[regime][core:, :2]
-            poles = np.diag(phi[regime, core:, core:])
-            off = phi[regime, core:, core:] - np.diag(poles)
-            if np.any(off != 0.0) or np.ptp(poles) > 4 * np.finfo(float).eps * poles[0]:
-                raise ModalRefusal("the accelerometer filters do not share one pole")
-            filter_pole[regime] = poles[0]
-        else:
+        if not has_filter:
             sensed[regime] = a_slip[n + 1:2 * n, :core] @ w
         divergence_bound[regime] = np.maximum(np.max(np.abs(w[:n]), axis=0),
                                               np.max(np.abs(w), axis=0) / 1e9)
@@ -279,11 +297,107 @@ def _observe(form, regime, q, weighted, y):
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _mode_step(inputs, lower, diagonal, upper, regime, j, q, applied, friction):
-    """Mode j at the end of the sample (q padded: q[j + 1] is mode j)."""
-    return inputs[regime, j, 0] * applied + inputs[regime, j, 1] * friction \
-        + lower[regime, j] * q[j] + diagonal[regime, j] * q[j + 1] \
-        + upper[regime, j] * q[j + 2]
+def _mode_step(inputs, lower, diagonal, upper, regime, level, j, q, applied, friction):
+    """Mode j at the end of a piece of level ``level`` (q padded: q[j + 1] is mode j)."""
+    return inputs[regime, level, j, 0] * applied + inputs[regime, level, j, 1] * friction \
+        + lower[regime, level, j] * q[j] + diagonal[regime, level, j] * q[j + 1] \
+        + upper[regime, level, j] * q[j + 2]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _change_basis(change, to, q, scratch):
+    """q <- change[to] q (the same state in the other regime's modes)."""
+    core = q.shape[0] - 2
+    for i in range(core):
+        acc = 0.0
+        for j in range(core):
+            acc += change[to, i, j] * q[j + 1]
+        scratch[i + 1] = acc
+    for i in range(core):
+        q[i + 1] = scratch[i + 1]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _advance_piece_modal(form, q, trial, y, direction, applied, coulomb, static, levels, n,
+                         has_lag, has_filter, k_first, c_first, stack, weighted_levels,
+                         weighted_inputs, filtered_sum):
+    """:func:`cmmsd.sim.kernels.advance_piece` in modes: advance ``q`` over one sample
+    that holds a friction event, halving a piece wherever its trial step shows one, down
+    to period / 2^levels, each piece a tridiagonal step of its level (O(N), not the dense
+    O(N^2)); the basis changes (O(N^2)) only when the regime does. ``y`` holds the
+    outputs at the start and receives them at the end. While the motor is stuck its
+    position is the one it stuck at and its velocity 0, exactly, as in the dense search.
+    Returns (direction, the motor's stuck position, the filters' weighted sum)."""
+    core = q.shape[0] - 2
+    motor_at_rest = y[OUT_MOTOR_POSITION]
+    if direction == 0:
+        drive = y[OUT_DRIVE_FORCE] if has_lag else applied
+        f = drive if n == 1 else kernels.net_force(
+            drive, y[OUT_MOTOR_POSITION], y[OUT_SECOND_POSITION], 0.0,
+            y[OUT_SECOND_VELOCITY], k_first, c_first, 0.0)
+        if abs(f) > static:
+            direction = 1 if f > 0.0 else -1
+            _change_basis(form.change, REGIME_SLIP, q, trial)
+    top = 1
+    stack[0] = 0
+    while top > 0:
+        top -= 1
+        level = stack[top]
+        regime = REGIME_STUCK if direction == 0 else REGIME_SLIP
+        friction = -direction * coulomb
+        x1 = x2 = v1 = v2 = force_end = x_load = 0.0
+        for j in range(core):
+            v = _mode_step(form.inputs, form.lower, form.diagonal, form.upper, regime, level,
+                           j, q, applied, friction)
+            trial[j + 1] = v
+            x1 += form.outputs[regime, OUT_MOTOR_POSITION, j] * v
+            x2 += form.outputs[regime, OUT_SECOND_POSITION, j] * v
+            v1 += form.outputs[regime, OUT_MOTOR_VELOCITY, j] * v
+            v2 += form.outputs[regime, OUT_SECOND_VELOCITY, j] * v
+            force_end += form.outputs[regime, OUT_DRIVE_FORCE, j] * v
+            x_load += form.outputs[regime, OUT_LOAD_POSITION, j] * v
+        if direction == 0:
+            x1, v1 = motor_at_rest, 0.0
+        drive = force_end if has_lag else applied
+        if direction == 0:
+            event = abs(drive if n == 1 else kernels.net_force(
+                drive, x1, x2, v1, v2, k_first, c_first, 0.0)) > static
+        else:
+            event = direction * v1 < 0.0
+        if event and level < levels:
+            stack[top] = level + 1
+            stack[top + 1] = level + 1
+            top += 2
+            continue
+        if has_filter:  # the filters over this piece, from its start
+            advanced = form.filter_pole[regime, level] * filtered_sum \
+                + weighted_inputs[regime, level, 0] * applied \
+                + weighted_inputs[regime, level, 1] * friction
+            for j in range(core):
+                advanced += weighted_levels[regime, level, j] * q[j + 1]
+            filtered_sum = advanced
+        for j in range(core):
+            q[j + 1] = trial[j + 1]
+        y[OUT_MOTOR_POSITION], y[OUT_SECOND_POSITION] = x1, x2
+        y[OUT_MOTOR_VELOCITY], y[OUT_SECOND_VELOCITY] = v1, v2
+        y[OUT_DRIVE_FORCE], y[OUT_LOAD_POSITION] = force_end, x_load
+        if event:
+            f = drive if n == 1 else kernels.net_force(drive, x1, x2, v1, v2, k_first,
+                                                       c_first, 0.0)
+            if direction != 0 and abs(f) <= static:
+                # the motor stops within this piece and sticks: its velocity set to 0
+                # (q - v1 W^-1 e_v1 in the stuck modes), its position held from here
+                _change_basis(form.change, REGIME_STUCK, q, trial)
+                for j in range(core):
+                    q[j + 1] -= v1 * form.to_modal[REGIME_STUCK, j, n]
+                y[OUT_MOTOR_VELOCITY] = 0.0
+                motor_at_rest = x1
+                direction = 0
+            else:
+                if direction == 0:
+                    _change_basis(form.change, REGIME_SLIP, q, trial)
+                direction = 1 if f > 0.0 else -1
+    return direction, motor_at_rest, filtered_sum
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -307,9 +421,8 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
     positions relative to the target (for the tests)."""
     kind, params = controller.kind, controller.params
     open_loop_force, feedforward = controller.open_loop_force, controller.feedforward
-    phi, gamma = plant.phi, plant.gamma
     stiffnesses, dampings = plant.stiffnesses, plant.dampings
-    coulomb, static, levels = plant.coulomb, plant.static, plant.levels
+    coulomb, static = plant.coulomb, plant.static
     lag, force_limit, delay = drive.lag, drive.force_limit, drive.delay
     encoder_resolution, accelerometer_bias = sensing.encoder_resolution, \
         sensing.accelerometer_bias
@@ -319,7 +432,6 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
     divergence_limit = settling.divergence_limit
     n = plant.masses.shape[0]
     nz = z0.shape[0]
-    nw = 2 + max(n - 1, 0)
     has_lag = lag > 0.0
     core = 2 * n + (1 if has_lag else 0)
     has_filter = nz > core
@@ -332,15 +444,8 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
     outputs, divergence_bound = form.outputs, form.divergence_bound
     to_state, change, filter_pole = form.to_state, form.change, form.filter_pole
 
-    a_cont = np.zeros((2, nz, nz))
-    g_cont = np.zeros((2, nz, nw))
-    kernels.build_continuous(plant.masses.copy(), stiffnesses.copy(), dampings.copy(),
-                             plant.viscous, lag, sensing.filter_rate, a_cont, g_cont)
-    valid = np.ones((2, levels + 1), dtype=np.bool_)
+    levels = form.lower.shape[1] - 1  # the friction events' finest piece: Ts / 2^levels
     stack = np.empty(2 * levels + 4, dtype=np.int64)
-    w = np.zeros(nw)
-    z = np.empty(nz)
-    physical_trial = np.empty(nz)
     # the modes, padded with a zero at each end for the tridiagonal step
     q = np.zeros(core + 2)
     trial = np.zeros(core + 2)
@@ -352,18 +457,27 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
     if af:
         for i in range(n - 1):
             weights[i] = params[3 + i]
+    n_levels = form.lower.shape[1]
+    weighted_levels = np.zeros((2, n_levels, core))
+    weighted_inputs = np.zeros((2, n_levels, 2))
     weighted = np.zeros((2, core))
-    weighted_input = np.zeros((2, 2))
     for r in range(2):
         for i in range(n - 1):
-            for j in range(core):
-                if has_filter:
-                    weighted[r, j] += weights[i] * form.filter_rows[r, i, j]
-                else:
-                    weighted[r, j] += weights[i] * form.sensed[r, i, j]
             if has_filter:
-                weighted_input[r, 0] += weights[i] * form.filter_inputs[r, i, 0]
-                weighted_input[r, 1] += weights[i] * form.filter_inputs[r, i, 1]
+                for level in range(n_levels):
+                    for j in range(core):
+                        weighted_levels[r, level, j] += weights[i] \
+                            * form.filter_rows[r, level, i, j]
+                    weighted_inputs[r, level, 0] += weights[i] \
+                        * form.filter_inputs[r, level, i, 0]
+                    weighted_inputs[r, level, 1] += weights[i] \
+                        * form.filter_inputs[r, level, i, 1]
+            else:
+                for j in range(core):
+                    weighted[r, j] += weights[i] * form.sensed[r, i, j]
+        if has_filter:
+            for j in range(core):
+                weighted[r, j] = weighted_levels[r, 0, j]
 
     # The modes hold the state relative to the target, every position shifted by it:
     # the chain moves freely, so the shift is exact, and a state at rest on the target
@@ -467,8 +581,8 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
         # (D tridiagonal: each mode from itself and its block's partner). The second
         # mass, its velocity and the drive's force are read only while the motor is
         # stuck (the break-away test) or traced; slipping, the pass skips them
-        next_sum = filter_pole[regime] * filtered_sum + weighted_input[regime, 0] * applied \
-            + weighted_input[regime, 1] * friction
+        next_sum = filter_pole[regime, 0] * filtered_sum \
+            + weighted_inputs[regime, 0, 0] * applied + weighted_inputs[regime, 0, 1] * friction
         x1 = v1 = x_load = x2 = v2 = force_end = 0.0
         end_bound = 0.0
         if direction == 0:
@@ -476,7 +590,7 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
             # rows for it are the identity), so only the rest is read from the modes
             x1 = y[OUT_MOTOR_POSITION]
             for j in range(core):
-                v = _mode_step(inputs, lower, diagonal, upper, regime, j, q, applied,
+                v = _mode_step(inputs, lower, diagonal, upper, regime, 0, j, q, applied,
                                friction)
                 trial[j + 1] = v
                 x_load += outputs[regime, OUT_LOAD_POSITION, j] * v
@@ -487,7 +601,7 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
                 force_end += outputs[regime, OUT_DRIVE_FORCE, j] * v
         else:
             for j in range(core):
-                v = _mode_step(inputs, lower, diagonal, upper, regime, j, q, applied,
+                v = _mode_step(inputs, lower, diagonal, upper, regime, 0, j, q, applied,
                                friction)
                 trial[j + 1] = v
                 x1 += outputs[regime, OUT_MOTOR_POSITION, j] * v
@@ -510,35 +624,18 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
             else:
                 event = direction * v1 < 0.0
         if event:
-            # back to the physical state for the dense halving search (the filters
-            # from zero: they do not act back, and their own decay over the sample is
-            # filter_pole in either regime), then into the modes of the regime it ends in
-            for i in range(core):
-                acc = 0.0
-                for j in range(core):
-                    acc += to_state[regime, i, j] * q[j + 1]
-                z[i] = origin + acc if i < n else acc
-            for i in range(core, nz):
-                z[i] = 0.0
-            w[0] = applied
-            direction = kernels.advance_piece(z, direction, w, phi, gamma, valid, a_cont,
-                                              g_cont, period, stiffnesses, dampings, n,
-                                              has_lag, coulomb, static, levels, 0,
-                                              physical_trial, stack)
+            # the halving search, in modes; then the outputs, the readings' row and the
+            # divergence bound of where it ended
+            direction, motor_at_rest, filtered_end = _advance_piece_modal(
+                form, q, trial, y, direction, applied, coulomb, static, levels, n, has_lag,
+                has_filter, k_first, c_first, stack, weighted_levels, weighted_inputs,
+                filtered_sum)
             regime = REGIME_STUCK if direction == 0 else REGIME_SLIP
-            _to_modes(form, regime, z, origin, n, q)
             next_sum, bound = _observe(form, regime, q, weighted, y)
+            if direction == 0:
+                y[OUT_MOTOR_POSITION], y[OUT_MOTOR_VELOCITY] = motor_at_rest, 0.0
             if has_filter:
-                next_sum = filter_pole[REGIME_SLIP] * filtered_sum
-                for i in range(n - 1):
-                    next_sum += weights[i] * z[core + i]
-            # the outputs the search ended on exactly, not through the modes
-            y[OUT_MOTOR_POSITION] = z[0] - origin
-            y[OUT_SECOND_POSITION] = z[1] - origin if n > 1 else 0.0
-            y[OUT_MOTOR_VELOCITY] = z[n]
-            y[OUT_SECOND_VELOCITY] = z[n + 1] if n > 1 else 0.0
-            y[OUT_DRIVE_FORCE] = z[2 * n] if has_lag else 0.0
-            y[OUT_LOAD_POSITION] = z[n - 1] - origin
+                next_sum = filtered_end
         else:
             q, trial = trial, q
             y[OUT_MOTOR_POSITION] = x1

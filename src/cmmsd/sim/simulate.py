@@ -106,7 +106,7 @@ def _modal_form(masses: tuple[float, ...], stiffnesses: tuple[float, ...],
     kernels.build_continuous(np.array(masses), np.array(stiffnesses), np.array(dampings),
                              viscous, lag, filter_rate, a, g)
     try:
-        return modal.modal_form(phi[:, 0], gamma[:, 0], a[kernels.REGIME_SLIP], n, lag > 0,
+        return modal.modal_form(phi, gamma, a[kernels.REGIME_SLIP], n, lag > 0,
                                 math.isfinite(filter_rate))
     except modal.ModalRefusal as refusal:
         return str(refusal)
