@@ -327,7 +327,7 @@ def _specs(chain, n_trials=6, friction=FRICTION):
 
 
 def test_batch_routes_long_chains_to_the_modes_and_agrees_with_the_dense_step():
-    specs = _specs(split_axis(20))
+    specs = _specs(split_axis(20), 14)  # 42,000 trial-samples of the plant: auto takes modes
     sensors = Sensors(encoder_resolution=0.0, accelerometer_noise=0.02, force_noise=0.0)
     results = {step: simulate_batch(specs, 3000, seeds=np.random.SeedSequence(5), step=step,
                                     sensors=sensors)
@@ -353,9 +353,19 @@ def test_short_chains_and_lockstep_chunks_keep_the_dense_step():
                                       (split_axis(10), True, False),
                                       (split_axis(10), False, True),
                                       (split_axis(14), True, True)):
-        result = simulate_batch(_specs(chain, 2), 500, seeds=np.random.SeedSequence(1),
+        result = simulate_batch(_specs(chain, 2), 20_000, seeds=np.random.SeedSequence(1),
                                 lockstep=lockstep)
         assert result.in_modes.tolist() == [expected] * 2, (chain.n_masses, lockstep)
+
+
+def test_auto_keeps_the_dense_step_where_the_decomposition_would_not_repay_itself():
+    # 3 x 3000 trial-samples of one plant: the decomposition (11 ms at N = 20) costs more
+    # than the modal step saves there; step="modal" still takes it when asked
+    specs = _specs(split_axis(20), 3)
+    assert 3 * 3000 < modal.MODAL_MIN_TRIAL_SAMPLES
+    assert not simulate_batch(specs, 3000, seeds=np.random.SeedSequence(1)).in_modes.any()
+    assert simulate_batch(specs, 3000, seeds=np.random.SeedSequence(1),
+                          step="modal").in_modes.all()
 
 
 def test_modal_step_refusals_name_the_reason(monkeypatch):
@@ -374,7 +384,8 @@ def test_modal_step_refusals_name_the_reason(monkeypatch):
     monkeypatch.setattr(modal, "MAX_RESIDUAL", 0.0)
     simulate_module._modal_form.cache_clear()
     try:
-        auto = simulate_batch(_specs(split_axis(20), 2), 300, seeds=np.random.SeedSequence(1))
+        auto = simulate_batch(_specs(split_axis(20), 2), 20_000,
+                              seeds=np.random.SeedSequence(1))
         assert not auto.in_modes.any()
         with pytest.raises(SimulationError, match="misses Phi"):
             simulate_batch(_specs(split_axis(20), 2), 300, seeds=np.random.SeedSequence(1),

@@ -13,8 +13,11 @@ load's position, the accelerometers' weighted sum in the AF law): O(nz) each.
 
 The motor's friction regimes are handled exactly: each regime (slipping, stuck) has its
 own decomposition, and a sample whose step shows an event (a reversal, a break-away)
-goes back to the physical state and to the dense halving search
-(:func:`cmmsd.sim.kernels.advance_piece`), and comes back in the new regime's modes.
+runs the halving search of :func:`cmmsd.sim.kernels.advance_piece` in modes: every piece
+length of a regime shares the regime's modes (exp(A h) has A's invariant subspaces for
+every h), so each piece is a tridiagonal step of its level, O(N); only a change of
+regime changes the basis, O(N^2). While the motor is stuck its position and velocity
+are held exactly, as in the dense search.
 
 The modal step is not the same floating-point sums as the dense one (and its sums are
 reassociated, to run in vector lanes). Measured (tests/reference/test_modal.py):
@@ -57,6 +60,9 @@ MODAL_FROM = 16  # states from which a metrics-only trial steps in modes (measur
 # states from which the modal step beats the lockstep batch (dense, trials in vector
 # lanes) per trial-sample (measured: N = 12 161 against 156 ns, N = 14 181 against 204)
 MODAL_OVER_LOCKSTEP_FROM = 26
+# trial-samples of one plant in a batch from which its decomposition is repaid (measured:
+# 4 ms at N = 8 against 0.15 us saved a sample, 11 ms at N = 20 against 0.55 us: 2-3e4)
+MODAL_MIN_TRIAL_SAMPLES = 40_000
 CLUSTER_DISTANCE = 1e-3  # eigenvalues of Phi closer than this share one block when
 PARALLEL_LIMIT = 0.9  # ... the cosine between their eigenvectors exceeds this
 # |W D W^-1 - Phi| / |Phi| (max norms) allowed, for every piece length (measured: up to

@@ -570,7 +570,9 @@ def simulate_batch(
     chunk that fits the lockstep batch runs it up to 25 states (N <= 12) and in modes
     from there; any other chunk runs in modes from ``modal.MODAL_FROM`` = 16 states
     (N >= 8), where the modal step is 2-3.5x faster than the dense one; dense below, and
-    wherever a plant has hardening springs or no accurate modal form.
+    wherever a plant has hardening springs or no accurate modal form, or has too few
+    trial-samples in the batch to repay its decomposition (``modal.MODAL_MIN_TRIAL_SAMPLES``;
+    the decomposition costs about 4 ms at N = 8 and 11 ms at N = 20, measured).
     ``BatchResult.in_modes`` says which trials were stepped in modes.
     """
     specs = list(specs)
@@ -622,12 +624,21 @@ def simulate_batch(
                        in_modes)
 
 
+def _plant_key(spec: TrialSpec) -> tuple:
+    return (spec.chain.masses, spec.chain.stiffnesses, spec.chain.dampings,
+            spec.chain.hardening, spec.friction)
+
+
 def _chunk_forms(plant_keys, step, long_enough, actuator, sensors, ts, nz, n_sub, first,
-                 plant_index):
+                 plant_index, samples_per_plant):
     """The stacked modal forms of a chunk's plants when the chunk is stepped in modes,
     else None (``step``: see :func:`simulate_batch`; ``long_enough``: the chain is long
-    enough for ``auto`` to choose the modes)."""
+    enough for ``auto`` to choose the modes; ``samples_per_plant``: the batch's
+    trial-samples of each plant, which must repay its decomposition under ``auto``)."""
     if step == "dense" or (step == "auto" and not long_enough):
+        return None
+    if step == "auto" and any(samples_per_plant[key] < modal.MODAL_MIN_TRIAL_SAMPLES
+                              for key in plant_keys):
         return None
     forms = []
     for index, (ms, ks, cs, k3, fr) in enumerate(plant_keys):
@@ -652,6 +663,10 @@ def _chunk_forms(plant_keys, step, long_enough, actuator, sensors, ts, nz, n_sub
 def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
                 acc_buffer, force_buffer, pool, kernel, all_metrics, lockstep, step,
                 in_modes) -> None:
+    samples_per_plant: dict[tuple, int] = {}
+    for spec in specs:
+        key = _plant_key(spec)
+        samples_per_plant[key] = samples_per_plant.get(key, 0) + n_samples
 
     for first in range(0, len(specs), chunk_size):
         chunk = specs[first:first + chunk_size]
@@ -676,9 +691,7 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
                                       "open-loop trials are not batched; use simulate")
             kinds[j] = kind
             params[j, :p.size] = p
-            key = (spec.chain.masses, spec.chain.stiffnesses, spec.chain.dampings,
-                   spec.chain.hardening, spec.friction)
-            plant_index[j] = plants.setdefault(key, len(plants))
+            plant_index[j] = plants.setdefault(_plant_key(spec), len(plants))
             ref_key = id(spec.reference)
             if ref_key not in references:
                 references[ref_key] = len(segment_tables)
@@ -728,7 +741,7 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
         # else the modal step from MODAL_FROM states
         modal_from = modal.MODAL_OVER_LOCKSTEP_FROM if lockstep_fits else modal.MODAL_FROM
         forms = _chunk_forms(plant_keys, step, nz >= modal_from, actuator, sensors, ts, nz,
-                             n_sub, first, plant_index)
+                             n_sub, first, plant_index, samples_per_plant)
         in_lockstep = forms is None and lockstep_fits
         # the accelerometers' noise, drawn first from each trial's generator as simulate
         # draws it (the force's noise, drawn after it, changes no metric: not drawn);
