@@ -124,11 +124,25 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
             row = measured[i - 1]
             for t in range(n_trials):
                 row[t] = 0.0
-            for j in range(nz):
+            j = 0
+            while j + 4 <= nz:  # four columns a pass, as the step below
+                c0, c1 = a_cont[REGIME_SLIP, n + i, j], a_cont[REGIME_SLIP, n + i, j + 1]
+                c2, c3 = a_cont[REGIME_SLIP, n + i, j + 2], a_cont[REGIME_SLIP, n + i, j + 3]
+                z0, z1, z2, z3 = z[j], z[j + 1], z[j + 2], z[j + 3]
+                for t in range(n_trials):
+                    o = row[t]
+                    o += c0 * z0[t]
+                    o += c1 * z1[t]
+                    o += c2 * z2[t]
+                    o += c3 * z3[t]
+                    row[t] = o
+                j += 4
+            while j < nz:
                 coefficient = a_cont[REGIME_SLIP, n + i, j]
                 zj = z[j]
                 for t in range(n_trials):
                     row[t] += coefficient * zj[t]
+                j += 1
             # (cubic forces: none, the chain is linear; their zero terms are skipped)
             if has_filter:
                 filtered = z[i_filter + i - 1]
@@ -209,23 +223,63 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
         # w = (applied, -direction * coulomb, 0 ..): the terms of its zeros (the cubic
         # forces of a linear chain) are left out, which changes no value but the sign
         # of a zero
+        # Four columns of Phi per pass over the trials, each trial's sum kept in a
+        # register between them (the terms still added one by one, in run_trial's
+        # order): a pass per coefficient read and wrote the sum each time (measured:
+        # the passes bounded the kernel, 19.5 ns a trial-sample at N = 2)
         for i in range(nz):
             out = step[i]
             gs0 = gamma[REGIME_STUCK, 0, i, 0]
             gp0 = gamma[REGIME_SLIP, 0, i, 0]
             gs1 = gamma[REGIME_STUCK, 0, i, 1]
             gp1 = gamma[REGIME_SLIP, 0, i, 1]
-            for t in range(n_trials):
-                s = stuck[t]
-                out[t] = 0.0
-                out[t] += (gs0 if s else gp0) * applied[t]
-                out[t] += (gs1 if s else gp1) * sliding[t]
-            for j in range(nz):
+            j = 0
+            if nz >= 4:  # Gamma's terms and Phi's first four in the first pass
+                ps0, pp0 = phi[REGIME_STUCK, 0, i, 0], phi[REGIME_SLIP, 0, i, 0]
+                ps1, pp1 = phi[REGIME_STUCK, 0, i, 1], phi[REGIME_SLIP, 0, i, 1]
+                ps2, pp2 = phi[REGIME_STUCK, 0, i, 2], phi[REGIME_SLIP, 0, i, 2]
+                ps3, pp3 = phi[REGIME_STUCK, 0, i, 3], phi[REGIME_SLIP, 0, i, 3]
+                z0, z1, z2, z3 = z[0], z[1], z[2], z[3]
+                for t in range(n_trials):
+                    s = stuck[t]
+                    o = 0.0
+                    o += (gs0 if s else gp0) * applied[t]
+                    o += (gs1 if s else gp1) * sliding[t]
+                    o += (ps0 if s else pp0) * z0[t]
+                    o += (ps1 if s else pp1) * z1[t]
+                    o += (ps2 if s else pp2) * z2[t]
+                    o += (ps3 if s else pp3) * z3[t]
+                    out[t] = o
+                j = 4
+            else:
+                for t in range(n_trials):
+                    s = stuck[t]
+                    o = 0.0
+                    o += (gs0 if s else gp0) * applied[t]
+                    o += (gs1 if s else gp1) * sliding[t]
+                    out[t] = o
+            while j + 4 <= nz:
+                ps0, pp0 = phi[REGIME_STUCK, 0, i, j], phi[REGIME_SLIP, 0, i, j]
+                ps1, pp1 = phi[REGIME_STUCK, 0, i, j + 1], phi[REGIME_SLIP, 0, i, j + 1]
+                ps2, pp2 = phi[REGIME_STUCK, 0, i, j + 2], phi[REGIME_SLIP, 0, i, j + 2]
+                ps3, pp3 = phi[REGIME_STUCK, 0, i, j + 3], phi[REGIME_SLIP, 0, i, j + 3]
+                z0, z1, z2, z3 = z[j], z[j + 1], z[j + 2], z[j + 3]
+                for t in range(n_trials):
+                    s = stuck[t]
+                    o = out[t]
+                    o += (ps0 if s else pp0) * z0[t]
+                    o += (ps1 if s else pp1) * z1[t]
+                    o += (ps2 if s else pp2) * z2[t]
+                    o += (ps3 if s else pp3) * z3[t]
+                    out[t] = o
+                j += 4
+            while j < nz:
                 ps = phi[REGIME_STUCK, 0, i, j]
                 pp = phi[REGIME_SLIP, 0, i, j]
                 zj = z[j]
                 for t in range(n_trials):
                     out[t] += (ps if stuck[t] else pp) * zj[t]
+                j += 1
         any_event = False
         if dry:
             for t in range(n_trials):
@@ -236,9 +290,7 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
                 happens = (abs(f_end) > static) if stuck[t] else (
                     direction[t] * step[n, t] < 0.0)
                 event[t] = happens and status[t] == STATUS_OK
-            for t in range(n_trials):
-                if event[t]:
-                    any_event = True
+                any_event = any_event | event[t]
         # the trials without an event take their step; the others keep their state for
         # the scalar path below (put back into the step, then everything copied)
         if any_event:
@@ -250,16 +302,16 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
         # finite (value - value is nan: math.isfinite as a vector operation), or beyond
         # 1e9 times the bound, or a mass beyond the bound from the start
         huge = 1e9 * divergence_limit
-        for t in range(n_trials):
-            diverged[t] = False
         for i in range(nz):
             zi, si = z[i], step[i]
             position = i < n
+            first_row = i == 0
             for t in range(n_trials):
                 value = si[t]
                 zi[t] = value
-                diverged[t] = diverged[t] | (not (value - value == 0.0)) \
-                    | (abs(value) > huge) | (position & (abs(value - start) > divergence_limit))
+                diverged[t] = (False if first_row else diverged[t]) \
+                    | (not (value - value == 0.0)) | (abs(value) > huge) \
+                    | (position & (abs(value - start) > divergence_limit))
         if any_event:  # the few trials with an event in this sample, one by one
             for t in range(n_trials):
                 if event[t]:
