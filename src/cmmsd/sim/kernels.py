@@ -347,6 +347,48 @@ def settle(last_out, deviation_out, deviation_after, tolerance, period, n_sample
         fraction = 1.0
     return (last_out + fraction) * period
 
+@hot
+def control_command(kind, params, a_ref, reference_velocity, velocity, x_ref, enc, period,
+                    filter_alpha, filtered_velocity, integral, open_loop_force, k):
+    """The command of sample k before the accelerometers' term of eq. (2) (which the
+    caller adds, from its own readings) and before the feed-forward and the drive's
+    limit: ``(command, filtered_velocity, integral)``, the cascade's filter and integral
+    advanced. Shared by run_trial and the modal kernel (inlined: no call, no cost)."""
+    if kind == CONTROLLER_ACCELERATION_FEEDBACK:
+        # eq. (2): params = [k1, k2, m1, ..., mN]
+        command = params[2] * a_ref + params[0] * (reference_velocity - velocity) \
+            + params[1] * (x_ref - enc)
+    elif kind == CONTROLLER_CASCADE:
+        # params = [kp, Kv, Kv/Ti, c_v, m_ff, T_f]: velocity feed-forward c_v,
+        # filtered velocity, backward-Euler integral, inertia feed-forward m_ff a^d
+        filtered_velocity += filter_alpha * (velocity - filtered_velocity)
+        velocity_error = params[0] * (x_ref - enc) + params[3] * reference_velocity \
+            - filtered_velocity
+        integral += velocity_error * period
+        command = params[1] * velocity_error + params[2] * integral + params[4] * a_ref
+    else:
+        command = open_loop_force[k]
+    return command, filtered_velocity, integral
+
+
+@jit
+def finish_metrics(metrics, period, n_samples, rise_tolerance, cycle_tolerance,
+                   last_out_motor, dev_out_motor, dev_after_motor, last_out_load,
+                   dev_out_load, dev_after_load, over_motor, over_load, squared_error,
+                   max_force, stop_sample, motor_error, load_error):
+    """A trial's metrics row from its streaming state (every kernel's last step)."""
+    metrics[METRIC_RISE_TIME] = settle(last_out_motor, dev_out_motor, dev_after_motor,
+                                       rise_tolerance, period, n_samples)
+    metrics[METRIC_CYCLE_TIME] = settle(last_out_load, dev_out_load, dev_after_load,
+                                        cycle_tolerance, period, n_samples)
+    metrics[METRIC_MOTOR_OVERSHOOT] = over_motor
+    metrics[METRIC_LOAD_OVERSHOOT] = over_load
+    metrics[METRIC_RMS_TRACKING_ERROR] = math.sqrt(squared_error / max(stop_sample, 1))
+    metrics[METRIC_MAX_FORCE] = max_force
+    metrics[METRIC_FINAL_MOTOR_ERROR] = motor_error
+    metrics[METRIC_FINAL_LOAD_ERROR] = load_error
+
+
 @jit
 def run_trial(z0, direction0, n_samples, period, segments, controller, plant, drive, sensing,
               workspace, settling, signals, metrics):
@@ -515,22 +557,12 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
         previous_encoder = enc
         reference_velocity = (x_ref - previous_reference) / period
         previous_reference = x_ref
+        command, filtered_velocity, integral = control_command(
+            kind, params, a_ref, reference_velocity, velocity, x_ref, enc, period,
+            filter_alpha, filtered_velocity, integral, open_loop_force, k)
         if kind == CONTROLLER_ACCELERATION_FEEDBACK:
-            # eq. (2): params = [k1, k2, m1, ..., mN]
-            command = params[2] * a_ref + params[0] * (reference_velocity - velocity) \
-                + params[1] * (x_ref - enc)
-            for i in range(n - 1):
+            for i in range(n - 1):  # eq. (2)'s accelerometers' term
                 command += params[3 + i] * meas_acc[i]
-        elif kind == CONTROLLER_CASCADE:
-            # params = [kp, Kv, Kv/Ti, c_v, m_ff, T_f]: velocity feed-forward c_v,
-            # filtered velocity, backward-Euler integral, inertia feed-forward m_ff a^d
-            filtered_velocity += filter_alpha * (velocity - filtered_velocity)
-            velocity_error = params[0] * (x_ref - enc) + params[3] * reference_velocity \
-                - filtered_velocity
-            integral += velocity_error * period
-            command = params[1] * velocity_error + params[2] * integral + params[4] * a_ref
-        else:
-            command = open_loop_force[k]
         if feedforward.shape[0] > 0:
             command += feedforward[k]  # a learned feed-forward force (direct ILC)
         command = min(max(command, -force_limit), force_limit)
@@ -665,16 +697,10 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
             status = STATUS_DIVERGED
             stop_sample = k
             break
-    metrics[METRIC_RISE_TIME] = settle(last_out_motor, dev_out_motor, dev_after_motor,
-                                       rise_tolerance, period, n_samples)
-    metrics[METRIC_CYCLE_TIME] = settle(last_out_load, dev_out_load, dev_after_load,
-                                        cycle_tolerance, period, n_samples)
-    metrics[METRIC_MOTOR_OVERSHOOT] = over_motor
-    metrics[METRIC_LOAD_OVERSHOOT] = over_load
-    metrics[METRIC_RMS_TRACKING_ERROR] = math.sqrt(squared_error / max(stop_sample, 1))
-    metrics[METRIC_MAX_FORCE] = max_force
-    metrics[METRIC_FINAL_MOTOR_ERROR] = z[0] - target
-    metrics[METRIC_FINAL_LOAD_ERROR] = z[n - 1] - target
+    finish_metrics(metrics, period, n_samples, rise_tolerance, cycle_tolerance,
+                   last_out_motor, dev_out_motor, dev_after_motor, last_out_load,
+                   dev_out_load, dev_after_load, over_motor, over_load, squared_error,
+                   max_force, stop_sample, z[0] - target, z[n - 1] - target)
     return status, stop_sample
 
 @parallel_jit

@@ -22,11 +22,8 @@ import numba
 import numpy as np
 
 from . import kernels
-from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, METRIC_CYCLE_TIME,
-                      METRIC_FINAL_LOAD_ERROR, METRIC_FINAL_MOTOR_ERROR, METRIC_LOAD_OVERSHOOT,
-                      METRIC_MAX_FORCE, METRIC_MOTOR_OVERSHOOT, METRIC_RISE_TIME,
-                      METRIC_RMS_TRACKING_ERROR, REGIME_SLIP, REGIME_STUCK, STATUS_DIVERGED,
-                      STATUS_OK)
+from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, REGIME_SLIP,
+                      REGIME_STUCK, STATUS_DIVERGED, STATUS_OK)
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
@@ -340,16 +337,8 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
                     stop_sample[t] = k
                     running -= 1
     for t in range(n_trials):
-        m = metrics[t]
-        m[METRIC_RISE_TIME] = kernels.settle(last_out_motor[t], dev_out_motor[t],
-                                             dev_after_motor[t], rise_tolerance, period,
-                                             n_samples)
-        m[METRIC_CYCLE_TIME] = kernels.settle(last_out_load[t], dev_out_load[t],
-                                              dev_after_load[t], cycle_tolerance, period,
-                                              n_samples)
-        m[METRIC_MOTOR_OVERSHOOT] = over_motor[t]
-        m[METRIC_LOAD_OVERSHOOT] = over_load[t]
-        m[METRIC_RMS_TRACKING_ERROR] = math.sqrt(squared_error[t] / max(stop_sample[t], 1))
-        m[METRIC_MAX_FORCE] = max_force[t]
-        m[METRIC_FINAL_MOTOR_ERROR] = z[0, t] - target
-        m[METRIC_FINAL_LOAD_ERROR] = z[n - 1, t] - target
+        kernels.finish_metrics(metrics[t], period, n_samples, rise_tolerance, cycle_tolerance,
+                               last_out_motor[t], dev_out_motor[t], dev_after_motor[t],
+                               last_out_load[t], dev_out_load[t], dev_after_load[t],
+                               over_motor[t], over_load[t], squared_error[t], max_force[t],
+                               stop_sample[t], z[0, t] - target, z[n - 1, t] - target)

@@ -46,11 +46,8 @@ import numpy as np
 import scipy.linalg
 
 from . import kernels
-from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, METRIC_CYCLE_TIME,
-                      METRIC_FINAL_LOAD_ERROR, METRIC_FINAL_MOTOR_ERROR, METRIC_LOAD_OVERSHOOT,
-                      METRIC_MAX_FORCE, METRIC_MOTOR_OVERSHOOT, METRIC_RISE_TIME,
-                      METRIC_RMS_TRACKING_ERROR, REGIME_SLIP, REGIME_STUCK, STATUS_DIVERGED,
-                      STATUS_OK)
+from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, REGIME_SLIP,
+                      REGIME_STUCK, STATUS_DIVERGED, STATUS_OK)
 
 # The sums over the modes may be reassociated, so that they run in vector lanes (the
 # modal step is not the dense step's sums anyway); no flag that assumes finite values:
@@ -531,22 +528,15 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
         previous_encoder = enc
         reference_velocity = (x_ref - previous_reference) / period
         previous_reference = x_ref
+        command, filtered_velocity, integral = kernels.control_command(
+            kind, params, a_ref, reference_velocity, velocity, x_ref, enc, period,
+            filter_alpha, filtered_velocity, integral, open_loop_force, k)
         if af:
-            # eq. (2); sum_i m_i (reading_i + bias + noise_i) taken as the readings'
+            # eq. (2)'s sum_i m_i (reading_i + bias + noise_i), taken as the readings'
             # weighted sum, then the bias's and the noise's
-            command = params[2] * a_ref + params[0] * (reference_velocity - velocity) \
-                + params[1] * (x_ref - enc)
             command += readings
             for i in range(n - 1):
                 command += weights[i] * (accelerometer_bias + accelerometer_noise[k, i])
-        elif kind == CONTROLLER_CASCADE:
-            filtered_velocity += filter_alpha * (velocity - filtered_velocity)
-            velocity_error = params[0] * (x_ref - enc) + params[3] * reference_velocity \
-                - filtered_velocity
-            integral += velocity_error * period
-            command = params[1] * velocity_error + params[2] * integral + params[4] * a_ref
-        else:
-            command = open_loop_force[k]
         if feedforward.shape[0] > 0:
             command += feedforward[k]
         command = min(max(command, -force_limit), force_limit)
@@ -674,16 +664,12 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
                 status = STATUS_DIVERGED
                 stop_sample = k
                 break
-    metrics[METRIC_RISE_TIME] = kernels.settle(last_out_motor, dev_out_motor, dev_after_motor,
-                                               rise_tolerance, period, n_samples)
-    metrics[METRIC_CYCLE_TIME] = kernels.settle(last_out_load, dev_out_load, dev_after_load,
-                                                cycle_tolerance, period, n_samples)
-    metrics[METRIC_MOTOR_OVERSHOOT] = over_motor
-    metrics[METRIC_LOAD_OVERSHOOT] = over_load
-    metrics[METRIC_RMS_TRACKING_ERROR] = math.sqrt(squared_error / max(stop_sample, 1))
-    metrics[METRIC_MAX_FORCE] = max_force
-    metrics[METRIC_FINAL_MOTOR_ERROR] = origin + y[OUT_MOTOR_POSITION] - target
-    metrics[METRIC_FINAL_LOAD_ERROR] = origin + y[OUT_LOAD_POSITION] - target
+    kernels.finish_metrics(metrics, period, n_samples, rise_tolerance, cycle_tolerance,
+                           last_out_motor, dev_out_motor, dev_after_motor, last_out_load,
+                           dev_out_load, dev_after_load, over_motor, over_load,
+                           squared_error, max_force, stop_sample,
+                           origin + y[OUT_MOTOR_POSITION] - target,
+                           origin + y[OUT_LOAD_POSITION] - target)
     return status, stop_sample
 
 
