@@ -563,13 +563,13 @@ def simulate_batch(
 
     ``step``: how a linear plant is advanced. ``"dense"``: the dense exact step, bit for
     bit ``simulate``'s. ``"modal"``: in the plant's modes (:mod:`cmmsd.sim.modal`), linear
-    in N; it equals the dense step to about 1e-13 of the states' scale with an exact
-    encoder, and within the loop's own rounding sensitivity with a quantised one (see
-    the module); a plant without an accurate modal form, or with hardening springs, is
-    refused. ``"auto"`` (default): the faster of the two where it matters, measured: a
+    in N; not the dense step's bits: within 2e-12 of the states' scale where the loop
+    does not amplify rounding, and within a few times the dense step's own spread where
+    it does (a quantised encoder, chatter, saturation; measured, see the module); a
+    plant without an accurate modal form, or with hardening springs, is refused. ``"auto"`` (default): the faster of the two where it matters, measured: a
     chunk that fits the lockstep batch runs it up to 25 states (N <= 12) and in modes
     from there; any other chunk runs in modes from ``modal.MODAL_FROM`` = 16 states
-    (N >= 8), where the modal step is 2-3.5x faster than the dense one; dense below, and
+    (N >= 8), where the modal step is 2-4.5x faster than the dense one; dense below, and
     wherever a plant has hardening springs or no accurate modal form, or has too few
     trial-samples in the batch to repay its decomposition (``modal.MODAL_MIN_TRIAL_SAMPLES``;
     the decomposition costs about 4 ms at N = 8 and 11 ms at N = 20, measured).
