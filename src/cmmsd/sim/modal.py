@@ -77,15 +77,16 @@ OUT_LOAD_POSITION = 5
 N_OUTPUTS = 6
 
 # Per regime (leading axis: REGIME_SLIP, REGIME_STUCK), over the core of the state
-# (nz = 2N, +1 with a lagging drive). lower, diagonal, upper: the three diagonals of the
-# block-diagonal D (blocks of one or two); inputs: W^-1 Gamma's force and friction
-# columns (nz, 2); to_state: W; to_modal: W^-1; change[r]: W_r^-1 W_other (a regime
-# switch without an event); outputs (N_OUTPUTS, nz): rows of the physical quantities in
-# modes; sensed (N-1, nz): the unfiltered accelerometers' readings (before bias and
-# noise) in modes; filter_rows (N-1, nz), filter_inputs (N-1, 2), filter_pole: how the
-# filtered readings advance over a sample (zero-sized without filters);
-# divergence_bound: per mode, max(max over the position rows of |W|, max over all rows of
-# |W| / 1e9), for a cheap sufficient divergence test.
+# (nz = 2N, +1 with a lagging drive), and per piece length where it matters (axis L:
+# level l is the period / 2^l). lower, diagonal, upper (2, L, nz): the three diagonals of
+# the block-diagonal D (blocks of one or two); inputs (2, L, nz, 2): W^-1 Gamma's force
+# and friction columns; to_state: W; to_modal: W^-1 (2, nz, nz); change[r]: W_r^-1
+# W_other (a regime switch); outputs (2, N_OUTPUTS, nz): rows of the physical quantities
+# in modes; sensed (2, N-1, nz): the unfiltered accelerometers' readings (before bias and
+# noise) in modes; filter_rows (2, L, N-1, nz), filter_inputs (2, L, N-1, 2),
+# filter_pole (2, L): how the filtered readings advance over a piece (zero-sized without
+# filters); divergence_bound (2, nz): per mode, max(max over the position rows of |W|,
+# max over all rows of |W| / 1e9), for a cheap sufficient divergence test.
 ModalForm = collections.namedtuple(
     "ModalForm", "lower diagonal upper inputs to_state to_modal change outputs sensed "
                  "filter_rows filter_inputs filter_pole divergence_bound")
@@ -565,12 +566,7 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
             if abs(f_net) > static:
                 direction = 1 if f_net > 0.0 else -1
                 # the motor breaks away at t_k: the same state in the slipping modes
-                for i in range(core):
-                    acc = 0.0
-                    for j in range(core):
-                        acc += change[REGIME_SLIP, i, j] * q[j + 1]
-                    trial[i + 1] = acc
-                q, trial = trial, q
+                _change_basis(change, REGIME_SLIP, q, trial)
                 regime = REGIME_SLIP
         friction = -direction * coulomb
         # the step and everything read from its end state, in one pass over the modes
