@@ -18,19 +18,11 @@ import time
 import numba
 import numpy as np
 
-from cmmsd import (AccelerationFeedback, Chain, MotorFriction, Sensors, TrialSpec, plan_move,
-                   simulate_batch)
+from cmmsd import AccelerationFeedback, Chain, MotorFriction, Sensors, TrialSpec, simulate_batch
 
-MOVE = plan_move(0.9, 2.0, 4.0, 34.0)
+from run import MOVE, chain_of  # bench/run.py's move and chains: the same axis
+
 N_SAMPLES = 10_000
-
-
-def chain_of(n: int) -> Chain:
-    if n == 2:
-        return Chain((200.0, 40.0), (0.95e5,), (80.0,))
-    load = 40.0 / (n - 1)
-    return Chain((200.0,) + (load,) * (n - 1), (0.95e5 * (n - 1),) * (n - 1),
-                 (80.0,) * (n - 1))
 
 
 def heavy_chain(n: int) -> Chain:

@@ -515,11 +515,11 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
             valid[:, :] = False
             transposed[:] = False
             _acceleration_rows(a_cont, g_cont, n, acc_t, acc_w_t)
-        # The control law and the exact step are written out in this loop rather than
-        # called: numba reference-counts every array passed to a helper, which cost 4x the
-        # whole step (see BENCHMARKS.md). The reference is a helper inlined at numba's IR
-        # level (``hot``), which costs nothing (measured), and is shared with the
-        # lockstep kernel.
+        # The exact step is written out in this loop rather than called: numba
+        # reference-counts every array passed to a helper, which cost 4x the whole step
+        # (see BENCHMARKS.md). The reference and the control law are helpers inlined at
+        # numba's IR level (``hot``), which costs nothing (measured), shared with the
+        # lockstep and modal kernels.
         segment, x_ref, v_ref, a_ref = reference_at(segments, segment, t)
         # measure at t_k
         enc = quantise(z[0], encoder_resolution)

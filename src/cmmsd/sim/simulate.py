@@ -189,6 +189,21 @@ def _check_n_samples(n_samples) -> int:
     return int(n_samples)
 
 
+def _trial_inputs(chain, controller, reference, n_samples, friction, sensors, actuator, rng,
+                  initial_state):
+    """The checked inputs of one trial: ``(n_samples, N, controller kind, its kernel
+    parameters, the open-loop force or None, state size, z0, initial direction)``."""
+    if not isinstance(chain, Chain):
+        raise SimulationError("chain", chain, "must be a cmmsd.model.Chain")
+    n_samples = _check_n_samples(n_samples)
+    n = chain.n_masses
+    _check_sensors_rng(sensors, rng)
+    kind, params, open_loop = _controller_parameters(controller, n, n_samples)
+    nz = _state_size(n, actuator, sensors)
+    z0, direction0 = _initial(n, nz, reference, initial_state, friction)
+    return n_samples, n, kind, params, open_loop, nz, z0, direction0
+
+
 def simulate(
     chain: Chain,
     controller: Controller,
@@ -234,16 +249,11 @@ def simulate(
             sample (for example what a direct ILC learned).
         engine: "compiled" (numba) or "reference" (the same steps, interpreted).
     """
-    if not isinstance(chain, Chain):
-        raise SimulationError("chain", chain, "must be a cmmsd.model.Chain")
-    n_samples = _check_n_samples(n_samples)
     if engine not in ("compiled", "reference"):
         raise SimulationError("engine", engine, "must be 'compiled' or 'reference'")
-    n = chain.n_masses
-    _check_sensors_rng(sensors, rng)
-    kind, params, open_loop = _controller_parameters(controller, n, n_samples)
-    nz = _state_size(n, actuator, sensors)
-    z0, direction0 = _initial(n, nz, reference, initial_state, friction)
+    n_samples, n, kind, params, open_loop, nz, z0, direction0 = _trial_inputs(
+        chain, controller, reference, n_samples, friction, sensors, actuator, rng,
+        initial_state)
 
     if parameter_map is not None:
         map_args, chain_start, map_coordinate = _map_arguments(
@@ -349,21 +359,16 @@ def simulate_in_modes(
     noise is drawn from ``rng`` as :func:`simulate` draws it. Raises
     :class:`~cmmsd.errors.SimulationError` for a chain without an accurate modal form,
     with hardening springs, or a trial that diverges."""
-    if not isinstance(chain, Chain):
-        raise SimulationError("chain", chain, "must be a cmmsd.model.Chain")
+    n_samples, n, kind, params, open_loop, nz, z0, direction0 = _trial_inputs(
+        chain, controller, reference, n_samples, friction, sensors, actuator, rng,
+        initial_state)
     if not chain.is_linear:
         raise SimulationError("chain.hardening", chain.hardening,
                               "must be zero: the modal step is for linear chains")
-    n_samples = _check_n_samples(n_samples)
-    ts = check_sampling(chain, period)
-    n = chain.n_masses
-    _check_sensors_rng(sensors, rng)
-    kind, params, open_loop = _controller_parameters(controller, n, n_samples)
     if open_loop is not None:
         raise SimulationError("controller", controller,
                               "must be AccelerationFeedback or CascadeController")
-    nz = _state_size(n, actuator, sensors)
-    z0, direction0 = _initial(n, nz, reference, initial_state, friction)
+    ts = check_sampling(chain, period)
     key = (chain.masses, chain.stiffnesses, chain.dampings, friction.viscous,
            actuator.current_loop_time_constant, _filter_rate(sensors), ts)
     form = _modal_form(*key, nz)
