@@ -453,7 +453,7 @@ def _export(args: argparse.Namespace) -> int:
         if value is not None and not math.isfinite(value):
             raise ExportError(name, value, "must be finite")
     if source.is_dir():
-        parameters, settings, period = read_session_for_export(source)
+        parameters, settings, period, anchor = read_session_for_export(source)
         missing = [name for name in ("--distance", "--v-max") if move_options[name] is None]
         if missing:
             raise ExportError(", ".join(missing), None, "a session holds no move: give the "
@@ -468,7 +468,7 @@ def _export(args: argparse.Namespace) -> int:
             start=args.start or 0.0,
             force_limit=math.inf if args.force_limit is None else args.force_limit,
             drive=drive, precision=args.precision, cascades=not args.no_cascades,
-            version=__version__, shaping=shaping)
+            version=__version__, shaping=shaping, anchor=anchor, unchecked=args.unchecked)
     else:
         from .io.catalog import load_scenario
 
@@ -526,14 +526,25 @@ def _learn(args: argparse.Namespace) -> int:
 
 
     from .io.locking import exclusive
-    from .sessions import (SessionError, SettingsDifferError, describe, has_state, ingest,
-                           open_session, reconfigure, write_parameters)
+    from .sessions import (SessionError, SettingsDifferError, accept_refused_change, describe,
+                           has_state, ingest, open_session, reconfigure, write_parameters)
 
-    if not args.logs and not args.reconfigure:
+    if not args.logs and not args.reconfigure and not args.accept_change:
         raise SessionError("logs", "none", "give one or more trial logs (or --reconfigure "
-                           "to change an existing session's settings)")
+                           "to change an existing session's settings, or --accept-change "
+                           "to apply the change its last log was refused for)")
+    if args.accept_change and (args.logs or args.reconfigure):
+        raise SessionError("--accept-change", "with " + ("logs" if args.logs else
+                                                         "--reconfigure"),
+                           "takes nothing else: it applies the one change the session's "
+                           "last log was refused for, so that no call accepts more than one "
+                           "(learn the logs first, read the refusal, then run `cmmsd learn "
+                           "SESSION --accept-change`)")
     folder = Path(args.session)
     existing = has_state(folder)
+    if args.accept_change and not existing:
+        raise SessionError("--accept-change", str(folder), "needs an existing session with a "
+                           "refused change to accept")
     # an existing session is locked for the whole call; a new one is written (and its
     # folder made) by its first log, so a call that fails before leaves nothing behind
     with exclusive(folder, "session") if existing else contextlib.nullcontext():
@@ -557,8 +568,9 @@ def _learn(args: argparse.Namespace) -> int:
             raise SessionError("--reconfigure", str(folder), "needs an existing session; "
                                "a new one takes its settings from the options as given")
         results = []
+        accepted = accept_refused_change(session) if args.accept_change else None
         for log in args.logs:
-            added = ingest(session, log, accept_change=args.accept_change)
+            added = ingest(session, log)
             results.append({"log": str(log), "ingested": bool(added),
                             "mismatch": session.history[-1].get("mismatch") if added else None})
         parameters = write_parameters(session)
@@ -569,6 +581,8 @@ def _learn(args: argparse.Namespace) -> int:
     summary.update({"logs_this_call": results, "reconfigured": [
         {"setting": n, "from": str(a), "to": str(b)} for n, a, b in changes],
         "refused": refused or None, "parameters_file": str(parameters),
+        "accepted_change": None if accepted is None else {
+            k: accepted[k] for k in ("log", "masses", "anchor", "change", "accepted")},
         "mismatches": [r["mismatch"] for r in results if r["mismatch"]]})
     if args.json:
         _print_json(summary)
@@ -578,6 +592,14 @@ def _learn(args: argparse.Namespace) -> int:
         console.print(f"[yellow]warning:[/yellow] {_label(warning)}")
     for name, old, new in changes:
         console.print(f"reconfigured {name}: {old} -> {new}", markup=False)
+    if accepted is not None:
+        console.print(f"{'accepted' if accepted['accepted'] else 'could not accept'} the "
+                      f"change of {accepted['log']}: masses "
+                      f"{[round(m, 3) for m in accepted['anchor']]} -> "
+                      f"{[round(m, 3) for m in accepted['masses']]} kg "
+                      f"({accepted['change']:.1%} from the anchor" + (
+                          ", now the new anchor)" if accepted["accepted"] else ")"),
+                      markup=False)
     for result in results:
         console.print(f"{'ingested' if result['ingested'] else 'already ingested, skipped'}: "
                       f"{result['log']}", markup=False)
@@ -1085,6 +1107,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "a shaper on the bang-bang move, or its jerk ramp")
     export.add_argument("--no-cascades", action="store_true",
                         help="export acceleration feedback only (no baseline tuning)")
+    export.add_argument("--unchecked", action="store_true",
+                        help="export a session's controller whose stability the session "
+                             "could not check (no stiffnesses and dampings; stated in the "
+                             "code); without it such a session is refused")
     _json_option(export)
     export.set_defaults(handler=_export)
     learn = _command(
@@ -1121,9 +1147,11 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--damping", type=float, nargs="+", default=None,
                        help="known dampers [N s/m], for the stability check")
     learn.add_argument("--accept-change", action="store_true",
-                       help="the machine really changed: let the masses move beyond the "
-                            "session's change budget from its anchor (recorded; the new "
-                            "estimate becomes the anchor)")
+                       help="the machine really changed: apply the one change the "
+                            "session's last log was refused for (beyond the change budget "
+                            "from its anchor); given alone, without logs (recorded; it "
+                            "becomes the new anchor and must still be stable on the masses "
+                            "last applied)")
     learn.add_argument("--reconfigure", action="store_true",
                        help="change the stored settings to the options given (only how logs "
                             "are read and the controller written: --schema, --bandwidth-hz, "

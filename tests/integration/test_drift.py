@@ -24,18 +24,24 @@ def _controllers_after_each_log(session, logs):
     return written
 
 
+def drifting_accelerometer_logs(folder, count):
+    """Section V trials whose accelerometer reads 0.88^k of the truth in log k."""
+    logs = []
+    for k in range(count):
+        path = section_v_log(folder, f"log{k}.csv", 100 + k)
+        table = np.genfromtxt(path, delimiter=",", names=True)
+        table["accelerometer_2"] *= 0.88 ** k
+        np.savetxt(path, table, delimiter=",", header=",".join(table.dtype.names), comments="")
+        logs.append(path)
+    return logs
+
+
 def test_an_accelerometer_gain_drifting_12_percent_per_log_stops_at_the_budget(tmp_path):
     from cmmsd.experiments import PaperScenario
 
     s = PaperScenario()
     schema = two_mass_schema(tmp_path, unit_checks=False)
-    logs = []
-    for k in range(8):  # the accelerometer reads 0.88^k of the truth in log k
-        path = section_v_log(tmp_path, f"log{k}.csv", 100 + k)
-        table = np.genfromtxt(path, delimiter=",", names=True)
-        table["accelerometer_2"] *= 0.88 ** k
-        np.savetxt(path, table, delimiter=",", header=",".join(table.dtype.names), comments="")
-        logs.append(path)
+    logs = drifting_accelerometer_logs(tmp_path, 8)
     settings = SessionSettings(log_schema=schema, n_masses=2, prior_masses=(100.0, 10.0),
                                prior_std=100.0, measurement_std=5.0, bandwidth=s.bandwidth,
                                a_max=s.a_max, stiffnesses=s.chain.stiffnesses,
@@ -95,3 +101,92 @@ def test_the_guard_checks_a_number_of_plants_polynomial_in_n():
 def test_small_chains_keep_the_full_grid(n):
     guard = StabilityGuard((1e5,) * (n - 1), (50.0,) * (n - 1), 2 * np.pi * 10, 1e-3)
     assert len(guard.box_plants(np.full(n, 50.0), np.ones(n))) == 7 ** n
+
+
+def _true_axis():
+    from cmmsd.experiments import PaperScenario
+
+    s = PaperScenario()
+    return s, StabilityGuard(s.chain.stiffnesses, s.chain.dampings, s.bandwidth, s.period)
+
+
+def _learn_options(schema, s, stiffness=True):
+    options = ["--schema", schema, "--masses", "2", "--prior-masses", "100", "10",
+               "--bandwidth-hz", repr(s.bandwidth / (2 * np.pi)), "--a-max", repr(s.a_max)]
+    if stiffness:
+        options += ["--stiffness", repr(s.chain.stiffnesses[0]),
+                    "--damping", repr(s.chain.dampings[0])]
+    return options
+
+
+def test_one_call_cannot_accept_a_walk_and_one_accept_applies_one_named_change(tmp_path,
+                                                                               capsys):
+    """Issue 27 A: `learn S log0..log4 --accept-change` once ended at a radius of 3.48 on
+    the true axis. Now --accept-change takes no logs, and applies exactly the change the
+    last log was refused for, shown with its size."""
+    from cmmsd.cli import main
+    from cmmsd.sessions import NoChangeToAcceptError, accept_refused_change
+
+    s, true_axis = _true_axis()
+    schema = two_mass_schema(tmp_path, unit_checks=False)
+    logs = [str(p) for p in drifting_accelerometer_logs(tmp_path, 5)]
+    folder = tmp_path / "s"
+    options = _learn_options(schema, s)
+    assert main(["learn", str(folder), *logs, *options, "--accept-change"]) == 2
+    assert "--accept-change=" in capsys.readouterr().err and not folder.exists()
+    written, accepts = [], []
+    for log in logs:  # one call per log; an operator who accepts every refused change
+        code = main(["learn", str(folder), log, *options])
+        printed = capsys.readouterr().out.replace("\n", "")
+        written.append(json.loads((folder / "parameters.json").read_text())["controller"])
+        if code == 3 and "change budget" in written[-1]["refused"]:
+            assert "--accept-change" in printed
+            assert f"cmmsd learn {folder} --accept-change" in written[-1]["refused"]
+            code = main(["learn", str(folder), "--accept-change", "--json"])
+            accepts.append(json.loads(capsys.readouterr().out)["accepted_change"])
+            written.append(json.loads((folder / "parameters.json").read_text())["controller"])
+            assert (code == 0) == accepts[-1]["accepted"]
+        assert code in (0, 3)
+    # each accept named one log's candidate and its size beyond the budget
+    assert accepts and all(a["change"] > 0.25 and a["log"].startswith("log") for a in accepts)
+    assert [a["accepted"] for a in accepts][:2] == [True, False]  # the walk stops
+    # accepted changes are checked on the machine as commissioned, which none moves
+    assert "as commissioned" in written[-1]["refused"] or "unstable" in written[-1]["refused"]
+    for controller in written:
+        assert true_axis.spectral_radius(controller["masses"], s.chain.masses) < 1.0
+    from cmmsd.sessions import open_session as reopen
+
+    session = reopen(folder)
+    session.history[-1]["accept_change"] = True  # as if it had been accepted
+    with pytest.raises(NoChangeToAcceptError):  # nothing left that a second call takes
+        accept_refused_change(session)
+    assert main(["learn", str(folder), logs[0], "--accept-change"]) == 2
+
+
+def test_a_session_without_stiffness_keeps_the_budget_and_its_export_needs_unchecked(
+        tmp_path, capsys):
+    """Issue 27 B: without --stiffness/--damping the session had no anchor and so no
+    budget; drifting -12 % per log it wrote controllers of radius 1.00025 and 1.00061 on
+    the true axis, which export turned into C."""
+    from cmmsd.cli import main
+
+    s, true_axis = _true_axis()
+    schema = two_mass_schema(tmp_path, unit_checks=False)
+    folder = tmp_path / "s"
+    written = []
+    for log in drifting_accelerometer_logs(tmp_path, 8):
+        main(["learn", str(folder), str(log), *_learn_options(schema, s, stiffness=False)])
+        written.append(json.loads((folder / "parameters.json").read_text())["controller"])
+    learned = json.loads((folder / "parameters.json").read_text())["masses"]
+    assert true_axis.spectral_radius(learned, s.chain.masses) > 1.0  # unguarded: unstable
+    for controller in written:
+        assert true_axis.spectral_radius(controller["masses"], s.chain.masses) < 1.0
+        assert controller["stability"].startswith("not checked")
+    assert any("beyond the change budget" in (c.get("refused") or "") for c in written)
+    capsys.readouterr()
+    move = ["--target", "c", "--distance", "0.9", "--v-max", "2"]
+    assert main(["export", str(folder), "--out", str(tmp_path / "c"), *move]) == 2
+    assert "cannot check the stability" in capsys.readouterr().err
+    assert main(["export", str(folder), "--out", str(tmp_path / "c"), *move, "--unchecked"]) \
+        == 0
+    assert "NOT CHECKED" in (tmp_path / "c" / "cmmsd_controller.h").read_text()

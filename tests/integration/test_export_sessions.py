@@ -128,7 +128,51 @@ def test_parameters_that_are_not_finite_are_refused(tmp_path, refused_session, c
     path.write_text(json.dumps(parameters))  # NaN, as Python's json writes it
     assert export(session, tmp_path / "out", "--target", "c", "--distance", "0.9",
                   "--v-max", "2") == 2
-    assert "controller.masses[1]=nan: must be finite" in capsys.readouterr().err
+    assert "not the one the session's state applied" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def craft(session: Path, change) -> None:
+    """Edit the session's applied controller as an attacker would: in state.json with
+    its SHA-256 recomputed, and parameters.json made to match."""
+    from cmmsd.sessions.session import _digest
+
+    state_path = session / "state.json"
+    document = json.loads(state_path.read_text())
+    change(document["payload"]["applied"])
+    document["sha256"] = _digest(document["payload"])
+    state_path.write_text(json.dumps(document))
+    path = session / "parameters.json"
+    parameters = json.loads(path.read_text())
+    parameters["controller"] = document["payload"]["applied"]
+    parameters["state_sha256"] = document["sha256"]
+    path.write_text(json.dumps(parameters))
+
+
+def _over_estimated_load(applied) -> None:  # twice the load, gains kept consistent
+    applied["masses"][1] *= 2.0
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda a: a["masses"].__setitem__(1, math.nan), "controller.masses[1]=nan: must be finite"),
+    (lambda a: a.__setitem__("derivative_gain", 1e308),
+     "controller.derivative_gain=1e+308: must follow from the masses"),
+    (lambda a: a["masses"].__setitem__(1, 1e300), "controller.masses[1]=1e+300: must be within"),
+    (lambda a: a.__setitem__("bandwidth", 1e9), "controller.bandwidth=1000000000.0: must be in"),
+    (lambda a: a.__setitem__("jerk", -3.0), "controller.jerk=-3.0"),
+    (lambda a: a.__setitem__("stability", "not checked"), "must say the session checked it"),
+    (_over_estimated_load, "gives an unstable loop on the plant of masses"),
+])
+def test_export_checks_every_value_again_whatever_the_files_say(tmp_path, refused_session,
+                                                                  capsys, change, message):
+    import shutil
+
+    session = tmp_path / "session"
+    shutil.copytree(refused_session, session)
+    craft(session, change)
+    assert export(session, tmp_path / "out", "--target", "c", "--distance", "0.9",
+                  "--v-max", "2", "--drive", "ideal") == 2
+    assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
 
 

@@ -205,8 +205,9 @@ def test_a_session_writes_the_controller_and_jerk_and_refuses_an_unstable_one(tm
     assert guard.spectral_radius(applied["masses"], (200.0, 110.0)) < 1.0
     # accepting the change does not accept instability: the candidate is still checked
     # on the masses last applied, and AF with the heavy estimate is unstable there
-    ingest(reopened, section_v_log(tmp_path, "heavy4.csv", 14, load=110.0), accept_change=True)
-    assert "unstable" in reopened.applied["refused"]
+    outcome = sessions.accept_refused_change(reopened)
+    assert not outcome["accepted"] and "unstable" in reopened.applied["refused"]
+    assert sessions.pending_change(reopened) is not None  # still refused, still named
     sessions.write_parameters(reopened)
     written = json.loads((tmp_path / "s" / "parameters.json").read_text())
     assert "unstable" in written["controller"]["refused"]

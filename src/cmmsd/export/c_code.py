@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 
+from .comments import comment_text
 from .spec import ControllerExport
 
 HEADER = "cmmsd_controller.h"
@@ -84,18 +85,17 @@ def _comment_block(spec: ControllerExport, version: str) -> str:
             wrapped.append(line[:cut])
             line = "    " + line[cut:].lstrip()
         wrapped.append(line)
-    # a comment may not hold "*/" (nor "/*", a warning): the text is partly the user's
-    # own (folder names)
-    return "/*\n" + "\n".join(
-        (" * " + line.replace("*/", "* /").replace("/*", "/ *")).rstrip()
-        for line in wrapped) + "\n */\n"
+    # the text is partly the user's own (folder names): an allow-list of characters,
+    # so no closer, trigraph or line splice can form (cmmsd.export.comments)
+    return "/*\n" + "\n".join((" * " + comment_text(line)).rstrip()
+                               for line in wrapped) + "\n */\n"
 
 
 def generate_header(spec: ControllerExport, version: str) -> str:
     n = spec.n_masses
     accelerometers = max(n - 1, 1)  # a C array has at least one element
     cascade_externs = "".join(
-        f"extern const cmmsd_cascade_params CMMSD_CASCADE_{c.identifier};  /* {c.description} */\n"
+        f"extern const cmmsd_cascade_params CMMSD_CASCADE_{c.identifier};  /* {comment_text(c.description)} */\n"
         for c in spec.cascades)
     default_real = "float" if spec.precision == "float" else "double"
     return f"""{_comment_block(spec, version)}

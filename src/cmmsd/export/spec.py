@@ -14,6 +14,7 @@ Pure: building one from a session reads no file (``cmmsd.io.export_files`` does)
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,6 +29,7 @@ from ..trajectory.shapers import Shaper, ShapedMove, shape_move
 from ..validation import positive
 
 PRECISIONS = ("double", "float")
+_CASCADE_NAME = re.compile(r"[a-z][a-z0-9-]{0,31}")
 
 
 class ExportError(ParameterError):
@@ -41,6 +43,17 @@ class CascadeExport:
     name: str
     description: str
     controller: CascadeController
+
+    def __post_init__(self) -> None:
+        # the name becomes part of C and ST identifiers (CMMSD_CASCADE_PI_VFF)
+        if not isinstance(self.name, str) or not _CASCADE_NAME.fullmatch(self.name):
+            raise ExportError("cascade.name", self.name, "must be lower-case letters, digits "
+                              "and '-', beginning with a letter (at most 32 characters)")
+        if not isinstance(self.description, str):
+            raise ExportError("cascade.description", self.description, "must be text")
+        if not isinstance(self.controller, CascadeController):
+            raise ExportError("cascade.controller", self.controller,
+                              "must be a CascadeController")
 
     @property
     def identifier(self) -> str:
@@ -177,6 +190,80 @@ def acceleration_feedback_from(controller: dict, source: str) -> AccelerationFee
                           error.allowed) from None
 
 
+# What `cmmsd export` accepts of a session's controller before writing it into code,
+# whatever its files say (a state's SHA-256 can be recomputed by whoever edits it): the
+# box below, gains that follow from the masses by the session's own rule, and a loop
+# that the stability check finds stable again, now, on the drive the export is for.
+MASS_BOX = (1e-6, 1e6)  # [kg]
+EXPORT_SPECTRAL_RADIUS = 1.0  # the re-check's bound, as the session's guard (margin 0)
+
+
+def revalidated_controller(controller: dict, settings, period: float, drive: Actuator,
+                           source: str, anchor: dict | None = None,
+                           unchecked: bool = False) -> tuple[AccelerationFeedback, str]:
+    """The session's controller as it may be exported, and what was checked, in words.
+
+    Refused (:class:`ExportError`, naming the value): masses outside
+    :data:`MASS_BOX` or not finite; a bandwidth that is not finite or not below the
+    Nyquist rate ``pi / period``; gains that are not ``from_bandwidth`` of the
+    masses (an edited file); a jerk that is not finite and > 0; a controller the session
+    could not check for stability (unless ``unchecked``); and one whose sampled loop on
+    its own masses and on the session's anchor, through ``drive``, has a spectral radius
+    of 1 or more (:class:`cmmsd.learning.StabilityGuard`, recomputed here)."""
+    af = acceleration_feedback_from(controller, source)
+    low, high = MASS_BOX
+    for i, m in enumerate(af.masses):
+        if not (low <= m <= high):
+            raise ExportError(f"controller.masses[{i}]", m,
+                              f"must be within [{low:g}, {high:g}] kg to be exported")
+    bandwidth = _check_finite("controller.bandwidth", controller.get("bandwidth"))
+    if not (0.0 < bandwidth < math.pi / period):
+        raise ExportError("controller.bandwidth", bandwidth, f"must be in (0, pi / Ts = "
+                          f"{math.pi / period:.6g}) rad/s")
+    expected = AccelerationFeedback.from_bandwidth(af.masses, bandwidth)
+    for name, have, want in (("derivative_gain", af.derivative_gain, expected.derivative_gain),
+                             ("proportional_gain", af.proportional_gain,
+                              expected.proportional_gain)):
+        if not math.isclose(have, want, rel_tol=1e-12, abs_tol=0.0):
+            raise ExportError(f"controller.{name}", have, f"must follow from the masses and "
+                              f"the bandwidth ({want!r}); the file was edited or damaged")
+    jerk = controller.get("jerk")
+    if jerk is not None and not (_check_finite("controller.jerk", jerk) > 0):
+        raise ExportError("controller.jerk", jerk, "must be > 0 m/s^3 or absent")
+    stability = str(controller.get("stability"))
+    n = len(af.masses)
+    can_check = n == 1 or bool(settings.stiffnesses and settings.dampings)
+    if not can_check:
+        if not unchecked:
+            raise ExportError("session", source, "cannot check the stability of its "
+                              f"controller (no stiffnesses and dampings for its {n} masses: "
+                              f"{stability}); give them (cmmsd learn --reconfigure "
+                              "--stiffness --damping), or pass --unchecked to export it "
+                              "anyway (stated in the code)")
+        return af, ("NOT CHECKED: the session knows no stiffnesses and dampings; exported "
+                    "with --unchecked")
+    if not stability.startswith("checked"):
+        raise ExportError("controller.stability", stability, "must say the session checked it")
+    from ..learning import StabilityGuard
+
+    guard = StabilityGuard(settings.stiffnesses, settings.dampings, bandwidth, period,
+                           actuator=drive)
+    plants = [af.masses] + ([anchor["masses"]] if isinstance(anchor, dict)
+                            and isinstance(anchor.get("masses"), list)
+                            and len(anchor["masses"]) == n else [])
+    radii = [guard.spectral_radius(af.masses, plant) for plant in plants]
+    worst = int(np.argmax(radii))
+    if not radii[worst] < EXPORT_SPECTRAL_RADIUS:
+        raise ExportError("controller", f"masses {list(af.masses)} kg",
+                          f"gives an unstable loop on the plant of masses "
+                          f"{list(map(float, plants[worst]))} kg through {_describe_drive(drive)} "
+                          f"(spectral radius {radii[worst]:.6f} >= 1): not exported")
+    where = "its masses" + (" and the session's anchor" if len(plants) > 1 else "")
+    return af, (f"re-checked at export: spectral radius {max(radii):.6f} < 1 on {where}, "
+                f"through {_describe_drive(drive)}, period {period:g} s; the session's "
+                f"check: {stability}")
+
+
 def tuned_cascades(chain: Chain, period: float, drive: Actuator, rule: MarginRule,
                    viscous: float) -> tuple[tuple[CascadeExport, ...], str]:
     """The baseline family tuned by ``rule`` on this plant and drive (as
@@ -225,16 +312,20 @@ def export_from_session(parameters: dict, settings, period: float, *, source: st
                         start: float = 0.0, force_limit: float = math.inf,
                         drive: Actuator | None = None, precision: str = "double",
                         cascades: bool = True, version: str = "",
-                        shaping: Shaping | None = None) -> ControllerExport:
+                        shaping: Shaping | None = None, anchor: dict | None = None,
+                        unchecked: bool = False) -> ControllerExport:
     """The controller a learning session applies (its ``parameters.json``), the move it
     plans (``distance``, ``v_max``, ``a_max`` [m, m/s, m/s^2] with the session's eq. (6)
     jerk, or a trapezoid when the session has none), and the baselines tuned on the
     learned chain (where the session knows its springs) and ``drive``.
 
     A session whose last update was refused exports the last controller that passed,
-    and the notes say so."""
+    and the notes say so. Every value is checked again before it is written
+    (:func:`revalidated_controller`, on ``drive``), whatever the session's files say."""
     controller = parameters.get("controller") if isinstance(parameters, dict) else None
-    af = acceleration_feedback_from(controller, source)
+    drive = drive if drive is not None else Actuator()
+    af, checked = revalidated_controller(controller, settings, period, drive, source,
+                                         anchor, unchecked)
     n = len(af.masses)
     if n != settings.n_masses:
         raise ExportError("controller.masses", list(af.masses),
@@ -251,9 +342,12 @@ def export_from_session(parameters: dict, settings, period: float, *, source: st
         notes.append("the session's last update was refused (" + str(refused) + "); this is "
                      "the last controller that passed its checks, masses "
                      f"{[round(m, 6) for m in af.masses]} kg")
+    if checked.startswith("NOT CHECKED"):
+        notes.append("the stability of this controller was NOT CHECKED (the session knows "
+                     "no stiffnesses and dampings); it was exported because --unchecked was "
+                     "given")
     family: tuple[CascadeExport, ...] = ()
     rule_text = "not exported"
-    drive = drive if drive is not None else Actuator()
     if cascades and (n == 1 or (settings.stiffnesses and settings.dampings)):
         chain = Chain(af.masses, settings.stiffnesses, settings.dampings)
         learned = parameters.get("parameters", {})
@@ -277,7 +371,7 @@ def export_from_session(parameters: dict, settings, period: float, *, source: st
         ("std", ", ".join(f"{k} {v:.4g}" for k, v in (parameters.get("std") or {}).items())),
         ("PD gains", f"k_1 = {af.derivative_gain!r} N s/m, k_2 = {af.proportional_gain!r} N/m"
                      f" (bandwidth {controller.get('bandwidth')} rad/s)"),
-        ("stability", str(controller.get("stability"))),
+        ("stability", checked),
         ("move", _describe_move(move)),
         ("jerk", shaped or ("the session's eq. (6) jerk" if math.isfinite(jerk)
                             else "none recorded by the session: a trapezoid (bang-bang "

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+from .comments import comment_text
 from .spec import ControllerExport
 
 FILE = "cmmsd_controller.st"
@@ -43,8 +44,9 @@ def _header(spec: ControllerExport, version: str) -> str:
              f"Call every block once per task cycle of Ts = {spec.period!r} s."]
     lines += [f"{key}: {value}" for key, value in spec.provenance]
     lines += [f"NOTE: {note}" for note in spec.notes]
-    # a comment may not hold "*)": the text is the user's own (folder names)
-    return "\n".join(f"(* {line.replace('*)', '* )')} *)" for line in lines) + "\n"
+    # the text is partly the user's own (folder names): an allow-list of characters,
+    # so no "(*", "*)" or pragma can form (cmmsd.export.comments)
+    return "\n".join(f"(* {comment_text(line)} *)" for line in lines) + "\n"
 
 
 def _move_block(spec: ControllerExport) -> str:

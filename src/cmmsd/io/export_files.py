@@ -67,9 +67,10 @@ def read_shaping(path: str | os.PathLike[str]):
 
 
 def read_session_for_export(folder: str | os.PathLike[str]):
-    """``(parameters, settings, period)`` of a learning session folder: its
-    ``parameters.json`` (checked to belong to its saved state), its settings, and the
-    sampling period of the last log it learned."""
+    """``(parameters, settings, period, anchor)`` of a learning session folder: its
+    ``parameters.json`` (checked to belong to its saved state, and its controller to be
+    the one the state applied), its settings, the sampling period of the last log it
+    learned, and its anchor (the masses drift cannot move)."""
     from ..export.spec import ExportError
     from ..sessions import open_session
     from ..sessions.session import has_state
@@ -95,11 +96,20 @@ def read_session_for_export(folder: str | os.PathLike[str]):
     if not isinstance(parameters, dict) or parameters.get("state_sha256") != session.seen:
         raise ExportError("session", str(path), "does not belong to the session's saved "
                           "state (another writer?): run cmmsd session show and export again")
+    if parameters.get("controller") != session.applied:
+        raise ExportError("session", str(path), "holds a controller that is not the one the "
+                          "session's state applied (the file was edited): run cmmsd session "
+                          "show, or cmmsd learn again, and export again")
     if session.settings.has_map:
         raise ExportError("session", str(folder), "learns a workspace map of the masses: its "
                           "controller is scheduled per move (cmmsd.learning.schedule_move), "
                           "not one set of masses to export")
-    return parameters, session.settings, float(session.history[-1]["period"])
+    period = session.history[-1].get("period")
+    if isinstance(period, bool) or not isinstance(period, (int, float)) or not (
+            0.0 < period < 1.0):
+        raise ExportError("session: history[-1].period", period, "must be a sampling period "
+                          "in (0, 1) s")
+    return parameters, session.settings, float(period), session.anchor
 
 
 def _check_target(target: Path, kind: str) -> dict | None:

@@ -525,10 +525,13 @@ def _check_fallback(session: Session, previous: Path) -> None:
                                 "fallback until the next save")
 
 
-def ingest(session: Session, log: str | os.PathLike[str], accept_change: bool = False) -> bool:
+def ingest(session: Session, log: str | os.PathLike[str]) -> bool:
     """Update the session with one log; False when that log was ingested before.
-    ``accept_change``: the machine really changed, so a total change of the masses
-    beyond the change budget may be applied (it becomes the new anchor, recorded)."""
+
+    A log never moves the anchor past the change budget by itself: an update beyond it
+    is refused and recorded as the log's ``refused_change``, which only
+    :func:`accept_refused_change` (``cmmsd learn SESSION --accept-change``) applies, one
+    named change at a time, so no call can walk the anchor."""
     path = Path(log)
     check_log_file(path)  # a device, FIFO or huge file is refused before it is read
     try:
@@ -573,11 +576,66 @@ def ingest(session: Session, log: str | os.PathLike[str], accept_change: bool = 
         _check_against_the_session(session, entry, *equations)
     session.history.append(entry)
     entry["std"] = uncertainty_report(session)["std"]  # as reported after this log
-    if accept_change:
-        entry["accept_change"] = True
-    session.applied = _controller(session, accept_change)
+    session.applied = _controller(session)
     save(session)
     return True
+
+
+class NoChangeToAcceptError(SessionError):
+    """``--accept-change`` with no refused change of the last log to apply."""
+
+
+def pending_change(session: Session) -> dict | None:
+    """The change the last log's update was refused for (beyond the change budget),
+    still to accept; None when there is none (the last update passed, was refused for
+    another reason, or its change was accepted already)."""
+    if not session.history:
+        return None
+    entry = session.history[-1]
+    change = entry.get("refused_change")
+    if not isinstance(change, dict) or entry.get("accept_change"):
+        return None
+    return change
+
+
+def accept_refused_change(session: Session) -> dict:
+    """Apply the one change the last log's update was refused for because it moved the
+    masses beyond the change budget from the anchor (the machine really changed): that
+    candidate, and nothing else, becomes the new anchor, recorded in the log's entry and
+    the journal. It still has to pass the stability check on its own spread, on the
+    masses last applied and on the masses as commissioned (the first trusted estimate,
+    which no accepted change moves); a refusal for instability cannot be accepted (the change is
+    then not applied, ``accepted`` False, and the session's controller says why).
+    Returns ``{"log", "masses", "anchor", "change", "accepted", "applied"}``."""
+    change = pending_change(session)
+    if change is None:
+        last = session.history[-1] if session.history else None
+        why = ("the session has learned no log" if last is None else
+               f"the last log ({last['log']}) was accepted already" if last.get("accept_change")
+               else f"the last log's update ({last['log']}) was not refused for the change "
+                    "budget" + (f" (it was refused: {session.applied.get('refused')}, which "
+                                "--accept-change cannot override)"
+                                if session.applied and session.applied.get("refused") else ""))
+        raise NoChangeToAcceptError("--accept-change", "given", f"has nothing to accept: {why}")
+    masses = session.estimator.state.mean[:session.settings.n_masses]
+    if not np.array_equal(masses, np.asarray(change["masses"], dtype=float)):
+        raise SessionError("--accept-change", change["masses"], "is not what the session "
+                           f"holds now ({masses.tolist()}): nothing was changed")
+    entry = session.history[-1]
+    applied = _controller(session, accept_change=True)
+    session.applied = applied
+    accepted = not applied.get("refused")
+    if accepted:  # else unstable where the machine was: the change is not applied
+        entry["accept_change"] = True
+    session.journal.append({"time": _now(), "action": "change accepted" if accepted else
+                            "change to accept refused", "detail": (
+        f"{entry['log']}: masses {change['anchor']} -> {change['masses']} kg, "
+        f"{change['change']:.1%} from the anchor, beyond the budget of "
+        f"{session.settings.change_budget:.0%}" + ("" if accepted else
+                                                   f"; refused: {applied['refused']}"))})
+    save(session)
+    return {"log": entry["log"], "masses": change["masses"], "anchor": change["anchor"],
+            "change": change["change"], "accepted": accepted, "applied": applied}
 
 
 def _check_against_the_session(session: Session, entry: dict, observation, force) -> None:
@@ -661,7 +719,7 @@ def uncertainty_report(session: Session) -> dict:
             "mismatches": [e["log"] for e in session.history if e.get("mismatch")]}
 
 
-def _controller(session: Session, accept_change: bool = False) -> dict | None:
+def _controller(session: Session, accept_change: bool = False) -> dict:
     """The controller (and jerk) to apply from what is learned, if it passes the
     stability check and the change budget; otherwise the last one that passed (with the
     refusal recorded).
@@ -671,7 +729,12 @@ def _controller(session: Session, accept_change: bool = False) -> dict | None:
     estimate, or the last change the user accepted). A sensor gain creeping a little per
     log moves the candidate and the last applied masses together, never the anchor; and
     the total change from the anchor is held to ``settings.change_budget`` however
-    gradual it is, unless ``accept_change`` moves the anchor (recorded)."""
+    gradual it is, unless ``accept_change`` (:func:`accept_refused_change`, the one
+    change the last log was refused for) moves the anchor (recorded).
+
+    The anchor and the budget hold for every session, also one that cannot check
+    stability (no stiffnesses and dampings for N >= 2): its controller is labelled "not
+    checked" and ``cmmsd export`` refuses it unless told ``--unchecked``."""
     settings = session.settings
     if settings.has_map:
         return session.applied  # a map schedules per move: see cmmsd.learning.schedule_move
@@ -701,17 +764,26 @@ def _controller(session: Session, accept_change: bool = False) -> dict | None:
         reference = np.asarray(anchor["masses"])
         change = float(np.max(np.abs(masses / reference - 1.0)))
         if change > settings.change_budget and not accept_change:
+            session.history[-1]["refused_change"] = {
+                "masses": masses.tolist(), "anchor": list(anchor["masses"]), "change": change}
             return refuse(
-                f"the masses {np.round(masses, 2).tolist()} moved {change:.1%} from the "
-                f"anchor {np.round(reference, 2).tolist()} ({anchor['source']}), beyond the "
-                f"change budget of {settings.change_budget:.0%}, however gradually; if the "
-                "machine really changed, run again with --accept-change (recorded), or "
-                "commission a new session")
+                f"the masses {np.round(masses, 2).tolist()} kg moved {change:.1%} from the "
+                f"anchor {np.round(reference, 2).tolist()} kg ({anchor['source']}), beyond "
+                f"the change budget of {settings.change_budget:.0%}, however gradually; if "
+                "the machine really changed, accept this one change with `cmmsd learn "
+                f"{session.folder} --accept-change` (recorded; it must still be stable on "
+                "the masses last applied), or commission a new session")
+    commissioned = _commissioned(anchor)
     if n == 1 or (settings.stiffnesses and settings.dampings):
         guard = StabilityGuard(settings.stiffnesses, settings.dampings, settings.bandwidth,
                                session.history[-1]["period"])
         accepted = None if session.applied is None else session.applied.get("masses")
+        # the anchor (unless this is the change accepted away from it), and always the
+        # machine as commissioned: a chain of accepted changes cannot walk away from it
         references = [] if anchor is None or accept_change else [anchor["masses"]]
+        if commissioned is not None and (not references
+                                         or list(commissioned) != list(references[0])):
+            references.append(commissioned)
         believed = uncertainty_report(session)["std"]  # the sandwich std, not 1/information
         spread = np.array([believed[name] for name in state.names[:n]])
         reason = guard.refusal(masses, spread, accepted, references)
@@ -720,9 +792,12 @@ def _controller(session: Session, accept_change: bool = False) -> dict | None:
         checked = [guard.describe(n)]
         if accepted is not None:
             checked.append(f"the last applied masses {np.round(accepted, 2).tolist()}")
-        if references:
+        if references and not accept_change:
             checked.append(f"the anchor {np.round(anchor['masses'], 2).tolist()} "
                            f"({anchor['source']})")
+        if commissioned is not None and list(commissioned) != list(anchor["masses"]) \
+                or accept_change:
+            checked.append(f"the masses as commissioned {np.round(commissioned, 2).tolist()}")
         if change is not None and accept_change:
             checked.append(f"change of {change:.1%} from the previous anchor accepted by "
                            "the user")
@@ -730,12 +805,25 @@ def _controller(session: Session, accept_change: bool = False) -> dict | None:
             checked.append(f"total change from the anchor {change:.1%}, within the budget "
                            f"of {settings.change_budget:.0%}")
         candidate["stability"] = "checked: " + "; ".join(checked)
-        if anchor is None or accept_change:
-            log = session.history[-1]["log"]
-            session.anchor = {"masses": masses.tolist(),
-                              "source": ("first trusted estimate, after " if anchor is None
-                                         else "change accepted by the user at ") + log}
+    elif change is not None:
+        candidate["stability"] += (f"; total change from the anchor {change:.1%}, within the "
+                                   f"budget of {settings.change_budget:.0%}")
+    if anchor is None or accept_change:
+        log = session.history[-1]["log"]
+        session.anchor = {"masses": masses.tolist(),
+                          "source": ("first trusted estimate, after " if anchor is None
+                                     else "change accepted by the user at ") + log,
+                          "commissioned": masses.tolist() if commissioned is None
+                          else list(commissioned)}
     return candidate
+
+
+def _commissioned(anchor: dict | None) -> list[float] | None:
+    """The masses of the session's first trusted estimate, kept across accepted changes
+    (an anchor saved before they were kept: its own masses)."""
+    if anchor is None:
+        return None
+    return list(anchor.get("commissioned") or anchor["masses"])
 
 
 def write_parameters(session: Session) -> Path:
