@@ -691,7 +691,7 @@ def _session_show(args: argparse.Namespace) -> int:
 
     if not has_state(args.session):
         raise SessionError("session", args.session, "holds no session (no state.json)")
-    summary = describe(open_session(args.session))
+    summary = describe(open_session(args.session, read_only=True))
     if args.json:
         _print_json(summary)
         return 0
@@ -714,7 +714,7 @@ def _session_history(args: argparse.Namespace) -> int:
 
     if not has_state(args.session):
         raise SessionError("session", args.session, "holds no session (no state.json)")
-    session = open_session(args.session)
+    session = open_session(args.session, read_only=True)
     logs = [{"log": e["log"], "sha256": e["sha256"], "equations": e.get("equations"),
              "parameters": e["parameters"], "events": e.get("events", []),
              "mismatch": e.get("mismatch"), "accept_change": bool(e.get("accept_change"))}

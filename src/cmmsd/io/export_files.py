@@ -82,9 +82,13 @@ def read_session_for_export(folder: str | os.PathLike[str]):
                           "scenario file")
     from .locking import exclusive
 
-    # under the session's lock: a cmmsd learn running now is named, not raced
-    with exclusive(folder, "session"):
-        session = open_session(folder)  # checks the state's checksum
+    # under the session's lock: a cmmsd learn running now is named, not raced; a folder
+    # this user cannot write is read as it is (no writer of this user can race it)
+    import contextlib
+
+    writable = os.access(folder, os.W_OK)
+    with exclusive(folder, "session") if writable else contextlib.nullcontext():
+        session = open_session(folder, read_only=True)  # checks the state's checksum
         path = folder / "parameters.json"
         try:
             parameters = json.loads(path.read_text(encoding="utf-8"))
@@ -131,7 +135,10 @@ def _check_target(target: Path, kind: str) -> dict | None:
         raise ExportError("--out", str(target), f"holds an {manifest['kind']!r} (of "
                           f"`{manifest.get('command', '?')}`), not {kind!r}: the two would "
                           "mix; export into another folder (nothing was written)")
-    listed = set(manifest.get("files", [])) | {MANIFEST}
+    from .confined import listed_files
+
+    listed = set(listed_files(manifest.get("files", []), f"{target / MANIFEST}: files")) \
+        | {MANIFEST}
     extra = [e for e in entries if e not in listed]
     if extra:
         raise ExportError("--out", str(target), f"is an earlier export with files added to it "

@@ -31,13 +31,43 @@ def _owner(folder: Path, patience: float = 1.0) -> str:
     deadline = time.monotonic() + patience
     while True:
         try:
-            data = json.loads((folder / OWNER).read_text(encoding="utf-8"))
+            data = json.loads(_read_note(folder / OWNER))
             return (f"process {int(data['pid'])} ({data.get('command', '?')}, since "
                     f"{data.get('since', '?')})")
         except (OSError, ValueError, KeyError, TypeError):
             if time.monotonic() > deadline:
                 return "another process (it left no note of its process id)"
             time.sleep(0.02)
+
+
+NOTE_LIMIT = 4096  # bytes of an owner note read at most
+
+
+def _read_note(path: Path) -> str:
+    """The owner note, read without following a link and at most NOTE_LIMIT bytes (a
+    planted FIFO or device is not waited on: O_NONBLOCK, and only a regular file read)."""
+    import stat
+
+    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+    descriptor = os.open(path, flags)
+    try:
+        if not stat.S_ISREG(os.fstat(descriptor).st_mode):
+            raise OSError(f"{path} is not a regular file")
+        return os.read(descriptor, NOTE_LIMIT).decode("utf-8")
+    finally:
+        os.close(descriptor)
+
+
+def _write_note(path: Path, text: str) -> None:
+    """Write the owner note as a new file of its own: whatever stands at its name (a
+    planted symbolic link to a file elsewhere) is removed first, never followed, and the
+    file is created with O_EXCL and O_NOFOLLOW."""
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(path)  # unlink removes a link, not what it points to
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    descriptor = os.open(path, flags, 0o666)
+    with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
+        handle.write(text)
 
 
 _LOCKS: dict[str, object] = {}  # one lock object per folder and process: re-entrant
@@ -68,9 +98,9 @@ def exclusive(folder: str | os.PathLike[str], what: str) -> Iterator[Path]:
             owner = {"pid": os.getpid(), "command": " ".join(
                         [Path(sys.argv[0]).name] + sys.argv[1:3]),
                      "since": time.strftime("%Y-%m-%dT%H:%M:%S")}
-            note = folder / f"{OWNER}.{os.getpid()}"
-            note.write_text(json.dumps(owner), encoding="utf-8")
-            os.replace(note, folder / OWNER)
+            _write_note(folder / f"{OWNER}.{os.getpid()}", json.dumps(owner))
+            os.replace(folder / f"{OWNER}.{os.getpid()}", folder / OWNER)  # replaces a link
+
         yield folder
     finally:
         lock.release()  # the note stays: the next holder overwrites it

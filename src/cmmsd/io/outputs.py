@@ -26,6 +26,7 @@ from typing import Iterator
 
 from ..errors import ParameterError
 from .atomic import write_text
+from .confined import listed_files, remove_listed_file
 from .locking import LOCK, OWNER, exclusive
 
 MANIFEST = ".cmmsd-output.json"
@@ -101,22 +102,26 @@ def output_folder(folder: str | os.PathLike[str], kind: str, *, force: bool = Fa
     is taken over: the files its manifest lists are removed first."""
     folder = Path(folder)
     manifest = check_output_folder(folder, kind, force, accepts)  # before creating anything
+    if manifest is not None:  # checked before --force touches anything
+        listed_files(manifest.get("files", []), f"{folder / MANIFEST}: files")
     with exclusive(folder, "output folder"):
         manifest = check_output_folder(folder, kind, force, accepts)  # now under the lock
+        if manifest is not None:
+            listed_files(manifest.get("files", []), f"{folder / MANIFEST}: files")
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".cmmsd-probe-"):
             pass  # writable: an OSError here is reported in one line by the CLI
         if manifest is not None and manifest["kind"] != kind:
-            for name in manifest.get("files", []):
-                target = folder / str(name)
-                if target.parent == folder and target.is_file():
-                    target.unlink()
+            for name in listed_files(manifest.get("files", []), f"{folder / MANIFEST}: files"):
+                remove_listed_file(folder, name)
         out = OutputFolder(folder, kind)
         yield out
         from .. import __version__
 
         now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         same = manifest is not None and manifest["kind"] == kind
-        files = sorted(set(out.files) | set(manifest.get("files", []) if same else []))
+        files = sorted(set(out.files) | set(listed_files(manifest.get("files", []),
+                                                         f"{folder / MANIFEST}: files")
+                                            if same else []))
         record = {"kind": kind, "command": command or " ".join(["cmmsd", *sys.argv[1:]]),
                   "cmmsd_version": __version__,
                   "created": manifest.get("created", now) if same else now, "updated": now,

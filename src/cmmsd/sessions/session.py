@@ -118,6 +118,31 @@ class SessionSettings:
     schema_document: dict | None = None  # the schema file's content, copied at creation
 
     def __post_init__(self) -> None:
+        for name in ("log_schema",):
+            if not isinstance(getattr(self, name), str):
+                raise SessionError(f"settings.{name}", getattr(self, name), "must be text")
+        if not isinstance(self.friction, bool):
+            raise SessionError("settings.friction", self.friction, "must be true or false")
+        if isinstance(self.decimation, bool) or not isinstance(self.decimation, int) \
+                or self.decimation < 1:
+            raise SessionError("settings.decimation", self.decimation, "must be an integer >= 1")
+        if not all(isinstance(c, str) for c in self.map_coordinates):
+            raise SessionError("settings.map_coordinates", self.map_coordinates,
+                               "must be coordinate names (text)")
+        if self.own_coordinate is not None and not isinstance(self.own_coordinate, str):
+            raise SessionError("settings.own_coordinate", self.own_coordinate,
+                               "must be a coordinate name or null")
+        if self.schema_document is not None and not isinstance(self.schema_document, dict):
+            raise SessionError("settings.schema_document", self.schema_document,
+                               "must be a schema object or null")
+        for name in ("bandwidth", "a_max", "change_budget", "prior_std", "measurement_std",
+                     "cutoff", "curvature_std"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool)
+                                      or not isinstance(value, (int, float))):
+                raise SessionError(f"settings.{name}", value, "must be a number")
+        for i, nodes in enumerate(self.map_grid):
+            float_tuple(f"settings.map_grid[{i}]", nodes, SessionError, min_length=1)
         if self.estimator not in ("robust", "idim"):
             raise SessionError("settings.estimator", self.estimator, "must be 'robust' or 'idim'")
         if isinstance(self.n_masses, bool) or not isinstance(self.n_masses, int) \
@@ -178,12 +203,19 @@ class SessionSettings:
 
     @classmethod
     def from_dict(cls, data: dict) -> "SessionSettings":
+        if not isinstance(data, dict):
+            raise SessionError("settings", type(data).__name__, "must be an object")
         data = dict(data)
         data.setdefault("estimator", "idim")  # how a session saved before the setting learned
-        for key in ("prior_masses", "stiffnesses", "dampings", "map_coordinates"):
+        for key in ("prior_masses", "stiffnesses", "dampings", "map_coordinates", "map_grid"):
+            if key in data and not isinstance(data[key], (list, tuple)):
+                raise SessionError(f"settings.{key}", data[key], "must be a list")
             if key in data:
                 data[key] = tuple(data[key])
         if "map_grid" in data:
+            for i, nodes in enumerate(data["map_grid"]):
+                if not isinstance(nodes, (list, tuple)):
+                    raise SessionError(f"settings.map_grid[{i}]", nodes, "must be a list")
             data["map_grid"] = tuple(tuple(g) for g in data["map_grid"])
         try:
             return cls(**data)
@@ -353,13 +385,118 @@ def _parse(path: Path) -> dict:
     return payload
 
 
+def _field_error(field_name: str, value, allowed: str) -> SessionError:
+    return SessionError(f"state.json: {field_name}", value, allowed)
+
+
+def _number(field_name: str, value, *, integer: bool = False, positive_only: bool = False):
+    kinds = (int,) if integer else (int, float)
+    if isinstance(value, bool) or not isinstance(value, kinds) or not math.isfinite(value) \
+            or (positive_only and value <= 0) or (integer and value < 0):
+        raise _field_error(field_name, value, "must be a finite " + (
+            "whole number >= 0" if integer else "number > 0" if positive_only else "number"))
+    return value
+
+
+def _masses(field_name: str, value, n: int | None) -> None:
+    if not isinstance(value, list) or (n is not None and len(value) != n) or not value:
+        raise _field_error(field_name, value, f"must be a list of {n or 'the'} masses [kg]")
+    for i, m in enumerate(value):
+        _number(f"{field_name}[{i}]", m, positive_only=True)
+
+
+def _check_payload(payload) -> None:
+    """Every field of a state a crafted or damaged file could get wrong (its SHA-256
+    can be recomputed by whoever edits it), checked for type and range, so that each
+    gives a typed error naming the field instead of a traceback later."""
+    if not isinstance(payload, dict):
+        raise _field_error("payload", type(payload).__name__, "must be an object")
+    for key, kind in (("settings", dict), ("names", list), ("mean", list),
+                      ("information", list), ("history", list)):
+        if not isinstance(payload.get(key), kind):
+            raise _field_error(key, payload.get(key), f"must be a {kind.__name__}")
+    names = payload["names"]
+    if not all(isinstance(n, str) for n in names):
+        raise _field_error("names", names, "must be parameter names (text)")
+    size = len(names)
+    if len(payload["mean"]) != size:
+        raise _field_error("mean", payload["mean"], f"must hold {size} numbers")
+    for i, value in enumerate(payload["mean"]):
+        _number(f"mean[{i}]", value)
+    information = payload["information"]
+    if len(information) != size or not all(isinstance(r, list) and len(r) == size
+                                           for r in information):
+        raise _field_error("information", "(matrix)", f"must be a {size} x {size} matrix")
+    for i, row in enumerate(information):
+        for j, value in enumerate(row):
+            _number(f"information[{i}][{j}]", value)
+    _number("n_equations", payload.get("n_equations"), integer=True)
+    _number("iterations", payload.get("iterations"), integer=True)
+    for i, entry in enumerate(payload["history"]):
+        where = f"history[{i}]"
+        if not isinstance(entry, dict):
+            raise _field_error(where, entry, "must be an object")
+        for key in ("log", "sha256"):
+            if not isinstance(entry.get(key), str) or not entry[key]:
+                raise _field_error(f"{where}.{key}", entry.get(key), "must be text")
+        _number(f"{where}.period", entry.get("period"), positive_only=True)
+        parameters = entry.get("parameters")
+        if not isinstance(parameters, dict) or set(parameters) != set(names):
+            raise _field_error(f"{where}.parameters", parameters,
+                               f"must give every parameter {names}")
+        for name, value in parameters.items():
+            _number(f"{where}.parameters.{name}", value)
+        for key in ("events",):
+            if key in entry and not isinstance(entry[key], list):
+                raise _field_error(f"{where}.{key}", entry[key], "must be a list")
+        for key in ("std", "own_fit", "consistency", "refused_change"):
+            if entry.get(key) is not None and not isinstance(entry[key], dict):
+                raise _field_error(f"{where}.{key}", entry[key], "must be an object or null")
+        change = entry.get("refused_change")
+        if change is not None:
+            _masses(f"{where}.refused_change.masses", change.get("masses"), None)
+            _masses(f"{where}.refused_change.anchor", change.get("anchor"), None)
+            _number(f"{where}.refused_change.change", change.get("change"))
+    applied = payload.get("applied")
+    if applied is not None:
+        if not isinstance(applied, dict):
+            raise _field_error("applied", applied, "must be an object or null")
+        if "masses" in applied:
+            _masses("applied.masses", applied["masses"], None)
+            for key in ("derivative_gain", "proportional_gain", "bandwidth"):
+                _number(f"applied.{key}", applied.get(key), positive_only=True)
+            if applied.get("jerk") is not None:
+                _number("applied.jerk", applied["jerk"], positive_only=True)
+        for key in ("refused", "stability"):
+            if applied.get(key) is not None and not isinstance(applied[key], str):
+                raise _field_error(f"applied.{key}", applied[key], "must be text or null")
+    anchor = payload.get("anchor")
+    if anchor is not None:
+        if not isinstance(anchor, dict):
+            raise _field_error("anchor", anchor, "must be an object or null")
+        _masses("anchor.masses", anchor.get("masses"), None)
+        if anchor.get("commissioned") is not None:
+            _masses("anchor.commissioned", anchor["commissioned"], len(anchor["masses"]))
+        if not isinstance(anchor.get("source"), str):
+            raise _field_error("anchor.source", anchor.get("source"), "must be text")
+    journal = payload.get("journal", [])
+    if not isinstance(journal, list) or not all(isinstance(e, dict) for e in journal):
+        raise _field_error("journal", journal, "must be a list of objects")
+
+
 def _restore(folder: Path, payload: dict, warnings: list[str]) -> Session:
-    version = payload.get("schema_version")
+    version = payload.get("schema_version") if isinstance(payload, dict) else None
     if version != SCHEMA_VERSION:
         raise SessionError(str(folder / STATE), f"schema_version {version}",
                            f"must be {SCHEMA_VERSION}; this cmmsd cannot read that session "
                            "(nothing was changed)")
+    _check_payload(payload)
     settings = SessionSettings.from_dict(payload["settings"])
+    n = settings.n_masses
+    for key, value in (("applied.masses", (payload.get("applied") or {}).get("masses")),
+                       ("anchor.masses", (payload.get("anchor") or {}).get("masses"))):
+        if value is not None and len(value) != n:
+            raise _field_error(key, value, f"must hold the session's {n} masses")
     learner = settings.new_learner()
     estimator = learner.estimator if learner else settings.new_estimator()
     if list(estimator.state.names) != payload["names"]:
@@ -382,12 +519,19 @@ def has_state(folder: str | os.PathLike[str]) -> bool:
 
 
 def open_session(folder: str | os.PathLike[str],
-                 settings: SessionSettings | None = None) -> Session:
+                 settings: SessionSettings | None = None, *,
+                 read_only: bool = False) -> Session:
     """Load the session in ``folder``, or begin one with ``settings`` if there is none
     (kept in memory: the folder and its state are written by the first log ingested, so
     a call that fails before leaves nothing behind); then, unless another process is
     writing there, tidy what a killed writer left: temporary files, and a
-    parameters.json older than the state."""
+    parameters.json older than the state.
+
+    ``read_only``: load without writing anything, not even a lock (for ``session show``
+    and ``export``, also of a folder the user may not write): a damaged state falls back
+    on the previous good one in memory, with a warning, and nothing is tidied."""
+    if read_only:
+        return _read_session(Path(folder))
     session = _open_session(Path(folder), settings)
     if not session.saved:
         return session
@@ -401,6 +545,32 @@ def open_session(folder: str | os.PathLike[str],
     except FolderLockedError:
         pass  # its writer tidies after itself
     return session
+
+
+def _read_session(folder: Path) -> Session:
+    warnings: list[str] = []
+    candidates = [(folder / STATE, None),
+                  (folder / ".state.next.json", "an interrupted save's staged state is used"),
+                  (folder / PREVIOUS, "the previous good state is used")]
+    first_error = None
+    for path, note in candidates:
+        if not path.exists():
+            continue
+        try:
+            session = _restore(folder, _parse(path), warnings)
+        except SessionError as error:
+            if "schema_version" in str(error.value):
+                raise
+            first_error = first_error or error
+            continue
+        if path.name != STATE:
+            reason = f" ({first_error.allowed})" if first_error else " (missing)"
+            session.warnings.append(f"{STATE} could not be used{reason}; {note} (read "
+                                    "only: nothing was changed)")
+        return session
+    if first_error is not None:
+        raise first_error
+    raise SessionError("session", str(folder), "holds no session (no state.json)")
 
 
 def _tidy(session: Session) -> None:

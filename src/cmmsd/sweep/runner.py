@@ -20,6 +20,7 @@ import math
 import multiprocessing
 import os
 import signal
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,10 +176,34 @@ def _run_local(tasks, arguments, workers, record, restarts: int = 2) -> None:
         _run_pool(tasks, arguments, workers, record, restarts)
 
 
-def _ignore_interrupts() -> None:
+def _ignore_interrupts(parent: int | None = None) -> None:
     """Worker initializer: Ctrl-C reaches the whole process group, but only the parent
-    acts on it (it terminates the workers); a worker would print a traceback."""
+    acts on it (it terminates the workers); a worker would print a traceback. And a
+    worker dies with its parent, however the parent ends (``kill -9`` included): Linux's
+    parent-death signal, checked against the parent's pid for a parent already gone."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent)
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent: int | None) -> bool:
+    """Ask the kernel to send SIGTERM to this process when its parent ends (Linux);
+    exit at once if the parent ``parent`` has already ended. Whether it was set up."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):
+        return False
+    if parent is not None and os.getppid() != parent:  # it died before the call
+        os._exit(1)
+    return True
 
 
 def _stop_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
@@ -205,7 +230,8 @@ def _run_pool(tasks, arguments, workers, record, restarts: int) -> None:
     for attempt in range(restarts + 1):
         pool = concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(pending)),
                                                       mp_context=context,
-                                                      initializer=_ignore_interrupts)
+                                                      initializer=_ignore_interrupts,
+                                                      initargs=(os.getpid(),))
         try:
             futures = {pool.submit(run_task, *arguments, task): task for task in pending}
             lost, finished = [], 0

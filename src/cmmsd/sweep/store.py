@@ -17,9 +17,11 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from pathlib import Path
 
 from ..io.atomic import atomic_path, write_text
+from ..io.confined import subfolder
 from .spec import Sweep, SweepSpecError
 from .worker import VERSION_COLUMNS
 
@@ -44,12 +46,18 @@ def _arrow_schema(sweep: Sweep):
     return pa.schema(fields)
 
 
+PART_NAME = re.compile(r"part-\d{9,}-\d+-[0-9a-f]{16}\.parquet")
+
+
 class ResultStore:
     """The results folder of one sweep."""
 
     def __init__(self, folder: str | os.PathLike[str], sweep: Sweep) -> None:
         self.folder = Path(folder)
-        self.parts = self.folder / "points"
+        self.folder.mkdir(parents=True, exist_ok=True)
+        # a points/ that is a link would take the parts, and the quarantine's renames,
+        # out of the folder: refused (cmmsd.io.confined)
+        self.parts = subfolder(self.folder, "points", "out/points")
         self.sweep = sweep
         self.schema = _arrow_schema(sweep)
         marker = self.folder / "sweep.json"
@@ -64,10 +72,8 @@ class ResultStore:
                                      f"holds the results of another sweep (digest {recorded}, "
                                      f"this one {sweep.digest}); choose another folder")
         else:
-            self.parts.mkdir(parents=True, exist_ok=True)
             write_text(marker, json.dumps({"name": sweep.name, "digest": sweep.digest,
                                            "points": len(sweep.points)}, indent=1) + "\n")
-        self.parts.mkdir(parents=True, exist_ok=True)
         self.warnings: list[str] = []
 
     def tidy(self) -> None:
@@ -77,7 +83,10 @@ class ResultStore:
             leftover.unlink(missing_ok=True)
 
     def _part_files(self) -> list[Path]:
-        return sorted(self.parts.glob("part-*.parquet"))
+        """The parts this store wrote: regular files named as :meth:`append` names them
+        (anything else in points/ is the user's, never read, moved or removed)."""
+        return sorted(path for path in self.parts.iterdir() if PART_NAME.fullmatch(path.name)
+                      and path.is_file() and not path.is_symlink())
 
     def _read_part(self, path: Path):
         """The part's table, or None after moving a damaged or foreign part aside."""
@@ -97,8 +106,7 @@ class ResultStore:
             problem = f"cannot be read ({type(error).__name__}: {str(error)[:120]})"
         if problem is None:
             return table
-        quarantine = self.parts / "quarantine"
-        quarantine.mkdir(exist_ok=True)
+        quarantine = subfolder(self.parts, "quarantine", "out/points/quarantine")
         os.replace(path, quarantine / path.name)
         self.warnings.append(f"{path.name} {problem}; moved to points/quarantine/, its "
                              "points are computed again")
