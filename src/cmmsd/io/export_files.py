@@ -46,12 +46,15 @@ def read_shaping(path: str | os.PathLike[str]):
     from ..export.spec import ExportError, Shaping
     from ..trajectory.shapers import design_shaper
 
+    from .bounded import read_text
+
     path = Path(path)
+    text = read_text(path, "shaper", name="--shaper", error=ExportError)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(text)
         shaping = data["shaping"]
         kind = shaping["kind"]
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError) as error:
+    except (tomllib.TOMLDecodeError, KeyError, TypeError, RecursionError) as error:
         raise ExportError("--shaper", str(path), f"is not a shaper.toml of cmmsd calibrate "
                           f"({error})") from None
     try:
@@ -90,9 +93,12 @@ def read_session_for_export(folder: str | os.PathLike[str]):
     with exclusive(folder, "session") if writable else contextlib.nullcontext():
         session = open_session(folder, read_only=True)  # checks the state's checksum
         path = folder / "parameters.json"
+        from .bounded import read_text
+
+        text = read_text(path, "session file", name="session", error=ExportError)
         try:
-            parameters = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError) as error:
+            parameters = json.loads(text)
+        except (ValueError, RecursionError) as error:
             raise ExportError("session", str(path), f"could not be read ({error})") from None
     if not session.history:
         raise ExportError("session", str(folder), "has learned no log yet: no learned masses "

@@ -90,10 +90,13 @@ class LogSchema:
 
     @classmethod
     def from_file(cls, path: str | os.PathLike[str]) -> "LogSchema":
+        from .bounded import read_text
+
         path = Path(path)
+        text = read_text(path, "schema", name="schema", error=LogFormatError)
         try:
-            return cls.from_dict(json.loads(path.read_text(encoding="utf-8")), str(path))
-        except (OSError, json.JSONDecodeError) as error:
+            return cls.from_dict(json.loads(text), str(path))
+        except (json.JSONDecodeError, RecursionError) as error:
             raise LogFormatError("schema", str(path), f"could not be read ({error})") from None
 
 
@@ -106,29 +109,19 @@ def builtin_schema(name: str) -> LogSchema:
     return LogSchema.from_file(path)
 
 
-MAX_LOG_BYTES = 1 << 30  # a log file is at most 1 GiB
+MAX_LOG_BYTES = 1 << 30  # a log file is at most 1 GiB (cmmsd.io.bounded.LIMITS["log"])
 MAX_ELEMENTS = 50_000_000  # one mapped variable holds at most 5e7 numbers (400 MB)
 
 
 def check_log_file(path: Path) -> int:
     """Refuse what is not a regular file of a bounded size before any byte is read (a
     device or a FIFO given as a log would be read forever); returns the size [bytes]."""
-    try:
-        status = path.stat()
-    except OSError:
-        raise LogFormatError("log", str(path), "does not exist") from None
-    import stat
+    from .bounded import check_input_file
 
-    if not stat.S_ISREG(status.st_mode):
-        raise LogFormatError("log", str(path), "is not a regular file (a folder, device or "
-                             "FIFO); give the log file itself")
-    if status.st_size == 0:
+    size = check_input_file(path, "log", name="log", error=LogFormatError)
+    if size == 0:
         raise LogFormatError("log", str(path), "is empty")
-    if status.st_size > MAX_LOG_BYTES:
-        raise LogFormatError("log", str(path), f"is {status.st_size / 2**30:.1f} GiB; logs are "
-                             f"read whole and may be at most {MAX_LOG_BYTES / 2**30:g} GiB "
-                             "(split the record)")
-    return status.st_size
+    return size
 
 
 def _check_elements(path: Path, name: str, shape: tuple[int, ...]) -> None:
@@ -146,26 +139,7 @@ def _read_columns(path: Path, wanted: set[str] | None = None) -> dict[str, np.nd
     suffix = path.suffix.lower()
     check_log_file(path)
     if suffix == ".csv":
-        import csv
-
-        try:
-            with open(path, newline="", encoding="utf-8") as handle:
-                rows = list(csv.reader(handle))
-        except UnicodeDecodeError as error:
-            raise LogFormatError("log", str(path), f"is not UTF-8 text ({error.reason} at byte "
-                                 f"{error.start})") from None
-        except csv.Error as error:
-            raise LogFormatError("log", str(path), f"is not a CSV table ({error})") from None
-        if len(rows) < 2:
-            raise LogFormatError("log", str(path), "has no data rows under its header")
-        header = [h.strip() for h in rows[0]]
-        try:
-            values = np.array([[float(x) for x in row] for row in rows[1:] if row], dtype=float)
-        except ValueError as error:
-            raise LogFormatError("log", str(path), f"has a non-numeric cell ({error})") from None
-        if values.ndim != 2 or values.shape[1] != len(header):
-            raise LogFormatError("log", str(path), "has rows of different lengths")
-        return {name: values[:, i] for i, name in enumerate(header)}
+        return _read_csv(path)
     if suffix == ".mat":
         import scipy.io
 
@@ -195,6 +169,55 @@ def _read_columns(path: Path, wanted: set[str] | None = None) -> dict[str, np.nd
     if suffix in (".h5", ".hdf5"):
         return _read_hdf5(path, wanted)
     raise LogFormatError("log", str(path), "must be .csv, .mat or .h5/.hdf5")
+
+
+CSV_HEAD_BYTES = 64 << 10  # the header line must end within the first 64 KiB
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    """A CSV log's columns, every cell a number (pyarrow's parser: a 100 MB log in about
+    a second, in memory about the size of its numbers). The first 64 KiB are looked at
+    first: a NUL byte (a sparse or binary file) or no line break there is refused before
+    the rest is read."""
+    import csv
+
+    import pyarrow as pa
+    import pyarrow.csv as arrow_csv
+
+    with open(path, "rb") as handle:  # a regular file: check_log_file said so
+        head = handle.read(CSV_HEAD_BYTES)
+    if b"\0" in head:
+        raise LogFormatError("log", str(path), f"holds a NUL byte at {head.index(0)}: not a "
+                             "CSV text file")
+    if b"\n" not in head:
+        raise LogFormatError("log", str(path), "has no line break in its first "
+                             f"{CSV_HEAD_BYTES >> 10} KiB: not a CSV table")
+    first = head.split(b"\n", 1)[0].rstrip(b"\r")
+    try:
+        header = [h.strip() for h in next(csv.reader([first.decode("utf-8")]))]
+    except UnicodeDecodeError as error:
+        raise LogFormatError("log", str(path), f"is not UTF-8 text ({error.reason} at byte "
+                             f"{error.start})") from None
+    except (csv.Error, StopIteration) as error:
+        raise LogFormatError("log", str(path), f"is not a CSV table ({error})") from None
+    duplicates = sorted({h for h in header if header.count(h) > 1})
+    if duplicates or not all(header):
+        raise LogFormatError("log", str(path), f"has a header with an empty or repeated "
+                             f"column name ({duplicates or header})")
+    options = arrow_csv.ConvertOptions(column_types={h: pa.float64() for h in header},
+                                       null_values=[], quoted_strings_can_be_null=False)
+    try:
+        table = arrow_csv.read_csv(path, read_options=arrow_csv.ReadOptions(
+            column_names=header, skip_rows=1), convert_options=options)
+    except pa.ArrowInvalid as error:
+        text = str(error).splitlines()[0][:200]
+        what = ("has rows of different lengths" if "columns, got" in text else
+                "has a non-numeric cell" if "conversion error" in text else
+                "is not a CSV table")
+        raise LogFormatError("log", str(path), f"{what} ({text})") from None
+    if table.num_rows < 1:
+        raise LogFormatError("log", str(path), "has no data rows under its header")
+    return {name: table.column(name).to_numpy() for name in header}
 
 
 def _read_hdf5(path: Path, wanted: set[str] | None = None) -> dict[str, np.ndarray]:

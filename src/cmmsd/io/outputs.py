@@ -54,9 +54,11 @@ class OutputFolder:
 
 def read_manifest(folder: str | os.PathLike[str]) -> dict | None:
     """The folder's manifest, or None when it has none (or an unreadable one)."""
+    from .bounded import read_text
+
     try:
-        data = json.loads((Path(folder) / MANIFEST).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
+        data = json.loads(read_text(Path(folder) / MANIFEST, "manifest"))
+    except (OSError, ValueError, RecursionError):  # InputFileError is a ValueError
         return None
     return data if isinstance(data, dict) and isinstance(data.get("kind"), str) else None
 

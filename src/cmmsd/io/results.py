@@ -55,4 +55,6 @@ def json_text(summary: dict) -> str:
 
 
 def read_results(source: str | os.PathLike[str]) -> dict:
-    return json.loads(Path(source).read_text(encoding="utf-8"))
+    from .bounded import read_text
+
+    return json.loads(read_text(source, "results"))

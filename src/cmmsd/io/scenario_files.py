@@ -248,12 +248,12 @@ def file_seed(data: dict, origin: str, keys: set[str], error=ScenarioFileError) 
 
 
 def read_toml(path: str | os.PathLike[str]) -> dict:
+    from .bounded import read_bytes
+
     path = Path(path)
+    data = read_bytes(path, "scenario", name="scenario file", error=ScenarioFileError)
     try:
-        with open(path, "rb") as handle:
-            return tomllib.load(handle)
-    except FileNotFoundError:
-        raise ScenarioFileError("scenario file", str(path), "does not exist") from None
+        return tomllib.loads(data.decode("utf-8"))
     except tomllib.TOMLDecodeError as error:
         raise ScenarioFileError(str(path), "TOML", f"does not parse ({error})") from None
     except UnicodeDecodeError as error:

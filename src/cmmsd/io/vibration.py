@@ -86,8 +86,11 @@ def _fail(path: Path, what: object, allowed: str) -> VibrationFormatError:
 
 def _text_table(path: Path) -> tuple[list[str] | None, np.ndarray, str]:
     """The header (None without one), the numbers and the delimiter of a text table."""
+    from .bounded import read_bytes
+
+    data = read_bytes(path, "vibration text", name=str(path), error=VibrationFormatError)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = data.decode("utf-8")
     except UnicodeDecodeError as error:
         raise _fail(path, f"byte {error.start}", "must be UTF-8 text (a CSV or whitespace "
                     "table)") from None

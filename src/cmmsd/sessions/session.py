@@ -296,9 +296,12 @@ RECONFIGURABLE = frozenset({"log_schema", "schema_document", "bandwidth", "a_max
 
 def read_schema_document(path: str | os.PathLike[str]) -> dict:
     """A log schema file's content, validated (:class:`LogSchema`)."""
+    from ..io.bounded import read_text
+
+    text = read_text(path, "schema", name="schema", error=SessionError)
     try:
-        document = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        document = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as error:
         raise SessionError("schema", str(path), f"could not be read ({error})") from None
     LogSchema.from_dict(document, str(path))
     return document
@@ -366,18 +369,23 @@ def save(session: Session) -> Path:
 
 
 def _recorded_digest(path: Path) -> str | None:
+    from ..io.bounded import read_text
+
     try:
-        return json.loads(path.read_text(encoding="utf-8")).get("sha256")
-    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+        return json.loads(read_text(path, "state", error=SessionError)).get("sha256")
+    except (OSError, ValueError, AttributeError, RecursionError):  # SessionError included
         return None
 
 
 def _parse(path: Path) -> dict:
+    from ..io.bounded import read_text
+
+    text = read_text(path, "state", name=str(path), error=SessionError)
     try:
-        document = json.loads(path.read_text(encoding="utf-8"))
+        document = json.loads(text)
         payload = document["payload"]
         recorded = document["sha256"]
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as error:
+    except (json.JSONDecodeError, KeyError, TypeError, RecursionError) as error:
         raise SessionError(str(path), "unreadable", f"is not a session state ({error})") from None
     if _digest(payload) != recorded:
         raise SessionError(str(path), "checksum mismatch", "is corrupted (its SHA-256 does not "
@@ -579,9 +587,12 @@ def _tidy(session: Session) -> None:
             leftover.unlink()
     parameters = session.folder / "parameters.json"
     if parameters.exists():
+        from ..io.bounded import read_text
+
         try:
-            recorded = json.loads(parameters.read_text(encoding="utf-8")).get("state_sha256")
-        except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+            recorded = json.loads(read_text(parameters, "session file",
+                                            error=SessionError)).get("state_sha256")
+        except (OSError, ValueError, AttributeError, RecursionError):
             recorded = None
         if recorded != session.seen:
             write_parameters(session)

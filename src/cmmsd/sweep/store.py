@@ -21,6 +21,7 @@ import re
 from pathlib import Path
 
 from ..io.atomic import atomic_path, write_text
+from ..io.bounded import read_text
 from ..io.confined import subfolder
 from .spec import Sweep, SweepSpecError
 from .worker import VERSION_COLUMNS
@@ -63,8 +64,9 @@ class ResultStore:
         marker = self.folder / "sweep.json"
         if marker.exists():
             try:
-                recorded = json.loads(marker.read_text(encoding="utf-8"))["digest"]
-            except (OSError, ValueError, KeyError) as error:
+                recorded = json.loads(read_text(marker, "manifest", name="sweep.json",
+                                                error=SweepSpecError))["digest"]
+            except (OSError, ValueError, KeyError, TypeError) as error:
                 raise SweepSpecError("out", str(self.folder),
                                      f"holds an unreadable sweep.json ({error})") from None
             if recorded != sweep.digest:
