@@ -71,20 +71,26 @@ class DiscreteSystem:
 
 
 def plant_with_drive(chain: Chain, period: float, actuator: Actuator = Actuator(),
-                     viscous: float = 0.0) -> DiscreteSystem:
+                     viscous: float = 0.0,
+                     accelerometer_bandwidth: float = math.inf) -> DiscreteSystem:
     """The sampled plant from the force command to the measurements ``(x_1, a_2..a_N)``.
 
-    States: ``(x_1..x_N, v_1..v_N[, F][, u_pending])``; ``F`` is the force of a current
-    loop with a lag, ``u_pending`` the command of the previous sample when the drive
-    computes one sample late. ``viscous`` [N s/m] is the motor's viscous friction."""
+    States: ``(x_1..x_N, v_1..v_N[, F][, f_2..f_N][, u_pending])``; ``F`` is the force of
+    a current loop with a lag, ``f_i`` the accelerometers' first-order low-passes of
+    ``accelerometer_bandwidth`` [Hz] (as :class:`cmmsd.sim.Sensors` models them: then
+    they are what is measured), ``u_pending`` the command of the previous sample when
+    the drive computes one sample late. ``viscous`` [N s/m] is the motor's viscous
+    friction."""
     if not isinstance(chain, Chain):
         raise ControlError("chain", chain, "must be a cmmsd.model.Chain")
-    ad, bd, c = _sampled_plants(np.array([chain.masses]), chain, period, actuator, viscous)
+    ad, bd, c = _sampled_plants(np.array([chain.masses]), chain, period, actuator, viscous,
+                                accelerometer_bandwidth)
     return DiscreteSystem(ad[0], bd[0], c[0], np.zeros((chain.n_masses, 1)), period)
 
 
 def _sampled_plants(masses: np.ndarray, chain: Chain, period: float, actuator: Actuator,
-                    viscous: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    viscous: float, accelerometer_bandwidth: float = math.inf
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(Ad, Bd, C)`` of :func:`plant_with_drive` for plants that differ from ``chain``
     only in their masses, ``masses (P, N)``: one batched matrix exponential (the same
     Pade approximant per matrix, so each plant's matrices are those of its own call)."""
@@ -111,12 +117,26 @@ def _sampled_plants(masses: np.ndarray, chain: Chain, period: float, actuator: A
         a_full = a
         b_full = np.zeros((p, nz, 1))
         b_full[:, n, 0] = m_inv[:, 0]
+    filtered = math.isfinite(accelerometer_bandwidth) and n > 1
+    if filtered:  # f_i' = w (a_i - f_i): the loads' accelerations through the low-pass
+        w = 2.0 * math.pi * accelerometer_bandwidth
+        core = nz
+        nz = core + n - 1
+        grown = np.zeros((p, nz, nz))
+        grown[:, :core, :core] = a_full
+        grown[:, core:, :2 * n] = w * a[:, n + 1:, :]
+        grown[:, core:, core:] = -w * np.eye(n - 1)
+        a_full = grown
+        b_full = np.concatenate((b_full, np.zeros((p, n - 1, 1))), axis=1)
     ad, bd = zoh(a_full, b_full, period)
     # measured at t_k: the motor position and the load accelerations, which depend on
-    # positions and velocities only (the drive's force acts on mass 1)
+    # positions and velocities only (the drive's force acts on mass 1), or their filters
     c = np.zeros((p, n, nz))
     c[:, 0, 0] = 1.0
-    c[:, 1:, :2 * n] = a[:, n + 1:, :]
+    if filtered:
+        c[:, 1:, nz - (n - 1):] = np.eye(n - 1)
+    else:
+        c[:, 1:, :2 * n] = a[:, n + 1:, :]
     if actuator.computation_delay:
         ad2 = np.zeros((p, nz + 1, nz + 1))
         ad2[:, :nz, :nz] = ad
@@ -206,10 +226,11 @@ def _series(plant: DiscreteSystem, law: DiscreteSystem, sign: float) -> Discrete
 
 def loop_at_force(chain: Chain, controller: AccelerationFeedback | CascadeController,
                   period: float, actuator: Actuator = Actuator(), viscous: float = 0.0,
-                  *, open_position_loop: bool = False) -> DiscreteSystem:
+                  *, open_position_loop: bool = False,
+                  accelerometer_bandwidth: float = math.inf) -> DiscreteSystem:
     """The return ratio ``L`` broken at the force command: inject a force, and ``L``
     is minus what the controller sends back (the loop is ``u = u_in - L u``)."""
-    plant = plant_with_drive(chain, period, actuator, viscous)
+    plant = plant_with_drive(chain, period, actuator, viscous, accelerometer_bandwidth)
     law = controller_system(controller, chain.n_masses, period,
                             open_position_loop=open_position_loop)
     loop = _series(plant, law, -1.0)
@@ -266,16 +287,19 @@ def _check_cascade(controller) -> None:
 
 def closed_loop_matrix(chain: Chain, controller: AccelerationFeedback | CascadeController,
                        period: float, actuator: Actuator = Actuator(),
-                       viscous: float = 0.0) -> np.ndarray:
+                       viscous: float = 0.0,
+                       accelerometer_bandwidth: float = math.inf) -> np.ndarray:
     """``A_cl`` of the sampled loop (measure at t_k, compute, hold, advance exactly):
-    state ``(plant with drive, controller)``."""
-    loop = loop_at_force(chain, controller, period, actuator, viscous)
+    state ``(plant with drive[, accelerometer filters], controller)``."""
+    loop = loop_at_force(chain, controller, period, actuator, viscous,
+                         accelerometer_bandwidth=accelerometer_bandwidth)
     return loop.a - loop.b @ loop.c
 
 
 def closed_loop_matrices(chain: Chain, masses, controller: AccelerationFeedback |
                          CascadeController, period: float, actuator: Actuator = Actuator(),
-                         viscous: float = 0.0) -> np.ndarray:
+                         viscous: float = 0.0,
+                         accelerometer_bandwidth: float = math.inf) -> np.ndarray:
     """``A_cl`` of :func:`closed_loop_matrix` for many plants at once, ``(P, n, n)``: the
     chain's springs and dampers with each row of ``masses (P, N)`` [kg], under one
     controller. Built in one batch (one matrix exponential call, stacked products),
@@ -288,7 +312,8 @@ def closed_loop_matrices(chain: Chain, masses, controller: AccelerationFeedback 
             or np.any(masses <= 0):
         raise ControlError("masses", masses.tolist() if masses.size < 20 else masses.shape,
                            f"must be finite masses > 0 kg, shape (P, {n})")
-    ad, bd, c = _sampled_plants(masses, chain, period, actuator, viscous)
+    ad, bd, c = _sampled_plants(masses, chain, period, actuator, viscous,
+                                accelerometer_bandwidth)
     law = controller_system(controller, n, period)
     p, n_p = ad.shape[:2]
     n_c = law.a.shape[0]

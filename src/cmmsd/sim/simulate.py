@@ -20,6 +20,7 @@ from ..trajectory import Move, Path, ShapedMove
 from ..validation import finite_array, positive
 from . import kernels, modal
 from ..model import Actuator
+from .loop_stability import loop_spectral_radius, warn_if_unstable
 from .sensors import Sensors
 from .trial import Trial
 
@@ -311,6 +312,9 @@ def simulate(
                        force, motor_force, force_measured, stuck, reference_signals),
         metrics)
     _raise_for_status(status, stop, ts, controller, parameter_map, map_coordinate)
+    radius = None if parameter_map is not None else loop_spectral_radius(
+        chain, controller, ts, actuator, sensors.accelerometer_bandwidth, friction.viscous)
+    warn_if_unstable(radius, "simulate")
     return Trial(
         period=ts,
         reference_position=reference_signals[:, 0], reference_velocity=reference_signals[:, 1],
@@ -319,6 +323,7 @@ def simulate(
         positions=positions, velocities=velocities, accelerations=accelerations,
         force=force, motor_force=motor_force, stuck=stuck,
         metrics={name: float(metrics[i]) for i, name in enumerate(METRIC_NAMES)},
+        spectral_radius=radius,
     )
 
 
@@ -531,10 +536,20 @@ class BatchResult:
     """Metrics of every trial, ``(n_trials,)`` each (names in METRIC_NAMES; times in s,
     overshoots and errors in m, force in N); ``inf`` for a time that never settled.
     ``in_modes[i]``: trial i was stepped in its plant's modes (:mod:`cmmsd.sim.modal`),
-    not by the dense step."""
+    not by the dense step. ``spectral_radius[i]``: of trial i's sampled linear loop
+    (:mod:`cmmsd.sim.loop_stability`; NaN where there is no single linear loop);
+    ``diverging[i]``: it is 1 or more, so trial i's metrics are a transient of a
+    diverging loop, at any length."""
 
     metrics: dict[str, np.ndarray]
     in_modes: np.ndarray | None = None
+    spectral_radius: np.ndarray | None = None
+
+    @property
+    def diverging(self) -> np.ndarray:
+        if self.spectral_radius is None:
+            return np.zeros(self.n_trials, dtype=bool)
+        return self.spectral_radius >= 1.0
 
     @property
     def n_trials(self) -> int:
@@ -625,8 +640,16 @@ def simulate_batch(
                     acc_buffer, force_buffer, pool, kernel, all_metrics,
                     lockstep and engine == "compiled", step if engine == "compiled" else "dense",
                     in_modes)
+    radii = np.array([np.nan if r is None else r for r in (
+        loop_spectral_radius(spec.chain, spec.controller, ts, actuator,
+                             sensors.accelerometer_bandwidth, spec.friction.viscous)
+        for spec in specs)], dtype=float)
+    if np.any(radii >= 1.0):
+        worst = int(np.nanargmax(radii))
+        warn_if_unstable(float(radii[worst]), f"simulate_batch: {int(np.sum(radii >= 1.0))} of "
+                         f"{len(specs)} trials, the worst specs[{worst}]")
     return BatchResult({name: all_metrics[:, i].copy() for i, name in enumerate(METRIC_NAMES)},
-                       in_modes)
+                       in_modes, radii)
 
 
 def _plant_key(spec: TrialSpec) -> tuple:

@@ -32,6 +32,10 @@ class Trial:
         stuck: whether the motor mass was stuck by static friction at ``t_k``.
         metrics: the simulator's streaming metrics of the trial (see
             ``cmmsd.sim.METRIC_NAMES``), the same numbers a batch reports.
+        spectral_radius: of the sampled linear loop the trial ran
+            (:mod:`cmmsd.sim.loop_stability`); None where there is no single linear
+            loop (an open-loop force, hardening springs, a workspace map). 1 or more:
+            the trial is ``diverging``, its numbers a transient, at any length.
 
     Optional in either:
         workspace_positions: positions of the other axes logged with the trial, by
@@ -54,6 +58,12 @@ class Trial:
     stuck: np.ndarray | None = None
     metrics: dict[str, float] | None = None
     workspace_positions: dict[str, np.ndarray] | None = None
+    spectral_radius: float | None = None
+
+    @property
+    def diverging(self) -> bool:
+        """Whether the loop the trial ran is unstable (spectral radius >= 1)."""
+        return self.spectral_radius is not None and not self.spectral_radius < 1.0
 
     @property
     def n_samples(self) -> int:
