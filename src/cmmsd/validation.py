@@ -80,6 +80,35 @@ def float_tuple(
     return tuple(finite_float(f"{name}[{i}]", v, error) for i, v in enumerate(items))
 
 
+def real_array(name: str, value: object, error: type[ParameterError]) -> np.ndarray:
+    """``value`` as a float64 array of any shape, refusing what numpy cannot make one of
+    (text, objects, ragged nests, complex numbers, integers beyond the float range)."""
+    if isinstance(value, (str, bytes)) or value is None:
+        raise error(name, value, "must be numbers (an array or a number)")
+    if np.iscomplexobj(value):
+        raise error(name, value, "must be real numbers")
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError) as problem:
+        raise error(name, value, f"must be numbers ({problem})") from None
+
+
+def square_matrix(name: str, value: object, error: type[ParameterError]) -> np.ndarray:
+    """A finite square matrix of at least 1 x 1, as a float64 array."""
+    if isinstance(value, (str, bytes)):
+        raise error(name, value, "must be a square matrix of numbers")
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError) as problem:
+        raise error(name, value, f"must be a square matrix of numbers ({problem})") from None
+    if array.ndim != 2 or array.shape[0] != array.shape[1] or array.shape[0] == 0:
+        raise error(name, f"array of shape {array.shape}", "must be a square matrix (n, n), "
+                    "n >= 1")
+    if not np.all(np.isfinite(array)):
+        raise error(name, "(matrix)", "must be finite")
+    return array
+
+
 def finite_array(
     name: str,
     values: object,

@@ -138,6 +138,7 @@ def craft(session: Path, change) -> None:
     from cmmsd.sessions.session import _digest
 
     state_path = session / "state.json"
+    (session / "state.prev.json").unlink(missing_ok=True)  # no good state to fall back on
     document = json.loads(state_path.read_text())
     change(document["payload"]["applied"])
     document["sha256"] = _digest(document["payload"])
@@ -154,12 +155,13 @@ def _over_estimated_load(applied) -> None:  # twice the load, gains kept consist
 
 
 @pytest.mark.parametrize("change, message", [
-    (lambda a: a["masses"].__setitem__(1, math.nan), "controller.masses[1]=nan: must be finite"),
+    # caught by the state's own field checks, or by the export's re-validation
+    (lambda a: a["masses"].__setitem__(1, math.nan), "applied.masses[1]=nan"),
     (lambda a: a.__setitem__("derivative_gain", 1e308),
      "controller.derivative_gain=1e+308: must follow from the masses"),
     (lambda a: a["masses"].__setitem__(1, 1e300), "controller.masses[1]=1e+300: must be within"),
     (lambda a: a.__setitem__("bandwidth", 1e9), "controller.bandwidth=1000000000.0: must be in"),
-    (lambda a: a.__setitem__("jerk", -3.0), "controller.jerk=-3.0"),
+    (lambda a: a.__setitem__("jerk", -3.0), "applied.jerk=-3.0"),
     (lambda a: a.__setitem__("stability", "not checked"), "must say the session checked it"),
     (_over_estimated_load, "gives an unstable loop on the plant of masses"),
 ])

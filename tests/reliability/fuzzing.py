@@ -117,7 +117,7 @@ def api_cases():
          lambda s: bool(np.all(np.isfinite(s.amplitudes)) and np.all(np.isfinite(s.times)))),
         ("StabilityGuard", st.builds(
             lambda k, c, w, ts: (lambda: StabilityGuard(k, c, w, ts)), t, t, n, n),
-         lambda g: True),
+         lambda g: all(math.isfinite(x) and x > 0 for x in (g.bandwidth, g.period))),
         ("MarginRule", st.builds(lambda a, b, c, d: (lambda: MarginRule(a, b, c, d)), n, n, n, n),
          finite_fields),
         ("simulate", st.builds(
@@ -126,7 +126,9 @@ def api_cases():
         ("SessionSettings", st.builds(
             lambda m, s, r, b: (lambda: SessionSettings(prior_masses=m, prior_std=s,
                                                         measurement_std=r, change_budget=b)),
-            t, n, n, n), lambda s: True),
+            t, n, n, n), lambda s: all(math.isfinite(m) and m > 0 for m in s.prior_masses)
+         and all(math.isfinite(x) and x > 0 for x in (s.prior_std, s.measurement_std,
+                                                      s.change_budget))),
     ]
 
 
@@ -332,3 +334,208 @@ if __name__ == "__main__":  # pragma: no cover - bench/fuzz.py is the entry poin
     start = time.perf_counter()
     print(report(run_corpora(50, 60, 60, False, Path("/tmp/cmmsd-fuzz")),
                  time.perf_counter() - start))
+
+
+# the command line: every command's every argument given hostile values, one at a time,
+# into a valid command (run in one child process, each case timed by an alarm)
+HOSTILE_NUMBERS = ["nan", "inf", "-inf", "1e400", "-1", "abc", "", "1e-400", "0x10",
+                   "99999999999999999999999"]
+HOSTILE_CHOICES = ["bogus", "", "IDEAL"]
+HOSTILE_INPUTS = ["{fifo}", "/dev/zero", "/dev/null", "{tmp}", "{tmp}/missing.csv",
+                  "{tmp}/garbage.bin", "{tmp}/sparse.csv", "{tmp}/afile"]
+HOSTILE_OUTPUTS = ["/dev/zero", "{fifo}", "{tmp}/afile", "/proc/cmmsd-no-such/x"]
+HOSTILE_NAMES = ["bogus", "", "../../etc/passwd", "x" * 5000]
+
+
+def cli_corpus() -> list[list[str]]:
+    """Hostile command lines: for each command, a valid base, and each of its arguments
+    replaced by the hostile values of its kind ({tmp}, {fifo}: filled in per run)."""
+    def variants(base: list[str], option: str, values: list[str]) -> list[list[str]]:
+        out = []
+        for value in values:
+            if option.startswith("@"):  # a positional at that index of the base
+                index = int(option[1:])
+                out.append(base[:index] + [value] + base[index + 1:])
+            elif option in base:
+                i = base.index(option)
+                out.append(base[:i + 1] + [value] + base[i + 2:])
+            else:
+                out.append(base + [option, value])
+        return out
+
+    vibration = "{tmp}/vibration.csv"
+    log, schema = "{tmp}/log.csv", "{tmp}/schema.json"
+    commands = {
+        ("reproduce", "--quick", "--out", "{tmp}/r"): {
+            "--seed": HOSTILE_NUMBERS, "--scenario": HOSTILE_INPUTS,
+            "--drive": HOSTILE_CHOICES, "--out": HOSTILE_OUTPUTS},
+        ("simulate", "--scenario", "paper-axis", "--out", "{tmp}/s"): {
+            "--seed": HOSTILE_NUMBERS, "--scenario": HOSTILE_INPUTS, "--out": HOSTILE_OUTPUTS},
+        ("shaper", "--kind", "zv", "--freq", "40", "--out", "{tmp}/sh"): {
+            "--kind": HOSTILE_CHOICES, "--freq": HOSTILE_NUMBERS,
+            "--damping": HOSTILE_NUMBERS, "--tolerance": HOSTILE_NUMBERS,
+            "--out": HOSTILE_OUTPUTS},
+        ("resonance", vibration, "--out", "{tmp}/res"): {
+            "@1": HOSTILE_INPUTS, "--axis": HOSTILE_CHOICES, "--period": HOSTILE_NUMBERS,
+            "--column": HOSTILE_NAMES, "--input-column": HOSTILE_NAMES,
+            "--schema": HOSTILE_INPUTS, "--scale": HOSTILE_NUMBERS,
+            "--fmin": HOSTILE_NUMBERS, "--fmax": HOSTILE_NUMBERS,
+            "--modes": HOSTILE_NUMBERS, "--model": HOSTILE_CHOICES, "--out": HOSTILE_OUTPUTS},
+        ("calibrate", vibration, "--out", "{tmp}/cal"): {
+            "@1": HOSTILE_INPUTS, "--axis": HOSTILE_CHOICES, "--period": HOSTILE_NUMBERS,
+            "--column": HOSTILE_NAMES, "--schema": HOSTILE_INPUTS,
+            "--scale": HOSTILE_NUMBERS, "--fmin": HOSTILE_NUMBERS, "--fmax": HOSTILE_NUMBERS,
+            "--modes": HOSTILE_NUMBERS, "--model": HOSTILE_CHOICES,
+            "--tolerance": HOSTILE_NUMBERS, "--ei-definition": HOSTILE_CHOICES,
+            "--vibration-margin": HOSTILE_NUMBERS, "--distance": HOSTILE_NUMBERS,
+            "--acceleration": HOSTILE_NUMBERS, "--out": HOSTILE_OUTPUTS},
+        ("export", "paper-axis", "--target", "c", "--out", "{tmp}/ex"): {
+            "@1": HOSTILE_INPUTS, "--target": HOSTILE_CHOICES, "--out": HOSTILE_OUTPUTS,
+            "--precision": HOSTILE_CHOICES, "--distance": HOSTILE_NUMBERS,
+            "--v-max": HOSTILE_NUMBERS, "--a-max": HOSTILE_NUMBERS,
+            "--shaper": HOSTILE_INPUTS},
+        ("export", "{tmp}/session", "--target", "st", "--out", "{tmp}/exs", "--distance",
+         "0.9", "--v-max", "2"): {
+            "--distance": HOSTILE_NUMBERS, "--v-max": HOSTILE_NUMBERS,
+            "--a-max": HOSTILE_NUMBERS, "--start": HOSTILE_NUMBERS,
+            "--force-limit": HOSTILE_NUMBERS, "--drive": HOSTILE_CHOICES},
+        ("learn", "{tmp}/new-session", log, "--schema", schema, "--masses", "2",
+         "--prior-masses", "100", "10"): {
+            "@1": HOSTILE_INPUTS, "@2": HOSTILE_INPUTS, "--schema": HOSTILE_INPUTS,
+            "--masses": HOSTILE_NUMBERS, "--prior-masses": HOSTILE_NUMBERS,
+            "--bandwidth-hz": HOSTILE_NUMBERS, "--a-max": HOSTILE_NUMBERS,
+            "--stiffness": HOSTILE_NUMBERS, "--damping": HOSTILE_NUMBERS},
+        ("learn", "{tmp}/new-session-2", log, "--settings", "x.toml"): {
+            "--settings": HOSTILE_INPUTS},
+        ("session", "show", "{tmp}/session"): {"@2": HOSTILE_INPUTS},
+        ("session", "history", "{tmp}/session"): {"@2": HOSTILE_INPUTS},
+        ("sweep", "{tmp}/sweep.toml", "--out", "{tmp}/sw"): {
+            "@1": HOSTILE_INPUTS, "--out": HOSTILE_OUTPUTS, "--scheduler": HOSTILE_NAMES,
+            "--workers": HOSTILE_NUMBERS},
+        ("scenario", "show", "paper-axis"): {"@2": HOSTILE_NAMES},
+        ("scenario", "check", "{tmp}/afile"): {"@2": HOSTILE_INPUTS},
+    }
+    corpus = []
+    for base, options in commands.items():
+        for option, values in options.items():
+            corpus += variants(list(base), option, values)
+    return corpus
+
+
+CLI_HARNESS = """
+import contextlib, io, json, os, signal, sys, time
+os.chdir(sys.argv[1])
+from cmmsd.cli import main
+
+class Hang(BaseException):
+    pass
+
+def alarm(*_):
+    raise Hang()
+
+signal.signal(signal.SIGALRM, alarm)
+for line in sys.stdin:
+    argv = json.loads(line)
+    err = io.StringIO()
+    signal.setitimer(signal.ITIMER_REAL, float(sys.argv[2]))
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = main(argv)
+    except Hang:
+        code = "hang"
+    except SystemExit as stop:
+        code = stop.code
+    except BaseException as error:
+        code = "exception"
+        err.write("Traceback: " + type(error).__name__ + ": " + str(error)[:300])
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    print(json.dumps({"code": code, "stderr": err.getvalue()[-600:]}), flush=True)
+"""
+
+
+def cli_folder(folder: Path) -> Path:
+    """The inputs the CLI corpus refers to: a FIFO, garbage, a sparse file, a vibration
+    record, a log, its schema, a learned session, a sweep file."""
+    import json
+
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "afile").write_text("a file where a folder is asked for")
+    (folder / "garbage.bin").write_bytes(bytes(range(256)) * 64)
+    with open(folder / "sparse.csv", "wb") as handle:
+        handle.truncate(4 << 30)
+    if not (folder / "fifo").exists():
+        os.mkfifo(folder / "fifo")
+    t = np.arange(4096) * 1e-3
+    signal_ = np.sin(2 * np.pi * 40 * t) * np.exp(-2 * t) \
+        + 0.01 * np.random.default_rng(0).standard_normal(t.size)
+    (folder / "vibration.csv").write_text("time,accel\n" + "".join(
+        f"{a:.6f},{b:.6f}\n" for a, b in zip(t, signal_)))
+    from cmmsd import AccelerationFeedback, Chain, plan_move, simulate
+    from cmmsd.io import write_log_csv
+    from cmmsd.io.export_files import log_schema_document
+    from cmmsd.io.catalog import robustness_sweep
+    from cmmsd.io.scenario_files import dumps_toml
+    from cmmsd.sim import Sensors
+
+    chain = Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    trial = simulate(chain, AccelerationFeedback.from_bandwidth((200.0, 40.0), 62.8),
+                     plan_move(0.9, 2.0, 4.0, 34.0), 2500, sensors=Sensors(),
+                     rng=np.random.default_rng(1))
+    write_log_csv(folder / "log.csv", trial)
+    (folder / "schema.json").write_text(json.dumps(log_schema_document(2, 1e-3)))
+    from cmmsd.cli import main
+
+    with open(os.devnull, "w") as quiet:
+        import contextlib
+
+        with contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
+            main(["learn", str(folder / "session"), str(folder / "log.csv"), "--schema",
+                  str(folder / "schema.json"), "--masses", "2", "--prior-masses", "100", "10",
+                  "--stiffness", "95000", "--damping", "80", "--a-max", "4"])
+    document = robustness_sweep(quick=True)
+    document["sweep"]["axes"] = document["sweep"]["axes"][:1]
+    document["sweep"]["axes"][0]["values"] = [0.0]
+    document["scenario"]["iterations"] = 1
+    (folder / "sweep.toml").write_text(dumps_toml(document))
+    return folder
+
+
+def cli_outcomes(corpus: list[list[str]], folder: Path, seconds: float = 120.0) -> Counter:
+    """Each case of ``corpus`` run by ``cmmsd.cli.main`` in one child process: ``typed``
+    (exit 2 with a ``cmmsd: error:`` line, or argparse's usage error), ``ok`` (exit 0, or
+    3: a learning update refused as designed), ``bare`` (a traceback or another exit),
+    ``hang`` (over ``seconds``)."""
+    import json
+
+    cli_folder(folder)
+    lines = [json.dumps([a.replace("{tmp}", str(folder)).replace("{fifo}",
+                                                                 str(folder / "fifo"))
+                         for a in argv]) for argv in corpus]
+    completed = subprocess.run([sys.executable, "-c", CLI_HARNESS, str(folder), str(seconds)],
+                               input="\n".join(lines) + "\n", capture_output=True, text=True,
+                               timeout=seconds * len(corpus) + 600)
+    counts: Counter = Counter()
+    details = []
+    for argv, line in zip(corpus, completed.stdout.splitlines()):
+        result = json.loads(line)
+        code, err = result["code"], result["stderr"]
+        if code == "hang":
+            outcome = "hang"
+        elif "Traceback" in err:
+            outcome = "bare"
+        elif code == 2 and "error:" in err:
+            outcome = "typed"
+        elif code in (0, 3):
+            outcome = "ok"
+        else:
+            outcome = "bare"
+        counts[outcome] += 1
+        if outcome in ("bare", "hang"):
+            details.append((argv, code, err[-300:]))
+    missing = len(corpus) - sum(counts.values())
+    if missing:  # the child died: what it did not answer counts as bare
+        counts["bare"] += missing
+        details.append((corpus[sum(counts.values()) - missing], "died",
+                        completed.stderr[-500:]))
+    counts.details = details  # type: ignore[attr-defined]
+    return counts

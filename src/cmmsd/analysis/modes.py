@@ -45,6 +45,8 @@ None, ``damping_reason`` says why and ``damping_bound`` is an upper bound.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import itertools
 import math
 from dataclasses import dataclass
@@ -77,6 +79,7 @@ class ResonanceError(ParameterError):
     """Invalid signal, spectrum or frequency range for resonance identification."""
 
 
+@checked_fields(ResonanceError)
 @dataclass(frozen=True, eq=False)
 class MeasuredSpectrum:
     """A spectrum to identify modes in.
@@ -193,6 +196,7 @@ class ModeFit:
     residual_std: float  # std of the log residuals [-]
 
 
+@checked(ResonanceError)
 def estimate_spectrum(signal: np.ndarray, period: float, excitation: np.ndarray | None = None,
                       segment_length: int | None = None, source: str = "signal"
                       ) -> MeasuredSpectrum:
@@ -403,6 +407,7 @@ def find_peaks(spectrum: MeasuredSpectrum, f_min: float, f_max: float, n_modes: 
     return sorted(chosen)
 
 
+@checked(ResonanceError)
 def identify_modes(spectrum: MeasuredSpectrum, *, f_min: float | None = None,
                    f_max: float | None = None, n_modes: int = 3, kind: str = "accelerance",
                    min_prominence: float = 2.0, peaks: list[int] | None = None) -> ModeFit:
@@ -418,8 +423,8 @@ def identify_modes(spectrum: MeasuredSpectrum, *, f_min: float | None = None,
     """
     if kind not in KINDS:
         raise ResonanceError("kind", kind, f"must be one of {KINDS}")
-    if isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 1:
-        raise ResonanceError("n_modes", n_modes, "must be an integer >= 1")
+    if isinstance(n_modes, bool) or not isinstance(n_modes, int) or not 1 <= n_modes <= 50:
+        raise ResonanceError("n_modes", n_modes, "must be an integer in [1, 50]")
     f, p = spectrum.frequencies, spectrum.power
     df = spectrum.bin_width
     low = float(f[f > 0][0]) if f_min is None else positive("f_min", f_min, ResonanceError)

@@ -13,6 +13,8 @@ such (``Mode.damping is None``, with the reason).
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 
 import numpy as np
@@ -30,6 +32,7 @@ __all__ = ["Mode", "ModeFit", "ResonanceError", "Spectrum", "default_band", "ide
            "identify_resonances", "spectrum"]
 
 
+@checked(ResonanceError)
 def spectrum(signal: np.ndarray, period: float, excitation: np.ndarray | None = None,
              segment_length: int | None = None) -> MeasuredSpectrum:
     """The Welch PSD (or H1 FRF with ``excitation``) with segments of ``segment_length``
@@ -41,6 +44,8 @@ def default_band(samples: int, period: float) -> tuple[float, float]:
     """The band a record supports: from the frequency whose eight bins fit in a quarter of
     the record (``32 / T``) to 0.8 of the Nyquist frequency [Hz]."""
     duration = samples * period
+    if not duration > 0:
+        raise ResonanceError("signal", f"{samples} samples", "must hold samples to analyse")
     return 32.0 / duration, 0.4 / period
 
 
@@ -63,6 +68,7 @@ def check_band(samples: int, period: float, f_min: float, f_max: float,
                              f"--fmin to {lowest:.3g} Hz or more, or record longer")
 
 
+@checked(ResonanceError)
 def identify_record(signal: np.ndarray, period: float, excitation: np.ndarray | None = None,
                     *, f_min: float | None = None, f_max: float | None = None,
                     n_modes: int = 3, kind: str = "accelerance", min_prominence: float = 2.0,
@@ -131,6 +137,7 @@ def _refine(spectra, period, samples, low, high, n_modes, kind, min_prominence, 
     return fit, spec
 
 
+@checked(ResonanceError)
 def identify_records(signals: list[np.ndarray], period: float,
                      excitations: list[np.ndarray | None] | None = None, *,
                      f_min: float | None = None, f_max: float | None = None, n_modes: int = 3,
@@ -162,6 +169,7 @@ def identify_records(signals: list[np.ndarray], period: float,
     return _refine(first, ts, shortest, low, high, n_modes, kind, min_prominence, compute)
 
 
+@checked(ResonanceError)
 def identify_resonances(signal: np.ndarray, period: float,
                         excitation: np.ndarray | None = None, *, f_min: float = 1.0,
                         f_max: float | None = None, n_modes: int = 3,

@@ -37,6 +37,8 @@ them.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 from dataclasses import dataclass, field
 
@@ -44,6 +46,7 @@ import numpy as np
 
 from ..analysis.modes import MeasuredSpectrum, ModeFit
 from ..errors import ParameterError
+from ..validation import finite_array
 from ..trajectory import design_shaper, minimum_time_move, plan_move
 from ..trajectory.limits import exact_jerk
 from ..trajectory.shapers import (EI_MAX_DAMPING, JerkRamp, Shaper, ShaperKind,
@@ -61,6 +64,7 @@ class CalibrationError(ParameterError):
     """Invalid settings of a calibration."""
 
 
+@checked_fields(CalibrationError)
 @dataclass(frozen=True)
 class ReferenceMove:
     """The move the costs are stated for: ``distance`` [m] at ``acceleration`` [m/s^2],
@@ -70,13 +74,15 @@ class ReferenceMove:
     acceleration: float = 5.0
 
     def __post_init__(self) -> None:
-        for name in ("distance", "acceleration"):
+        for name, most in (("distance", 100.0), ("acceleration", 1e4)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value) or value <= 0:
-                raise CalibrationError(name, value, "must be a finite number > 0")
+                    or not math.isfinite(value) or not 0 < value <= most:
+                raise CalibrationError(name, value, f"must be a number in (0, {most:g}] "
+                                       "(a machine axis's reference move, SI)")
 
 
+@checked_fields(CalibrationError)
 @dataclass(frozen=True)
 class CalibrationSettings:
     """What decides a calibration, stated in its report.
@@ -102,7 +108,10 @@ class CalibrationSettings:
 
     def __post_init__(self) -> None:
         if self.damping_range is not None:
-            low, high = self.damping_range
+            if len(self.damping_range) != 2:
+                raise CalibrationError("damping_range", self.damping_range,
+                                       "must be (low, high)")
+            low, high = (float(x) for x in self.damping_range)
             if not (math.isfinite(low) and math.isfinite(high) and 0 <= low <= high < 1):
                 raise CalibrationError("damping_range", self.damping_range,
                                        "must satisfy 0 <= low <= high < 1")
@@ -216,12 +225,21 @@ def _weights(spectrum: MeasuredSpectrum, fit: ModeFit) -> np.ndarray:
     return np.where(band & near, np.maximum(p - floor, 0.0), 0.0)
 
 
+@checked(CalibrationError)
 def remaining_vibration(candidate: Shaper | JerkRamp, frequencies: np.ndarray,
                         weights: np.ndarray, dampings) -> float:
     """R of the module's docstring: the power-weighted RMS of V at the worst damping."""
+    frequencies = finite_array("frequencies", frequencies, CalibrationError, shape=(None,))
+    weights = finite_array("weights", weights, CalibrationError,
+                           shape=(frequencies.size,))
+    dampings = finite_array("dampings", dampings, CalibrationError, shape=(None,))
+    if dampings.size == 0 or np.any(dampings < 0) or np.any(dampings >= 1):
+        raise CalibrationError("dampings", dampings.tolist(), "must be dampings in [0, 1)")
+    if np.any(weights < 0) or not np.any(weights > 0):
+        raise CalibrationError("weights", "(array)", "must be >= 0, at least one > 0")
     use = weights > 0
     f, w = frequencies[use], weights[use]
-    v = residual_vibration(candidate, f[:, None], np.asarray(dampings)[None, :]).max(axis=1)
+    v = residual_vibration(candidate, f[:, None], dampings[None, :]).max(axis=1)
     return float(math.sqrt(np.sum(w * v * v) / np.sum(w)))
 
 
@@ -255,6 +273,7 @@ def _design(name: str, frequency: float, damping: float, settings: CalibrationSe
     return design_shaper(name, frequency, z, settings.tolerance, settings.ei_definition)
 
 
+@checked(CalibrationError)
 def calibrate(spectrum: MeasuredSpectrum, fit: ModeFit,
               settings: CalibrationSettings = CalibrationSettings()) -> Calibration:
     """Tune every candidate to ``spectrum`` and recommend one (module docstring)."""
@@ -349,6 +368,7 @@ def calibrate(spectrum: MeasuredSpectrum, fit: ModeFit,
                        exact_jerk=exact, weights=weights, scan=scan)
 
 
+@checked(CalibrationError)
 def robustness(calibration: Calibration, errors: np.ndarray) -> dict[str, np.ndarray]:
     """Each candidate's R when the axis's frequencies are off by ``errors`` (fractions):
     the spectrum scaled in frequency, the candidate kept."""

@@ -9,6 +9,8 @@ derivative is meant. Its k_1, k_2 are PD gains, not spring stiffnesses.)
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +19,7 @@ from ..errors import ControlError
 from ..validation import float_tuple, finite_float, positive
 
 
+@checked_fields(ControlError)
 @dataclass(frozen=True)
 class AccelerationFeedback:
     """Controller (2) with the masses it believes in and its PD gains.

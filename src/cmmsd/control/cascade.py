@@ -19,6 +19,8 @@ engineer would accept, measured on the sampled loop.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 from dataclasses import dataclass
 
@@ -28,6 +30,7 @@ from ..errors import ControlError
 from ..validation import non_negative, positive
 
 
+@checked_fields(ControlError)
 @dataclass(frozen=True)
 class CascadeController:
     """P position loop around a PI velocity loop.

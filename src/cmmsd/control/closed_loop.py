@@ -5,6 +5,9 @@ under a controller; :mod:`cmmsd.control.loops` builds it and measures its margin
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+from ..errors import ControlError
+
 import numpy as np
 
 from ..model import Actuator, Chain
@@ -15,6 +18,7 @@ from .loops import closed_loop_matrix, loop_at_force
 __all__ = ["closed_loop_matrix", "feedforward_loop"]
 
 
+@checked(ControlError)
 def feedforward_loop(chain: Chain, controller: AccelerationFeedback | CascadeController,
                      period: float, actuator: Actuator = Actuator()
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

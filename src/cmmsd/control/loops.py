@@ -34,6 +34,8 @@ friction other than viscous are not part of these linear loops.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 from dataclasses import dataclass
 
@@ -43,12 +45,14 @@ import scipy.optimize
 
 from ..errors import ControlError
 from ..model import Actuator, Chain, zoh
+from ..validation import positive
 from .acceleration_feedback import AccelerationFeedback
 from .cascade import CascadeController
 
 N_FREQUENCIES = 4000
 
 
+@checked_fields(ControlError)
 @dataclass(frozen=True, eq=False)
 class DiscreteSystem:
     """``s+ = a s + b u``, ``y = c s + d u``, sampled every ``period`` [s]."""
@@ -58,6 +62,27 @@ class DiscreteSystem:
     c: np.ndarray
     d: np.ndarray
     period: float
+
+    def __post_init__(self) -> None:
+        a = square_matrix_of("a", self.a)
+        n = a.shape[0]
+        shapes = {"b": (n, None), "c": (None, n)}
+        arrays = {"a": a}
+        for name in ("b", "c", "d"):
+            array = np.asarray(getattr(self, name), dtype=float)
+            if array.ndim != 2 or not np.all(np.isfinite(array)):
+                raise ControlError(name, f"shape {array.shape}", "must be a finite matrix")
+            want = shapes.get(name)
+            if want is not None and any(w is not None and w != h
+                                        for w, h in zip(want, array.shape)):
+                raise ControlError(name, f"shape {array.shape}", f"must fit a ({n} states)")
+            arrays[name] = array
+        if arrays["d"].shape != (arrays["c"].shape[0], arrays["b"].shape[1]):
+            raise ControlError("d", f"shape {arrays['d'].shape}",
+                               "must be (outputs of c, inputs of b)")
+        for name, array in arrays.items():
+            object.__setattr__(self, name, array)
+        object.__setattr__(self, "period", positive("period", self.period, ControlError))
 
     def frequency_response(self, omega: np.ndarray) -> np.ndarray:
         """``(len(omega), n_outputs, n_inputs)`` complex response at ``z = e^{j w Ts}``,
@@ -70,6 +95,29 @@ class DiscreteSystem:
         return self.c @ x + self.d
 
 
+MAX_MASSES = 1000  # masses of a chain a loop is built for, at most
+
+
+def square_matrix_of(name: str, value) -> np.ndarray:
+    from ..validation import square_matrix
+
+    return square_matrix(name, value, ControlError)
+
+
+def _check_period(chain: Chain, period: float) -> float:
+    """A sampling period that represents the chain's fastest mode (w Ts < pi), as the
+    simulator requires: beyond it the sampled loop is not the machine's."""
+    ts = positive("period", period, ControlError)
+    w_max = chain.fastest_mode()
+    if w_max * ts >= math.pi:
+        raise ControlError("period", ts, f"too coarse for the chain's fastest mode "
+                           f"({w_max:.6g} rad/s); must be < pi / w_max = {math.pi / w_max:.6g} s")
+    if ts > 1e3:
+        raise ControlError("period", ts, "must be at most 1000 s")
+    return ts
+
+
+@checked(ControlError)
 def plant_with_drive(chain: Chain, period: float, actuator: Actuator = Actuator(),
                      viscous: float = 0.0,
                      accelerometer_bandwidth: float = math.inf) -> DiscreteSystem:
@@ -96,6 +144,7 @@ def _sampled_plants(masses: np.ndarray, chain: Chain, period: float, actuator: A
     Pade approximant per matrix, so each plant's matrices are those of its own call)."""
     if not isinstance(actuator, Actuator):
         raise ControlError("actuator", actuator, "must be a cmmsd.model.Actuator")
+    _check_period(chain, period)
     p, n = masses.shape
     m_inv = 1.0 / masses
     a = np.zeros((p, 2 * n, 2 * n))  # Chain.state_space, for every mass set at once
@@ -147,6 +196,7 @@ def _sampled_plants(masses: np.ndarray, chain: Chain, period: float, actuator: A
     return ad, bd, c
 
 
+@checked(ControlError)
 def controller_system(controller: AccelerationFeedback | CascadeController, n_masses: int,
                       period: float, *, open_position_loop: bool = False) -> DiscreteSystem:
     """The feedback part of a controller (references at rest): inputs
@@ -155,7 +205,9 @@ def controller_system(controller: AccelerationFeedback | CascadeController, n_ma
     With ``open_position_loop`` the cascade gets a second block of inputs: its position
     error (``x^d - x_1`` in operation) enters apart from the encoder, so that the
     position loop can be broken there; the velocity is still taken from ``x_1``."""
-    ts = period
+    ts = positive("period", period, ControlError)
+    if not 1 <= n_masses <= MAX_MASSES:
+        raise ControlError("n_masses", n_masses, f"must be in [1, {MAX_MASSES}]")
     if isinstance(controller, AccelerationFeedback):
         if len(controller.masses) != n_masses:
             raise ControlError("controller.masses", controller.masses,
@@ -224,6 +276,7 @@ def _series(plant: DiscreteSystem, law: DiscreteSystem, sign: float) -> Discrete
     return DiscreteSystem(a, b, c, d, plant.period)
 
 
+@checked(ControlError)
 def loop_at_force(chain: Chain, controller: AccelerationFeedback | CascadeController,
                   period: float, actuator: Actuator = Actuator(), viscous: float = 0.0,
                   *, open_position_loop: bool = False,
@@ -237,6 +290,7 @@ def loop_at_force(chain: Chain, controller: AccelerationFeedback | CascadeContro
     return DiscreteSystem(loop.a, loop.b[:, :1], loop.c, loop.d[:, :1], period)
 
 
+@checked(ControlError)
 def velocity_loop(chain: Chain, controller: CascadeController, period: float,
                   actuator: Actuator = Actuator(), viscous: float = 0.0) -> DiscreteSystem:
     """The cascade's velocity loop: broken at the force command with the position loop
@@ -246,6 +300,7 @@ def velocity_loop(chain: Chain, controller: CascadeController, period: float,
                          open_position_loop=True)
 
 
+@checked(ControlError)
 def position_loop(chain: Chain, controller: CascadeController, period: float,
                   actuator: Actuator = Actuator(), viscous: float = 0.0) -> DiscreteSystem:
     """The cascade's position loop, broken at the position error with the velocity loop
@@ -263,6 +318,7 @@ def position_loop(chain: Chain, controller: CascadeController, period: float,
     return DiscreteSystem(a, b, c, np.zeros((1, 1)), period)
 
 
+@checked(ControlError)
 def pd_loop(chain: Chain, controller: AccelerationFeedback, period: float,
             actuator: Actuator = Actuator(), viscous: float = 0.0) -> DiscreteSystem:
     """Acceleration feedback's PD loop (Theorem 1's ``m_1 s^2 + k_1 s + k_2``): broken at
@@ -285,6 +341,7 @@ def _check_cascade(controller) -> None:
         raise ControlError("controller", controller, "must be a CascadeController")
 
 
+@checked(ControlError)
 def closed_loop_matrix(chain: Chain, controller: AccelerationFeedback | CascadeController,
                        period: float, actuator: Actuator = Actuator(),
                        viscous: float = 0.0,
@@ -296,6 +353,7 @@ def closed_loop_matrix(chain: Chain, controller: AccelerationFeedback | CascadeC
     return loop.a - loop.b @ loop.c
 
 
+@checked(ControlError)
 def closed_loop_matrices(chain: Chain, masses, controller: AccelerationFeedback |
                          CascadeController, period: float, actuator: Actuator = Actuator(),
                          viscous: float = 0.0,
@@ -329,8 +387,13 @@ def closed_loop_matrices(chain: Chain, masses, controller: AccelerationFeedback 
     return a - b @ feedback
 
 
+@checked(ControlError)
 def spectral_radius(matrix: np.ndarray) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(matrix))))
+    """The largest modulus of the eigenvalues of a square matrix."""
+    from ..validation import square_matrix
+
+    return float(np.max(np.abs(np.linalg.eigvals(square_matrix("matrix", matrix,
+                                                                ControlError)))))
 
 
 def spectral_radii(matrices: np.ndarray) -> np.ndarray:
@@ -458,6 +521,7 @@ def crossover_frequencies(loop: DiscreteSystem) -> tuple[np.ndarray, np.ndarray]
     return _sweep(loop)[3:]
 
 
+@checked(ControlError)
 def margins(loop: DiscreteSystem, free_positions: int = 0) -> LoopMargins:
     """Margins of a SISO return ratio ``L`` (closed as ``u = u_in - L u``).
     ``free_positions``: eigenvalues at z = 1 that the loop leaves alone by design (a
@@ -500,6 +564,7 @@ def margins(loop: DiscreteSystem, free_positions: int = 0) -> LoopMargins:
         spectral_radius=radius)
 
 
+@checked(ControlError)
 def loop_figures(chain: Chain, controller: AccelerationFeedback | CascadeController,
                  period: float, actuator: Actuator = Actuator(),
                  viscous: float = 0.0) -> dict[str, LoopMargins]:

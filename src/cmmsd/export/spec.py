@@ -13,6 +13,8 @@ Pure: building one from a session reads no file (``cmmsd.io.export_files`` does)
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 import re
 from dataclasses import dataclass, field
@@ -36,6 +38,7 @@ class ExportError(ParameterError):
     """A source that cannot be exported as asked."""
 
 
+@checked_fields(ExportError)
 @dataclass(frozen=True)
 class CascadeExport:
     """One cascade baseline to export: its name (``pi-vff``), what it is, its gains."""
@@ -61,6 +64,7 @@ class CascadeExport:
         return self.name.replace("-", "_").upper()
 
 
+@checked_fields(ExportError)
 @dataclass(frozen=True)
 class ControllerExport:
     """Everything a generated controller holds (SI units).
@@ -273,6 +277,7 @@ def tuned_cascades(chain: Chain, period: float, drive: Actuator, rule: MarginRul
                  for name in BASELINES), rule.describe()
 
 
+@checked(ExportError)
 def export_from_paper_scenario(scenario, source: str, precision: str = "double",
                                cascades: bool = True,
                                shaping: Shaping | None = None) -> ControllerExport:
@@ -307,6 +312,7 @@ def export_from_paper_scenario(scenario, source: str, precision: str = "double",
                             move_description=_describe_move(move))
 
 
+@checked(ExportError)
 def export_from_session(parameters: dict, settings, period: float, *, source: str,
                         distance: float, v_max: float, a_max: float | None,
                         start: float = 0.0, force_limit: float = math.inf,

@@ -12,6 +12,8 @@ for learning a workspace map). Every error names the file and the column.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import json
 import math
 import os
@@ -28,6 +30,7 @@ class LogFormatError(ParameterError):
     """A log or a log schema that cannot be read as asked."""
 
 
+@checked_fields(LogFormatError)
 @dataclass(frozen=True)
 class SignalSpec:
     """Where one canonical signal is: column ``name``, multiplied by ``scale`` and, when
@@ -49,6 +52,7 @@ class SignalSpec:
                                  "must name a scalar variable of the file")
 
 
+@checked_fields(LogFormatError)
 @dataclass(frozen=True)
 class LogSchema:
     """How to read a log: the sampling ``period`` [s] (or None to take it from the
@@ -75,9 +79,28 @@ class LogSchema:
                                      "position_<coordinate>)")
         if self.period is None and self.time is None:
             raise LogFormatError("schema.period", None, "give the period or a time column")
+        if self.period is not None and not (isinstance(self.period, (int, float))
+                                            and not isinstance(self.period, bool)
+                                            and math.isfinite(self.period)
+                                            and 0 < self.period < 1):
+            raise LogFormatError("schema.period", self.period, "must be a sampling period in "
+                                 "(0, 1) s")
+        for name, value, low in (("sampling_tolerance", self.sampling_tolerance, 0.0),
+                                 ("plausible_speed", self.plausible_speed, 0.0)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value <= low:
+                raise LogFormatError(f"schema.{name}", value, "must be a finite number > 0")
+        if self.time is not None and (not isinstance(self.time, str) or not self.time):
+            raise LogFormatError("schema.time", self.time, "must be a column name")
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "schema") -> "LogSchema":
+        if not isinstance(data, dict):
+            raise LogFormatError(source, type(data).__name__, "must be a schema object "
+                                 "(a JSON object with 'signals')")
+        if not isinstance(data.get("signals"), dict):
+            raise LogFormatError(f"{source}: signals", data.get("signals"),
+                                 "must be an object of canonical signal -> column")
         try:
             signals = {key: SignalSpec(**value) if isinstance(value, dict) else SignalSpec(value)
                        for key, value in data["signals"].items()}
@@ -100,6 +123,7 @@ class LogSchema:
             raise LogFormatError("schema", str(path), f"could not be read ({error})") from None
 
 
+@checked(LogFormatError)
 def builtin_schema(name: str) -> LogSchema:
     """A schema that ships with cmmsd (``emps``: the EMPS benchmark's .mat files)."""
     path = Path(__file__).parent / "schemas" / f"{name}.json"
@@ -249,6 +273,7 @@ def _read_hdf5(path: Path, wanted: set[str] | None = None) -> dict[str, np.ndarr
                              f"({type(error).__name__}: {str(error)[:200]})") from None
 
 
+@checked(LogFormatError)
 def read_log(path: str | os.PathLike[str], schema: LogSchema) -> Trial:
     """Read one trial log into a :class:`Trial` (measured signals only)."""
     path = Path(path)
@@ -396,6 +421,7 @@ def _check_units(path: Path, schema: LogSchema, signals: dict[str, np.ndarray], 
                              "accelerates: a sign error (set a negative scale)")
 
 
+@checked(LogFormatError)
 def write_log_csv(path: str | os.PathLike[str], trial: Trial) -> Path:
     """Export a trial (simulated or read) as CSV in the canonical columns, atomically."""
     from .atomic import atomic_path

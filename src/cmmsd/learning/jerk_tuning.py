@@ -11,13 +11,16 @@ or drive a real machine, so long as it returns the trial and the move it followe
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from ..errors import LearningError
+from ..errors import LearningError, ParameterError
+from ..validation import float_tuple, positive
 from ..model import Chain
 from ..sim import Trial
 from ..trajectory import Move, jerk_for_mode
@@ -55,17 +58,26 @@ class IterationRecord:
     refused: str | None = None
 
 
+@checked(LearningError)
 def jerk_from_masses(masses: tuple[float, ...] | np.ndarray, stiffnesses: tuple[float, ...],
                      a_max: float) -> float:
     """Eq. (6) with the first flexible mode of the chain of these masses and the known
     stiffnesses; for two masses this is the paper's two-mass formula."""
-    chain = Chain(tuple(float(m) for m in masses), tuple(stiffnesses), (0.0,) * len(stiffnesses))
+    masses = float_tuple("masses", masses, LearningError, min_length=2)
+    stiffnesses = float_tuple("stiffnesses", stiffnesses, LearningError,
+                              length=len(masses) - 1)
+    positive("a_max", a_max, LearningError)
+    try:
+        chain = Chain(masses, stiffnesses, (0.0,) * len(stiffnesses))
+    except ParameterError as error:
+        raise LearningError(error.name, error.value, error.allowed) from None
     flexible = chain.natural_frequencies()[1:]
     if flexible.size == 0:
         raise LearningError("masses", masses, "need at least two masses to have a mode")
     return jerk_for_mode(a_max, float(flexible[0]))
 
 
+@checked(LearningError)
 def run_jerk_tuning(
     run_trial: Callable[[tuple[float, ...], float], tuple[Trial, Move]],
     estimator: "ModalMassEstimator | PaperFilter | PooledLearner",

@@ -22,8 +22,12 @@ are offered:
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 from dataclasses import dataclass
 from typing import Literal
+
+import math
 
 import numpy as np
 
@@ -65,15 +69,27 @@ class EstimatorState:
         return np.einsum("kij,klj->kil", self.factors, self.factors)
 
 
+MAX_SAMPLES = 10**8  # samples of one trial at most (10^5 s at 1 kHz)
+
+
+@checked(LearningError)
 def initial_state(n_samples: int, masses: tuple[float, ...] | np.ndarray,
                   covariance: np.ndarray) -> EstimatorState:
     """The same prior at every sample."""
-    m = np.asarray(masses, dtype=float)
-    p = np.asarray(covariance, dtype=float)
+    if n_samples < 1 or n_samples > MAX_SAMPLES:
+        raise LearningError("n_samples", n_samples, f"must be in [1, {MAX_SAMPLES}]")
+    m = finite_array("masses", masses, LearningError, shape=(None,))
+    if m.size == 0 or np.any(m <= 0):
+        raise LearningError("masses", m.tolist(), "must be at least one mass, each > 0 kg")
+    p = finite_array("covariance", covariance, LearningError, shape=(m.size, m.size))
+    if not np.allclose(p, p.T) or np.any(np.linalg.eigvalsh(0.5 * (p + p.T)) < 0):
+        raise LearningError("covariance", "(matrix)", "must be symmetric positive "
+                            "semi-definite")
     return EstimatorState.from_covariances(np.tile(m, (n_samples, 1)),
                                            np.tile(p, (n_samples, 1, 1)))
 
 
+@checked(LearningError)
 def kalman_update(state: EstimatorState, regressors: np.ndarray, observations: np.ndarray,
                   measurement_variance: float | np.ndarray, drift_covariance: np.ndarray,
                   form: UpdateForm = "square_root") -> EstimatorState:
@@ -91,10 +107,14 @@ def kalman_update(state: EstimatorState, regressors: np.ndarray, observations: n
     n_samples, n = m.shape
     a = finite_array("accelerations", regressors, LearningError, shape=(n_samples, n))
     h = finite_array("force", observations, LearningError, shape=(n_samples,))
-    r = np.broadcast_to(np.asarray(measurement_variance, dtype=float), (n_samples,))
-    if not np.all(r > 0):
-        raise LearningError("measurement_variance", measurement_variance, "must be > 0")
-    omega = np.asarray(drift_covariance, dtype=float)
+    variance = np.asarray(measurement_variance, dtype=float)
+    if variance.shape not in ((), (n_samples,)):
+        raise LearningError("measurement_variance", f"shape {variance.shape}",
+                            f"must be a scalar or ({n_samples},)")
+    r = np.broadcast_to(variance, (n_samples,))
+    if not np.all((r > 0) & np.isfinite(r)):
+        raise LearningError("measurement_variance", measurement_variance, "must be > 0, finite")
+    omega = finite_array("drift_covariance", drift_covariance, LearningError, shape=(n, n))
     innovation = h - np.einsum("ki,ki->k", a, m)
     if form == "square_root":
         phi = np.einsum("kji,kj->ki", s, a)  # S^T a
@@ -134,6 +154,7 @@ def _psd_root(matrix: np.ndarray) -> np.ndarray:
     return vectors * np.sqrt(np.clip(values, 0.0, None))
 
 
+@checked_fields(LearningError)
 class ModalMassEstimator:
     """The per-sample filter of Theorem 2 with its settings and its current state.
 
@@ -166,8 +187,11 @@ class ModalMassEstimator:
         for i, value in enumerate(drift):
             if not value >= 0.0:
                 raise LearningError(f"drift_std[{i}]", value, "must be >= 0 kg")
-        self.measurement_variance = positive("measurement_std", measurement_std,
-                                             LearningError) ** 2
+        measurement_std = positive("measurement_std", measurement_std, LearningError)
+        if not math.isfinite(measurement_std * measurement_std) or measurement_std < 1e-150:
+            raise LearningError("measurement_std", measurement_std, "must be within "
+                                "[1e-150, 1e150] (its square must be a float)")
+        self.measurement_variance = measurement_std * measurement_std
         self.drift_covariance = np.diag(np.square(drift))
         if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) \
                 or n_samples < 1:
@@ -195,9 +219,12 @@ class ModalMassEstimator:
         return self.state
 
 
+@checked(LearningError)
 def stop_stage_mean(masses: np.ndarray, time: np.ndarray, start: float, end: float) -> np.ndarray:
     """Step 2 of the Jerk Tuning Algorithm: the mean of the per-sample estimates over the
     stop stage ``start <= t <= end`` [s] (the deceleration of the move)."""
+    time = finite_array("time", time, LearningError, shape=(None,))
+    masses = finite_array("masses", masses, LearningError, shape=(time.size, None))
     window = (time >= start) & (time <= end)
     if not np.any(window):
         raise LearningError("stop stage", (start, end), "contains no sample of the trial")

@@ -9,6 +9,8 @@ it followed and returns the masses the controller and the planner use next.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import functools
 
 import dataclasses
@@ -16,6 +18,7 @@ import dataclasses
 import numpy as np
 
 from ..errors import LearningError
+from ..validation import finite_array, float_tuple, positive
 from ..sim import Trial
 from .kalman import ModalMassEstimator, stop_stage_mean
 from .pooled import FrictionTerms, PooledEstimator, identification_samples
@@ -23,6 +26,7 @@ from .regression import DEFAULT_CUTOFF, regression_signals
 from .screening import median_filter, window_counts
 
 
+@checked_fields(LearningError)
 class PaperFilter:
     """Eqs. (3)-(4) per sample, then the stop-stage mean (the paper's step 2)."""
 
@@ -54,6 +58,7 @@ def _chi2_gate(probability: float) -> float:
     return float(np.sqrt(scipy.stats.chi2.isf(probability, 1)))
 
 
+@checked_fields(LearningError)
 class PooledLearner:
     """All samples of a trial in one update of a :class:`PooledEstimator`.
 
@@ -70,7 +75,15 @@ class PooledLearner:
                  friction: FrictionTerms | None = FrictionTerms(deadband=1e-3),
                  friction_std: float = 1e3,
                  drift_std: float = 0.1, cutoff: float = DEFAULT_CUTOFF) -> None:
-        masses = np.asarray(initial_masses, dtype=float)
+        masses = np.array(float_tuple("initial_masses", initial_masses, LearningError,
+                                      min_length=1))
+        if np.any(masses <= 0):
+            raise LearningError("initial_masses", masses.tolist(), "must be masses > 0 kg")
+        spread = finite_array("mass_std", mass_std, LearningError, shape=(None,)) \
+            if np.ndim(mass_std) else np.array([positive("mass_std", mass_std, LearningError)])
+        if spread.size not in (1, masses.size) or np.any(spread <= 0):
+            raise LearningError("mass_std", mass_std, f"must be > 0 kg, one value or "
+                                f"{masses.size}")
         self.friction = friction
         self.cutoff = cutoff
         self.prior_masses = masses

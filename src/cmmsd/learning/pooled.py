@@ -15,7 +15,11 @@ central differences, edges dropped, every column low-passed and decimated.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 from dataclasses import dataclass
+
+import math
 
 import numpy as np
 import scipy.signal
@@ -27,6 +31,7 @@ from .regression import force_signal
 from .zero_phase import zero_phase_lowpass
 
 
+@checked_fields(LearningError)
 @dataclass(frozen=True)
 class FrictionTerms:
     """Which friction terms on the motor are estimated with the masses.
@@ -44,16 +49,21 @@ class FrictionTerms:
                                       ("offset", self.offset)) if on]
 
 
+@checked(LearningError)
 def observation_matrix(accelerations: np.ndarray, velocity: np.ndarray,
                        terms: FrictionTerms | None = None) -> tuple[np.ndarray, list[str]]:
     """``[a_1 .. a_N, (v_1), (sign v_1), (1)]`` and the names of its columns."""
-    a = np.atleast_2d(np.asarray(accelerations, dtype=float))
-    if a.shape[0] == 1 and a.shape[1] != 1:
-        a = a.T
+    a = np.asarray(accelerations, dtype=float)
+    if a.ndim == 1:
+        a = a[:, None]
+    a = finite_array("accelerations", a, LearningError, shape=(None, None))
+    if a.shape[0] == 0 or a.shape[1] == 0:
+        raise LearningError("accelerations", f"shape {a.shape}",
+                            "must be (samples, masses), neither empty")
     columns = [a[:, i] for i in range(a.shape[1])]
     names = [f"m{i + 1}" for i in range(a.shape[1])]
     if terms is not None:
-        v = np.asarray(velocity, dtype=float)
+        v = finite_array("velocity", velocity, LearningError, shape=(a.shape[0],))
         for name in terms.names():
             sliding = np.sign(v) * (np.abs(v) > terms.deadband)
             columns.append({"viscous": v, "coulomb": sliding, "offset": np.ones_like(v)}[name])
@@ -61,6 +71,7 @@ def observation_matrix(accelerations: np.ndarray, velocity: np.ndarray,
     return np.column_stack(columns), names
 
 
+@checked(LearningError)
 def identification_signals(trial: Trial, terms: FrictionTerms | None = None,
                            cutoff: float = 100.0, decimation: int = 10, drop: int = 49,
                            moving_only: bool = False, exclude: np.ndarray | None = None,
@@ -94,6 +105,10 @@ def identification_samples(trial: Trial, terms: FrictionTerms | None = None,
     fc = positive("cutoff", cutoff, LearningError)
     if fc >= 0.5 / trial.period:
         raise LearningError("cutoff", fc, f"must be below the Nyquist frequency {0.5 / trial.period} Hz")
+    if fc < 1.0 / (trial.n_samples * trial.period):
+        raise LearningError("cutoff", fc, "must be at least 1 / the trial's duration "
+                            f"({1.0 / (trial.n_samples * trial.period):.4g} Hz): a filter "
+                            "slower than the record cannot be designed")
     if isinstance(decimation, bool) or not isinstance(decimation, int) or decimation < 1:
         raise LearningError("decimation", decimation, "must be an integer >= 1")
     if trial.n_samples <= 2 * drop + 64 * decimation:
@@ -149,6 +164,7 @@ class PooledState:
         return dict(zip(self.names, (float(x) for x in self.mean)))
 
 
+@checked_fields(LearningError)
 class PooledEstimator:
     """Weighted least squares across trials, as a Kalman filter over trials.
 
@@ -178,7 +194,11 @@ class PooledEstimator:
             except np.linalg.LinAlgError:
                 raise LearningError("prior_information", "matrix",
                                     "must be symmetric positive definite") from None
-        self.measurement_variance = positive("measurement_std", measurement_std, LearningError) ** 2
+        measurement_std = positive("measurement_std", measurement_std, LearningError)
+        if not math.isfinite(measurement_std * measurement_std) or measurement_std < 1e-150:
+            raise LearningError("measurement_std", measurement_std, "must be within "
+                                "[1e-150, 1e150] (its square must be a float)")
+        self.measurement_variance = measurement_std * measurement_std
         drift = np.broadcast_to(np.asarray(drift_std, dtype=float), (p,))
         if np.any(drift < 0) or not np.all(np.isfinite(drift)):
             raise LearningError("drift_std", drift_std, "must be >= 0")
@@ -209,7 +229,16 @@ class PooledEstimator:
         return float(np.linalg.cond(self.state.information / np.outer(d, d)))
 
 
+@checked(LearningError)
 def relative_error(observation: np.ndarray, force: np.ndarray, parameters: np.ndarray) -> float:
     """``||y - X theta|| / ||y||``, the EMPS authors' relative error."""
+    force = finite_array("force", force, LearningError, shape=(None,))
+    observation = finite_array("observation", observation, LearningError,
+                               shape=(force.size, None))
+    parameters = finite_array("parameters", parameters, LearningError,
+                              shape=(observation.shape[1],))
+    scale = np.linalg.norm(force)
+    if not scale > 0:
+        raise LearningError("force", "all zeros", "must not be zero everywhere (it divides)")
     residual = force - observation @ parameters
-    return float(np.linalg.norm(residual) / np.linalg.norm(force))
+    return float(np.linalg.norm(residual) / scale)

@@ -10,6 +10,8 @@ removing the encoder's quantisation noise, which double differentiation amplifie
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import numpy as np
 
 from ..errors import LearningError
@@ -20,6 +22,7 @@ from .zero_phase import zero_phase_lowpass
 DEFAULT_CUTOFF = 25.0  # [Hz] above the flexible modes of interest, below quantisation noise
 
 
+@checked(LearningError)
 def regression_signals(trial: Trial, cutoff: float = DEFAULT_CUTOFF,
                        order: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(accelerations (n, N), force (n,))`` of ``u = a^T M`` for one trial.
@@ -35,6 +38,9 @@ def regression_signals(trial: Trial, cutoff: float = DEFAULT_CUTOFF,
         raise LearningError("cutoff", fc, f"must be below the Nyquist frequency {nyquist} Hz")
     if trial.n_samples < 64:
         raise LearningError("trial.n_samples", trial.n_samples, "must be >= 64 to filter")
+    if fc < 1.0 / (trial.n_samples * trial.period):
+        raise LearningError("cutoff", fc, "must be at least 1 / the trial's duration "
+                            f"({1.0 / (trial.n_samples * trial.period):.4g} Hz)")
     def smooth(x: np.ndarray) -> np.ndarray:
         return zero_phase_lowpass(order, fc, 1.0 / trial.period, x)
 

@@ -16,6 +16,8 @@ identified from a log with ``cmmsd resonance``).
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import functools
 import itertools
 import math
@@ -27,7 +29,7 @@ from ..control import AccelerationFeedback
 from ..control.loops import closed_loop_matrices, spectral_radii
 from ..errors import LearningError
 from ..model import Actuator, Chain
-from ..validation import float_tuple, non_negative, positive
+from ..validation import finite_array, float_tuple, non_negative, positive
 
 
 FULL_GRID_LIMIT = 343  # plants of the full grid (7 points on 3 masses)
@@ -56,6 +58,7 @@ def _box_steps(n: int, spread: float, points_per_mass: int) -> np.ndarray:
     return table
 
 
+@checked_fields(LearningError)
 @dataclass(frozen=True)
 class StabilityGuard:
     """Checks candidate masses before they are applied.
@@ -139,15 +142,25 @@ class StabilityGuard:
         (the box of :meth:`box_plants`, the ``accepted`` masses and every mass set in
         ``references``, such as a commissioning model drift cannot move) gives a stable
         loop."""
-        candidate = np.asarray(candidate, dtype=float)
-        if candidate.size != len(self.stiffnesses) + 1:
-            raise LearningError("candidate", candidate.tolist(),
-                                f"must have {len(self.stiffnesses) + 1} masses")
-        std = np.zeros_like(candidate) if std is None else np.asarray(std, dtype=float)
+        n = len(self.stiffnesses) + 1
+
+        def masses(name, value):
+            array = finite_array(name, value, LearningError, shape=(n,))
+            if np.any(array <= 0):
+                raise LearningError(name, array.tolist(), "must be masses > 0 kg")
+            return array
+
+        candidate = masses("candidate", candidate)
+        std = np.zeros_like(candidate) if std is None else finite_array(
+            "std", std, LearningError, shape=(n,))
+        if np.any(std < 0):
+            raise LearningError("std", std.tolist(), "must be >= 0 kg")
         plants = [candidate] + self.box_plants(candidate, std)
         if accepted is not None:
-            plants.append(np.asarray(accepted, dtype=float))
-        plants += [np.asarray(r, dtype=float) for r in references]
+            plants.append(masses("accepted", accepted))
+        if isinstance(references, (str, bytes, dict)) or not hasattr(references, "__iter__"):
+            raise LearningError("references", references, "must be a list of mass sets")
+        plants += [masses(f"references[{i}]", r) for i, r in enumerate(references)]
         limit = 1.0 - self.margin
         radii = self.spectral_radii(candidate, np.array(plants))
         failing = np.flatnonzero(~(radii < limit))

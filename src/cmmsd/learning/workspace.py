@@ -23,6 +23,8 @@ masses and a flag when the map is not sure enough there.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import itertools
 import math
 from dataclasses import dataclass
@@ -130,6 +132,7 @@ class MassEstimate:
     std: np.ndarray
 
 
+@checked_fields(LearningError)
 class MassMapLearner(PooledLearner):
     """The modal masses over the workspace, learned from position-tagged samples.
 
@@ -302,6 +305,7 @@ class MoveSchedule:
     trusted: bool
 
 
+@checked(LearningError)
 def schedule_move(learner: MassMapLearner, start, end, stiffnesses, a_max: float,
                   bandwidth: float, tolerance: float = 0.05) -> MoveSchedule:
     """The acceleration-feedback masses and the eq. (6) jerk of a move from ``start`` to

@@ -9,6 +9,8 @@ drive as a commissioning engineer meets it. The drive is part of what the machin
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 from dataclasses import dataclass
 
@@ -16,6 +18,7 @@ from ..errors import ModelError
 from ..validation import non_negative, positive, positive_or_inf
 
 
+@checked_fields(ModelError)
 @dataclass(frozen=True)
 class Actuator:
     """Attributes:

@@ -10,6 +10,8 @@ which is what makes Theorem 1 independent of them.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -20,6 +22,7 @@ from ..errors import ModelError
 from ..validation import float_tuple
 
 
+@checked_fields(ModelError)
 @dataclass(frozen=True)
 class Chain:
     """N masses in a chain, springs and dampers between neighbours, motor force on mass 1.
@@ -164,6 +167,7 @@ def _laplacian(values: tuple[float, ...], n: int) -> np.ndarray:
     return matrix
 
 
+@checked(ModelError)
 def two_mass_frequency(stiffness: float, load_mass: float, motor_mass: float) -> float:
     """The paper's two-mass natural frequency [rad/s] (Section IV):
     ``omega_m = sqrt(K / M_load) * sqrt(1 + M_load / M_m)``."""

@@ -6,12 +6,15 @@ that remains after tuning; eq. (1) has no friction term, so all of it defaults t
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 from dataclasses import dataclass
 
 from ..errors import ModelError
 from ..validation import non_negative
 
 
+@checked_fields(ModelError)
 @dataclass(frozen=True)
 class MotorFriction:
     """Coulomb, viscous and static friction acting on mass 1 (the motor side).

@@ -10,6 +10,8 @@ the nodes therefore stay positive everywhere in the map's range.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 from dataclasses import dataclass
 from typing import Callable
 
@@ -20,6 +22,7 @@ from ..errors import ModelError
 from .chain import Chain
 
 
+@checked_fields(ModelError)
 @dataclass(frozen=True, eq=False)
 class ParameterMap:
     """Chain parameters of one axis on a grid of workspace coordinates.

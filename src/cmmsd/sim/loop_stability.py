@@ -19,6 +19,9 @@ single linear loop: None is returned), and an open-loop force (no loop).
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+from ..errors import SimulationError
+
 import functools
 import math
 import warnings
@@ -44,6 +47,7 @@ def _radius(chain: Chain, controller, period: float, actuator: Actuator,
     return float(np.max(np.abs(np.linalg.eigvals(matrix))))
 
 
+@checked(SimulationError)
 def loop_spectral_radius(chain: Chain, controller, period: float, actuator: Actuator,
                          accelerometer_bandwidth: float = math.inf,
                          viscous: float = 0.0) -> float | None:
@@ -63,4 +67,4 @@ def warn_if_unstable(radius: float | None, where: str) -> None:
         warnings.warn(UnstableLoopWarning(
             f"{where}: the sampled loop's spectral radius is {radius:.6f} >= 1 (linear part: "
             "Coulomb friction, quantisation and the force limit left out); the trial's "
-            "numbers are a transient of a diverging loop, not a result"), stacklevel=3)
+            "numbers are a transient of a diverging loop, not a result"), stacklevel=4)

@@ -3,6 +3,8 @@ accelerometer on the load, the motor force from the drive current)."""
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 from dataclasses import dataclass
 
 import math
@@ -11,6 +13,7 @@ from ..errors import ModelError
 from ..validation import finite_float, non_negative, positive_or_inf
 
 
+@checked_fields(ModelError)
 @dataclass(frozen=True)
 class Sensors:
     """Sensor model of a trial.

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
@@ -31,6 +33,7 @@ METRIC_NAMES = ("rise_time", "cycle_time", "motor_overshoot", "load_overshoot",
                 "rms_tracking_error", "max_force", "final_motor_error", "final_load_error")
 
 
+@checked_fields(SimulationError)
 @dataclass(frozen=True)
 class OpenLoopForce:
     """No feedback: the motor force command is this sequence [N], one value per sample."""
@@ -46,6 +49,7 @@ Controller = AccelerationFeedback | CascadeController | OpenLoopForce
 Reference = Move | Path | ShapedMove
 
 
+@checked(SimulationError)
 def check_sampling(chain: Chain, period: float) -> float:
     """Refuse a period that cannot represent the fastest mode (Nyquist: w_max Ts < pi)."""
     ts = positive("period", period, SimulationError)
@@ -184,9 +188,15 @@ def _drive_record(kernel, actuator: Actuator):
                         actuator.computation_delay)
 
 
+MAX_SAMPLES = 10**8  # samples of one trial at most (about 28 h at 1 kHz)
+
+
 def _check_n_samples(n_samples) -> int:
     if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
         raise SimulationError("n_samples", n_samples, "must be an integer >= 1")
+    if n_samples > MAX_SAMPLES:
+        raise SimulationError("n_samples", n_samples, f"must be at most {MAX_SAMPLES:.0e} "
+                              "(split the trial)")
     return int(n_samples)
 
 
@@ -205,6 +215,7 @@ def _trial_inputs(chain, controller, reference, n_samples, friction, sensors, ac
     return n_samples, n, kind, params, open_loop, nz, z0, direction0
 
 
+@checked(SimulationError)
 def simulate(
     chain: Chain,
     controller: Controller,
@@ -345,6 +356,7 @@ class ModalTrace:
     metrics: dict[str, float]
 
 
+@checked(SimulationError)
 def simulate_in_modes(
     chain: Chain,
     controller: AccelerationFeedback | CascadeController,
@@ -513,6 +525,7 @@ def _check_map_sampling(parameter_map: ParameterMap, period: float) -> None:
                                   f"map at {position} ({chain.fastest_mode():.6g} rad/s)")
 
 
+@checked_fields(SimulationError)
 @dataclass(frozen=True)
 class TrialSpec:
     """One trial of a batch: what differs between trials.
@@ -556,6 +569,7 @@ class BatchResult:
         return int(next(iter(self.metrics.values())).shape[0])
 
 
+@checked(SimulationError)
 def simulate_batch(
     specs: Sequence[TrialSpec],
     n_samples: int,

@@ -22,6 +22,8 @@ loop.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 from dataclasses import dataclass
 
@@ -29,7 +31,7 @@ import numpy as np
 import scipy.optimize
 
 from ..errors import PlanningError
-from ..validation import positive, positive_or_inf
+from ..validation import positive, positive_or_inf, square_matrix
 from .move import Move, plan_move
 
 
@@ -67,6 +69,7 @@ def _conditions(times, distance, a, w, z):
     return [velocity, position - abs(distance), y * w, v]
 
 
+@checked(PlanningError)
 def minimum_time_move(distance: float, acceleration: float, omega: float,
                       damping: float = 0.0) -> MinimumTimeMove:
     """The shortest rest-to-rest move over ``distance`` [m] with |acceleration| <= A
@@ -76,6 +79,8 @@ def minimum_time_move(distance: float, acceleration: float, omega: float,
         raise PlanningError("distance", distance, "must be non-zero")
     a = positive("acceleration", acceleration, PlanningError)
     w = positive("omega", omega, PlanningError)
+    if not 1e-6 <= w <= 1e7:
+        raise PlanningError("omega", omega, "must be a mode in [1e-6, 1e7] rad/s")
     z = float(damping)
     if not 0.0 <= z < 1.0:
         raise PlanningError("damping", damping, "must be in [0, 1)")
@@ -103,13 +108,17 @@ def minimum_time_move(distance: float, acceleration: float, omega: float,
                            duration=end, peak_velocity=peak)
 
 
+@checked(PlanningError)
 def exact_jerk(distance: float, v_max: float, a_max: float, omega: float,
                j_max: float = math.inf) -> tuple[float, Move]:
     """The largest jerk (up to ``j_max``) for which the planned move leaves no vibration on
     an undamped mode of ``omega`` [rad/s]: its jerk time, or its jerk time plus its
     constant-acceleration time, is a whole number of periods. Returns (jerk, move)."""
     w = positive("omega", omega, PlanningError)
+    if not 1e-6 <= w <= 1e7:
+        raise PlanningError("omega", omega, "must be a mode in [1e-6, 1e7] rad/s")
     cap = positive_or_inf("j_max", j_max, PlanningError)
+    plan_move(distance, v_max, a_max)  # the move's own checks, before the search
     period = 2 * math.pi / w
 
     def timings(j):
@@ -136,11 +145,12 @@ def exact_jerk(distance: float, v_max: float, a_max: float, omega: float,
     return best, plan_move(distance, v_max, a_max, best)
 
 
+@checked(PlanningError)
 def closed_loop_mode(a_closed: np.ndarray, period: float) -> tuple[float, float]:
     """The least damped oscillatory pole of a sampled closed loop ``z+ = A_cl z``:
     its undamped angular frequency [rad/s] and damping ratio (from s = ln(lambda) / Ts)."""
     ts = positive("period", period, PlanningError)
-    eigenvalues = np.linalg.eigvals(a_closed)
+    eigenvalues = np.linalg.eigvals(square_matrix("a_closed", a_closed, PlanningError))
     s = np.log(eigenvalues.astype(complex)) / ts
     oscillatory = s[(np.abs(s.imag) > 1e-6) & (np.abs(s.imag) < math.pi / ts * 0.999)]
     if oscillatory.size == 0:

@@ -9,6 +9,8 @@ acceleration.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import math
 from dataclasses import dataclass
 
@@ -18,6 +20,7 @@ from ..errors import PlanningError
 from ..validation import finite_float, positive, positive_or_inf
 
 
+@checked_fields(PlanningError)
 @dataclass(frozen=True)
 class Move:
     """A planned rest-to-rest move starting at ``t = 0`` from position ``start``.
@@ -142,6 +145,7 @@ class Move:
         return t, p, v, a
 
 
+@checked(PlanningError)
 def plan_move(distance: float, v_max: float, a_max: float, j_max: float = math.inf,
               start: float = 0.0) -> Move:
     """The time-optimal rest-to-rest move over ``distance`` [m] within the limits.

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,6 +13,7 @@ from ..validation import finite_float, non_negative
 from .move import Move
 
 
+@checked_fields(PlanningError)
 @dataclass(frozen=True)
 class Path:
     """Moves run one after another, each from the previous target, with dwells.

@@ -36,6 +36,8 @@ z = 0.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import enum
 import math
 from dataclasses import dataclass
@@ -44,7 +46,7 @@ import numpy as np
 import scipy.optimize
 
 from ..errors import PlanningError
-from ..validation import finite_float, positive
+from ..validation import finite_float, positive, real_array
 from .move import Move
 
 
@@ -61,6 +63,7 @@ class ShaperKind(enum.Enum):
     EI3 = "3hump_ei"
 
 
+@checked_fields(PlanningError)
 @dataclass(frozen=True)
 class Shaper:
     """An impulse sequence: ``amplitudes`` (sum 1, each > 0) at ``times`` [s] (from 0,
@@ -107,6 +110,7 @@ class Shaper:
         return Shaper(tuple(amplitudes), tuple(times), f"{self.name}*{other.name}")
 
 
+@checked_fields(PlanningError)
 @dataclass(frozen=True)
 class JerkRamp:
     """The acceleration ramp of a jerk-limited move, a boxcar of ``duration`` = A/J [s]."""
@@ -131,6 +135,7 @@ def _check_mode(frequency: float, damping: float) -> tuple[float, float]:
 EI_DEFINITIONS = ("cmmsd", "klipper")
 
 
+@checked(PlanningError)
 def design_shaper(kind: ShaperKind | str, frequency: float, damping: float = 0.0,
                   tolerance: float = 0.05, ei_definition: str = "cmmsd") -> Shaper:
     """Design a shaper for one mode.
@@ -236,11 +241,19 @@ def _undamped_ei(humps: int, v: float) -> np.ndarray:
     return np.array([a1, a2, 1 - 2 * (a1 + a2), a2, a1])
 
 
+@checked(PlanningError)
 def residual_vibration(shaper: Shaper | JerkRamp, frequencies, damping=0.0) -> np.ndarray:
     """Percentage residual vibration (as a fraction of the unshaped step's) of a mode at
     ``frequencies`` [Hz] with ``damping`` (broadcast together), vectorised."""
-    f = np.asarray(frequencies, dtype=float)
-    z = np.asarray(damping, dtype=float)
+    f = real_array("frequencies", frequencies, PlanningError)
+    z = real_array("damping", damping, PlanningError)
+    try:
+        np.broadcast(f, z)
+    except ValueError:
+        raise PlanningError("damping", f"shape {z.shape}", f"must broadcast with the "
+                            f"frequencies' shape {f.shape}") from None
+    if f.size == 0:
+        raise PlanningError("frequencies", frequencies, "must hold at least one frequency")
     if np.any(~(f > 0)) or not np.all(np.isfinite(f)):
         raise PlanningError("frequencies", frequencies, "must all be finite and > 0 Hz")
     if np.any((z < 0) | (z >= 1)) or not np.all(np.isfinite(z)):
@@ -260,19 +273,27 @@ def residual_vibration(shaper: Shaper | JerkRamp, frequencies, damping=0.0) -> n
     return np.abs(terms.sum(axis=-1))
 
 
+@checked(PlanningError)
 def worst_residual_vibration(shaper: Shaper | JerkRamp, frequencies, damping_range,
                              n_damping: int = 21) -> np.ndarray:
     """The largest residual vibration at each frequency [Hz] over damping ratios spread
     evenly across ``damping_range = (low, high)`` (for an uncertain damping)."""
+    if isinstance(damping_range, (str, bytes, dict)) or not hasattr(damping_range, "__len__") \
+            or len(damping_range) != 2:
+        raise PlanningError("damping_range", damping_range, "must be (low, high)")
     low, high = (finite_float("damping_range[0]", damping_range[0], PlanningError),
                  finite_float("damping_range[1]", damping_range[1], PlanningError))
+    if isinstance(n_damping, bool) or not isinstance(n_damping, int) \
+            or not 1 <= n_damping <= 10_000:
+        raise PlanningError("n_damping", n_damping, "must be an integer in [1, 10000]")
     if not 0.0 <= low <= high < 1.0:
         raise PlanningError("damping_range", damping_range, "must satisfy 0 <= low <= high < 1")
     dampings = np.linspace(low, high, n_damping)
-    f = np.asarray(frequencies, dtype=float)
+    f = real_array("frequencies", frequencies, PlanningError)
     return residual_vibration(shaper, f[..., None], dampings).max(axis=-1)
 
 
+@checked(PlanningError)
 def insensitivity(shaper: Shaper, frequency: float, damping: float = 0.0,
                   tolerance: float = 0.05) -> float:
     """Width of the frequency band around ``frequency`` [Hz] (continuous with it) where the
@@ -292,6 +313,7 @@ def insensitivity(shaper: Shaper, frequency: float, damping: float = 0.0,
     return float(ratio[hi] - ratio[lo])
 
 
+@checked_fields(PlanningError)
 @dataclass(frozen=True)
 class ShapedMove:
     """A move convolved exactly with a shaper: ``sum_i A_i move(t - t_i)``. Its velocity,
@@ -349,6 +371,7 @@ class ShapedMove:
         return table
 
 
+@checked(PlanningError)
 def shape_move(move: Move, shaper: Shaper, max_duration: float | None = None) -> ShapedMove:
     """Convolve ``move`` with ``shaper``; refuse it if the result would outlast
     ``max_duration`` [s] (for example the time a cycle allows)."""

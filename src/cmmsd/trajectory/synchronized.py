@@ -10,12 +10,16 @@ axes are only time-synchronised, as in most Cartesian controllers.
 
 from __future__ import annotations
 
+from ..boundary import checked, checked_fields
+
 import numpy as np
 
 from ..errors import PlanningError
+from ..validation import finite_array
 from .move import Move, plan_move
 
 
+@checked(PlanningError)
 def plan_synchronized(start: np.ndarray, target: np.ndarray, v_max: np.ndarray,
                       a_max: np.ndarray, j_max: np.ndarray) -> list[Move | None]:
     """One move per axis from ``start`` to ``target`` [m], all lasting the same time.
@@ -23,11 +27,20 @@ def plan_synchronized(start: np.ndarray, target: np.ndarray, v_max: np.ndarray,
     Args: arrays of one entry per axis; limits in m/s, m/s^2, m/s^3 (``inf`` jerk allowed).
     Returns: a Move per axis, or None for an axis that does not move.
     """
-    start = np.asarray(start, dtype=float)
-    target = np.asarray(target, dtype=float)
-    limits = [np.broadcast_to(np.asarray(x, dtype=float), start.shape) for x in (v_max, a_max, j_max)]
-    if start.shape != target.shape or start.ndim != 1:
-        raise PlanningError("target", target.tolist(), f"must have one entry per axis ({start.size})")
+    start = finite_array("start", start, PlanningError, shape=(None,))
+    if start.size == 0 or start.size > 64:
+        raise PlanningError("start", start.tolist(), "must give 1 to 64 axes")
+    target = finite_array("target", target, PlanningError, shape=(start.size,))
+    limits = []
+    for name, value in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max)):
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise PlanningError(name, value, "must be numbers, one per axis") from None
+        if array.shape not in ((), (start.size,)):
+            raise PlanningError(name, f"shape {array.shape}",
+                                f"must be one number or one per axis ({start.size})")
+        limits.append(np.broadcast_to(array, start.shape))
     alone = []
     for axis in range(start.size):
         distance = target[axis] - start[axis]

@@ -1,0 +1,162 @@
+"""`make fuzz`'s mutation check: plant, one at a time, the bugs that an audit found the
+reliability tests blind to (and the ones this project's guarantees exist to prevent), run
+the tests that should catch each, and report which test caught it. Every planted bug
+must be caught: a test that passes on broken code is a defect.
+
+The bugs are planted in place in ``src/`` (as mutmut does), each restored before the
+next, also on an error or an interrupt: the numba kernels' cache stays valid, since no
+kernel file is touched. Run from the repository's root: ``python bench/mutation.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SOURCE = ROOT / "src" / "cmmsd"
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    file: str  # under src/cmmsd
+    old: str  # must occur exactly once
+    new: str
+    tests: tuple[str, ...]  # pytest node ids or files expected to catch it
+
+
+MUTANTS = (
+    Mutant("the stability guard never refuses", "learning/stability.py",
+           "        failing = np.flatnonzero(~(radii < limit))",
+           "        failing = np.flatnonzero(radii != radii)",
+           ("tests/integration/test_sessions.py", "tests/integration/test_drift.py")),
+    Mutant("a prior mass <= 0 is accepted", "sessions/session.py",
+           "            if m <= 0:\n                raise SessionError(f\"settings.prior_masses[{i}]\"",
+           "            if m < -1e300:\n                raise SessionError(f\"settings.prior_masses[{i}]\"",
+           ("tests/reliability/test_fuzz.py", "tests/reliability/test_mutation_targets.py")),
+    Mutant("NaN in a log is accepted", "io/logs.py",
+           "        bad = np.flatnonzero(~np.isfinite(values))",
+           "        bad = np.flatnonzero(np.zeros(values.shape, dtype=bool))",
+           ("tests/unit/test_logs.py", "tests/reliability/test_hostile_logs.py",
+            "tests/reliability/test_mutation_targets.py")),
+    Mutant("a log variable's size is not checked", "io/logs.py",
+           "    if count > MAX_ELEMENTS:", "    if count > 10 * MAX_ELEMENTS ** 2:",
+           ("tests/reliability/test_bounded_inputs.py",)),
+    Mutant("the guard accepts a NaN bandwidth", "learning/stability.py",
+           '        positive("bandwidth", self.bandwidth, LearningError)',
+           "        pass",
+           ("tests/reliability/test_mutation_targets.py", "tests/reliability/test_fuzz.py")),
+    Mutant("accepted changes forget the machine as commissioned", "sessions/session.py",
+           '    return list(anchor.get("commissioned") or anchor["masses"])',
+           '    return list(anchor["masses"])',
+           ("tests/integration/test_drift.py",)),
+    Mutant("the anchor is set only where stability can be checked", "sessions/session.py",
+           "    if anchor is None or accept_change:\n        log = session.history[-1][\"log\"]",
+           "    if (anchor is None or accept_change) and candidate[\"stability\"].startswith("
+           "\"checked\"):\n        log = session.history[-1][\"log\"]",
+           ("tests/integration/test_drift.py",)),
+    Mutant("comments of generated code keep the user's characters", "export/comments.py",
+           '    return "".join(c if c in COMMENT_CHARACTERS else REPLACEMENT for c in str(text))',
+           '    return str(text).replace("*/", "* /").replace("(*", "( *").replace("*)", "* )")',
+           ("tests/integration/test_export_hostile_names.py",)),
+    Mutant("export trusts the session's gains", "export/spec.py",
+           "        if not math.isclose(have, want, rel_tol=1e-12, abs_tol=0.0):",
+           "        if False:",
+           ("tests/integration/test_export_sessions.py",)),
+    Mutant("export does not re-check stability", "export/spec.py",
+           "    if not radii[worst] < EXPORT_SPECTRAL_RADIUS:",
+           "    if radii[worst] != radii[worst]:",
+           ("tests/integration/test_export_sessions.py",)),
+    Mutant("a FIFO or device is opened as a file", "io/bounded.py",
+           "    if not stat.S_ISREG(status.st_mode):\n        what =",
+           "    if False:\n        what =",
+           ("tests/reliability/test_bounded_inputs.py",)),
+    Mutant("an unstable loop is not flagged", "sim/loop_stability.py",
+           "    if not chain.is_linear:\n        return None",
+           "    if True:\n        return None",
+           ("tests/reliability/test_divergence.py",)),
+    Mutant("the API boundary checks nothing", "boundary.py",
+           "                if check is not None:\n                    problem = check(value)",
+           "                if False:\n                    problem = check(value)",
+           ("tests/reliability/test_api_fuzz.py",)),
+    Mutant("a crafted manifest's files are trusted", "io/confined.py",
+           "    if not isinstance(files, list):\n        raise ConfinementError",
+           "    if False:\n        raise ConfinementError",
+           ("tests/reliability/test_confinement.py",)),
+    Mutant("a symlinked points/ is followed", "io/confined.py",
+           "    if stat.S_ISLNK(mode) or not stat.S_ISDIR(mode):",
+           "    if not stat.S_ISDIR(os.stat(path).st_mode):",
+           ("tests/reliability/test_confinement.py",)),
+    Mutant("a state field is not checked", "sessions/session.py",
+           "    for i, entry in enumerate(payload[\"history\"]):\n        where = f\"history[{i}]\"",
+           "    for i, entry in enumerate(payload[\"history\"][:0]):\n        where = f\"history[{i}]\"",
+           ("tests/reliability/test_confinement.py",)),
+    Mutant("--accept-change takes logs (a walk in one call)", "cli.py",
+           "    if args.accept_change and (args.logs or args.reconfigure):",
+           "    if False:",
+           ("tests/integration/test_drift.py",)),
+)
+
+
+class Planted:
+    """One mutant in place, restored on exit whatever happens."""
+
+    def __init__(self, mutant: Mutant) -> None:
+        self.path = SOURCE / mutant.file
+        self.original = self.path.read_text(encoding="utf-8")
+        count = self.original.count(mutant.old)
+        if count != 1:
+            raise SystemExit(f"mutant {mutant.name!r}: its text occurs {count} times in "
+                             f"{mutant.file} (the source changed: update bench/mutation.py)")
+        self.mutated = self.original.replace(mutant.old, mutant.new)
+
+    def __enter__(self):
+        self.path.write_text(self.mutated, encoding="utf-8")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.path.write_text(self.original, encoding="utf-8")
+
+
+def run(mutant: Mutant, timeout: float = 900.0) -> tuple[bool, list[str], float]:
+    """Whether the tests caught ``mutant``, the tests that failed, the seconds taken."""
+    started = time.perf_counter()
+    with Planted(mutant):
+        try:
+            completed = subprocess.run(
+                [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
+                 "--tb=no", *mutant.tests], cwd=ROOT, capture_output=True, text=True,
+                timeout=timeout, env={**os.environ, "CMMSD_MUTANT": mutant.name})
+            output = completed.stdout + completed.stderr
+            caught = completed.returncode != 0
+        except subprocess.TimeoutExpired:
+            output, caught = "timed out: counted as caught by a hang", True
+    failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", output, re.M)
+    return caught, failed, time.perf_counter() - started
+
+
+def main() -> int:
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # restores through __exit__
+    rows = ["| planted bug | file | caught | by |", "|---|---|---|---|"]
+    survived = 0
+    for mutant in MUTANTS:
+        caught, failed, seconds = run(mutant)
+        survived += not caught
+        by = ", ".join(failed[:2]) or ("(collection or import error)" if caught else "-")
+        rows.append(f"| {mutant.name} | {mutant.file} | {'yes' if caught else '**NO**'} | "
+                    f"{by} ({seconds:.0f} s) |")
+        print(rows[-1], flush=True)
+    print("\n".join(rows))
+    print(f"\n{len(MUTANTS) - survived} of {len(MUTANTS)} planted bugs caught")
+    return 1 if survived else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
