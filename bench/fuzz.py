@@ -66,6 +66,7 @@ def main() -> int:
     if "--quick" not in sys.argv:
         import mutation
 
+        sys.argv = sys.argv[:1]  # every mutant
         survived = mutation.main()
     return 1 if bad or survived else 0
 

@@ -143,10 +143,12 @@ def run(mutant: Mutant, timeout: float = 900.0) -> tuple[bool, list[str], float]
 
 
 def main() -> int:
+    """Every mutant (or those whose names contain an argument), one at a time."""
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # restores through __exit__
     rows = ["| planted bug | file | caught | by |", "|---|---|---|---|"]
     survived = 0
-    for mutant in MUTANTS:
+    chosen = [m for m in MUTANTS if not sys.argv[1:] or any(w in m.name for w in sys.argv[1:])]
+    for mutant in chosen:
         caught, failed, seconds = run(mutant)
         survived += not caught
         by = ", ".join(failed[:2]) or ("(collection or import error)" if caught else "-")
@@ -154,7 +156,7 @@ def main() -> int:
                     f"{by} ({seconds:.0f} s) |")
         print(rows[-1], flush=True)
     print("\n".join(rows))
-    print(f"\n{len(MUTANTS) - survived} of {len(MUTANTS)} planted bugs caught")
+    print(f"\n{len(chosen) - survived} of {len(chosen)} planted bugs caught")
     return 1 if survived else 0
 
 

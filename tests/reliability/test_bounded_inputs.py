@@ -27,6 +27,9 @@ from cmmsd.io.logs import MAX_ELEMENTS
 from ..integration.test_export_sessions import S, make_log
 
 SECONDS = 1.0
+# what each refusal says: the stat names the file's kind before anything is opened
+EXPECTED = {"fifo": "is a FIFO", "zero": "is a device", "device": "is a device",
+            "sparse 16 GiB": "16 GiB"}
 PEAK_MB = 300.0
 BOMB_ELEMENTS = 4 * MAX_ELEMENTS  # 1.6 GB of doubles once decompressed
 
@@ -223,6 +226,9 @@ def test_every_path_argument_refuses_hostile_files_at_once(hostile):
             problems.append(f"exit {result['code']}")
         if "Traceback" in result["stderr"] or "cmmsd: error:" not in result["stderr"]:
             problems.append("no typed error")
+        said = EXPECTED.get(kind)
+        if said and said not in result["stderr"]:  # refused for what it is, at the stat
+            problems.append(f"not said to be {said!r}")
         if result["seconds"] >= SECONDS:
             problems.append(f"{result['seconds']:.2f} s")
         if result["grown_mb"] >= PEAK_MB:
