@@ -18,8 +18,8 @@ def real_number(name: str, value: object, error: type[ParameterError]) -> float:
     """``value`` as a float (inf and NaN included), refusing what is not a real number:
     strings and booleans (which ``float`` would take), arrays, complex numbers, and
     integers beyond the float range."""
-    if isinstance(value, (bool, str, bytes, np.bool_)) or (
-            isinstance(value, np.ndarray) and value.ndim > 0):
+    if isinstance(value, (bool, str, bytes, np.bool_, complex, np.complexfloating)) or (
+            isinstance(value, np.ndarray) and (value.ndim > 0 or value.dtype.kind == "c")):
         raise error(name, value, "must be a real number")
     try:
         return float(value)  # type: ignore[arg-type]
@@ -85,11 +85,14 @@ def real_array(name: str, value: object, error: type[ParameterError]) -> np.ndar
     (text, objects, ragged nests, complex numbers, integers beyond the float range)."""
     if isinstance(value, (str, bytes)) or value is None:
         raise error(name, value, "must be numbers (an array or a number)")
-    if np.iscomplexobj(value):
-        raise error(name, value, "must be real numbers")
     try:
-        return np.asarray(value, dtype=float)
+        array = np.asarray(value)
+        if array.dtype.kind == "c":
+            raise error(name, value, "must be real numbers, not complex")
+        return np.asarray(array, dtype=float)
     except (TypeError, ValueError, OverflowError) as problem:
+        if isinstance(problem, ParameterError):
+            raise
         raise error(name, value, f"must be numbers ({problem})") from None
 
 
@@ -120,9 +123,12 @@ def finite_array(
     if isinstance(values, (str, bytes)):
         raise error(name, values, "must be an array of numbers")
     try:
-        array = np.asarray(values, dtype=float)
+        raw = np.asarray(values)
+        if raw.dtype.kind == "c":
+            raise TypeError("complex numbers")
+        array = np.asarray(raw, dtype=float)
     except (TypeError, ValueError, OverflowError) as problem:
-        raise error(name, values, f"must be an array of numbers ({problem})") from None
+        raise error(name, values, f"must be an array of real numbers ({problem})") from None
     if array.ndim != len(shape) or any(
         want is not None and have != want for have, want in zip(array.shape, shape)
     ):

@@ -147,3 +147,19 @@ def test_two_sweeps_on_one_folder_lose_no_row(tmp_path):
         assert all(r["status"] == "ok" for r in rows)
         parts = sum(pq.read_metadata(p).num_rows for p in (out / "points").glob("part-*"))
         assert parts == sum(o["computed"] for o in ran) == 3
+
+
+def test_the_loser_of_a_race_to_create_a_session_is_told_who_created_it(tmp_path):
+    """Issue 27, item 6: the winner may finish before the loser saves, so the lock no
+    longer names it; the state's journal does."""
+    import os
+
+    schema = two_mass_schema(tmp_path, unit_checks=False)
+    folder = tmp_path / "session"
+    first = open_session(folder, settings(schema))
+    second = open_session(folder, settings(schema))  # both saw no state
+    ingest(first, section_v_log(tmp_path, "a.csv", 1))
+    with pytest.raises(SessionError, match=rf"created by another writer meanwhile "
+                                           rf"\(process {os.getpid()} "):
+        ingest(second, section_v_log(tmp_path, "b.csv", 2))
+    assert [e["log"] for e in open_session(folder).history] == ["a.csv"]

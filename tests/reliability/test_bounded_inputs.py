@@ -204,14 +204,25 @@ def _cases(root: Path, good: dict, files: dict) -> list[tuple[str, str, list[str
     return cases
 
 
-def test_every_path_argument_refuses_hostile_files_at_once(hostile):
+PATH_ARGUMENTS = ("learn LOG (.csv)", "learn LOG (.mat)", "learn LOG (.h5)", "learn --schema",
+                  "learn --settings", "resonance LOG (.csv)", "resonance LOG (.mat)",
+                  "resonance --schema", "calibrate FILE (.csv)", "calibrate FILE (.h5)",
+                  "export SOURCE", "export --shaper", "sweep SPEC", "simulate --scenario",
+                  "reproduce --scenario", "scenario check", "session show (its state.json)",
+                  "learn SESSION (its state.json)", "export SESSION (its state.json)")
+
+
+@pytest.fixture(scope="module")
+def outcomes(hostile):
+    """Every case run once, in one child process: ``{path argument: [(kind, result)]}``."""
     root, good, files = hostile
     cases = _cases(root, good, files)
+    assert sorted({label for label, _, _ in cases}) == sorted(PATH_ARGUMENTS)
     # each case once with a path that does not exist first, unmeasured: what is timed
     # is the refusal, not the first import of the command's modules
     missing = str(root / "does-not-exist")
-    warm_up = [[missing if a in {str(p) for k in files.values() for p in k.values()} else a
-                for a in argv] for _, _, argv in cases]
+    hostile_paths = {str(p) for k in files.values() for p in k.values()}
+    warm_up = [[missing if a in hostile_paths else a for a in argv] for _, _, argv in cases]
     completed = subprocess.run([sys.executable, "-c", HARNESS],
                                input=json.dumps({"warm_up": warm_up,
                                                  "cases": [argv for _, _, argv in cases]}),
@@ -219,8 +230,19 @@ def test_every_path_argument_refuses_hostile_files_at_once(hostile):
                                env={**os.environ, "COLUMNS": "200"})
     assert completed.returncode == 0, completed.stderr[-2000:]
     results = json.loads(completed.stdout.strip().splitlines()[-1])
-    failures = []
+    assert len(results) == len(cases)
+    grouped: dict[str, list] = {}
     for (label, kind, _), result in zip(cases, results):
+        grouped.setdefault(label, []).append((kind, result))
+    return grouped
+
+
+@pytest.mark.parametrize("argument", PATH_ARGUMENTS)
+def test_a_path_argument_refuses_hostile_files_at_once(outcomes, argument):
+    """A FIFO, /dev/zero, /dev/null, a 16 GiB sparse file and a file that decompresses
+    to 4x its limit: each a typed error naming what it is, under a second, under 300 MB."""
+    failures = []
+    for kind, result in outcomes[argument]:
         problems = []
         if result["code"] != 2:
             problems.append(f"exit {result['code']}")
@@ -234,13 +256,10 @@ def test_every_path_argument_refuses_hostile_files_at_once(hostile):
         if result["grown_mb"] >= PEAK_MB:
             problems.append(f"{result['grown_mb']:.0f} MB")
         if problems:
-            failures.append(f"{label} given {kind}: {', '.join(problems)}: "
+            failures.append(f"given {kind}: {', '.join(problems)}: "
                             f"{result['stderr'].strip()[-200:]}")
+    assert len(outcomes[argument]) == 5
     assert not failures, "\n".join(failures)
-    assert len(results) == len(cases) >= 19 * 5
-    worst = max(results, key=lambda r: r["seconds"])
-    print(f"{len(results)} cases; slowest {worst['seconds']:.3f} s ({worst['argv'][:2]}); "
-          f"largest growth {max(r['grown_mb'] for r in results):.1f} MB")
 
 
 def test_an_hdf5_log_with_an_unused_16_gib_dataset_is_read_without_touching_it(tmp_path):

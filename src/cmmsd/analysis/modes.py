@@ -203,6 +203,8 @@ def estimate_spectrum(signal: np.ndarray, period: float, excitation: np.ndarray 
     """The Welch PSD of ``signal`` (or, with ``excitation``, the H1 FRF and coherence)."""
     x = finite_array("signal", signal, ResonanceError, shape=(None,))
     ts = positive("period", period, ResonanceError)
+    if not 1e-9 <= ts <= 1e3:
+        raise ResonanceError("period", ts, "must be a sampling period in [1e-9, 1e3] s")
     n = int(segment_length or x.size)
     n = max(8, min(n, x.size))
     fs = 1.0 / ts

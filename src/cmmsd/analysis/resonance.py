@@ -76,6 +76,8 @@ def identify_record(signal: np.ndarray, period: float, excitation: np.ndarray | 
     """The spectrum of one record, chosen for its modes, and their joint fit."""
     x = finite_array("signal", signal, ResonanceError, shape=(None,))
     ts = positive("period", period, ResonanceError)
+    if not 1e-9 <= ts <= 1e3:
+        raise ResonanceError("period", ts, "must be a sampling period in [1e-9, 1e3] s")
     low_default, high_default = default_band(x.size, ts)
     low = low_default if f_min is None else positive("f_min", f_min, ResonanceError)
     high = high_default if f_max is None else positive("f_max", f_max, ResonanceError)
@@ -152,6 +154,8 @@ def identify_records(signals: list[np.ndarray], period: float,
     xs = [finite_array(f"{name}: signal", s, ResonanceError, shape=(None,))
           for name, s in zip(sources, signals)]
     ts = positive("period", period, ResonanceError)
+    if not 1e-9 <= ts <= 1e3:
+        raise ResonanceError("period", ts, "must be a sampling period in [1e-9, 1e3] s")
     shortest = min(x.size for x in xs)
     low_default, high_default = default_band(shortest, ts)
     low = low_default if f_min is None else positive("f_min", f_min, ResonanceError)

@@ -111,6 +111,8 @@ def identification_samples(trial: Trial, terms: FrictionTerms | None = None,
                             "slower than the record cannot be designed")
     if isinstance(decimation, bool) or not isinstance(decimation, int) or decimation < 1:
         raise LearningError("decimation", decimation, "must be an integer >= 1")
+    if isinstance(drop, bool) or not isinstance(drop, int) or drop < 0:
+        raise LearningError("drop", drop, "must be an integer >= 0 (samples cut at each end)")
     if trial.n_samples <= 2 * drop + 64 * decimation:
         raise LearningError("trial.n_samples", trial.n_samples,
                             f"must exceed {2 * drop + 64 * decimation} for this preprocessing")

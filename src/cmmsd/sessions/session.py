@@ -354,9 +354,13 @@ def save(session: Session) -> Path:
     with exclusive(session.folder, "session"):
         on_disk = _recorded_digest(target)
         if on_disk is not None and on_disk != session.seen:  # seen None: created meanwhile
+            who = _creator(target) if session.seen is None else None
             raise SessionError("session", str(session.folder),
-                               "was changed by another writer since it was opened; nothing "
-                               "of this call was saved: open the session again and repeat it")
+                               ("was created by another writer meanwhile" + (
+                                   f" ({who})" if who else "") if session.seen is None else
+                                "was changed by another writer since it was opened")
+                               + "; nothing of this call was saved: open the session again "
+                               "and repeat it")
         with atomic_path(target.with_name(".state.next.json")) as temporary:
             temporary.write_text(json.dumps(document, indent=1), encoding="utf-8")
         staged = target.with_name(".state.next.json")
@@ -366,6 +370,18 @@ def save(session: Session) -> Path:
         _fsync_directory(session.folder)
     session.seen = digest
     return target
+
+
+def _creator(path: Path) -> str | None:
+    """Who created the session at ``path``, from its journal (None if it does not say)."""
+    from ..io.bounded import read_text
+
+    try:
+        journal = json.loads(read_text(path, "state", error=SessionError))["payload"]["journal"]
+        created = next(e for e in journal if e.get("action") == "created")
+        return f"{created['by']}, at {created['time']}" if created.get("by") else None
+    except (OSError, ValueError, KeyError, TypeError, StopIteration, RecursionError):
+        return None
 
 
 def _recorded_digest(path: Path) -> str | None:
@@ -647,7 +663,11 @@ def _open_session(folder: Path, settings: SessionSettings | None) -> Session:
     learner = settings.new_learner()
     session = Session(folder, settings, learner.estimator if learner else settings.new_estimator(),
                       [], warnings, learner=learner)
+    import sys
+
     session.journal.append({"time": _now(), "action": "created",
+                            "by": f"process {os.getpid()} ("
+                                  + " ".join([Path(sys.argv[0]).name] + sys.argv[1:3]) + ")",
                             "detail": "settings fixed: " + _describe(settings.comparable())})
     return session
 

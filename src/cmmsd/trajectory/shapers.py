@@ -278,8 +278,11 @@ def worst_residual_vibration(shaper: Shaper | JerkRamp, frequencies, damping_ran
                              n_damping: int = 21) -> np.ndarray:
     """The largest residual vibration at each frequency [Hz] over damping ratios spread
     evenly across ``damping_range = (low, high)`` (for an uncertain damping)."""
-    if isinstance(damping_range, (str, bytes, dict)) or not hasattr(damping_range, "__len__") \
-            or len(damping_range) != 2:
+    try:
+        shape = np.shape(damping_range)
+    except (ValueError, TypeError):  # a ragged nest
+        shape = ()
+    if isinstance(damping_range, (str, bytes, dict)) or shape != (2,):
         raise PlanningError("damping_range", damping_range, "must be (low, high)")
     low, high = (finite_float("damping_range[0]", damping_range[0], PlanningError),
                  finite_float("damping_range[1]", damping_range[1], PlanningError))
