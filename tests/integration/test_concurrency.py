@@ -69,7 +69,8 @@ def test_two_writers_on_one_session_lose_nothing(tmp_path, writer):
     assert len(history) == len(reported)
     assert reported, "no writer ever got through"
     for text in refusals:  # every refusal says why, and what to do
-        assert ("is being written by process" in text) or ("changed by another writer" in text)
+        assert ("is being written by process" in text) or ("changed by another writer" in text) \
+            or ("created by another writer meanwhile (process" in text)
     if writer is _api_writer:  # both loaded the same state: exactly one save may win
         assert len(refusals) == TRIALS and len(reported) == TRIALS
 
