@@ -169,6 +169,17 @@ def section_v_log(folder, name, seed, load=40.0):
     return write_log_csv(folder / name, trial)
 
 
+def section_v_settings(folder) -> SessionSettings:
+    """A two-mass session of the Section V axis, with its springs: it checks stability."""
+    from cmmsd.experiments import PaperScenario
+
+    s = PaperScenario()
+    return SessionSettings(log_schema=two_mass_schema(folder, unit_checks=False),
+                           n_masses=2, prior_masses=(100.0, 10.0), prior_std=100.0,
+                           measurement_std=5.0, bandwidth=s.bandwidth, a_max=s.a_max,
+                           stiffnesses=s.chain.stiffnesses, dampings=s.chain.dampings)
+
+
 def test_a_session_writes_the_controller_and_jerk_and_refuses_an_unstable_one(tmp_path):
     import numpy as np
 
@@ -176,11 +187,7 @@ def test_a_session_writes_the_controller_and_jerk_and_refuses_an_unstable_one(tm
     from cmmsd.learning import StabilityGuard
 
     s = PaperScenario()
-    settings = SessionSettings(log_schema=two_mass_schema(tmp_path, unit_checks=False),
-                               n_masses=2, prior_masses=(100.0, 10.0), prior_std=100.0,
-                               measurement_std=5.0, bandwidth=s.bandwidth, a_max=s.a_max,
-                               stiffnesses=s.chain.stiffnesses, dampings=s.chain.dampings)
-    session = open_session(tmp_path / "s", settings)
+    session = open_session(tmp_path / "s", section_v_settings(tmp_path))
     ingest(session, section_v_log(tmp_path, "good.csv", 1))
     applied = session.applied
     assert applied["refused"] is None and "spectral radius < 1" in applied["stability"]

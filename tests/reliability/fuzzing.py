@@ -422,9 +422,16 @@ def cli_corpus() -> list[list[str]]:
     return corpus
 
 
-CLI_HARNESS = """
-import contextlib, io, json, os, signal, sys, time
-os.chdir(sys.argv[1])
+# runs command lines through cmmsd.cli.main in this one child process: stdin is a JSON
+# object {"cwd", "seconds", "warm_up": [argv, ...], "cases": [argv, ...]}; each warm-up
+# case runs unmeasured (the modules a command imports on first use), then each case under
+# an alarm of "seconds", and its result is printed as one JSON line: the exit code (or
+# "hang", "exception"), the end of stderr, the seconds, and the growth of the process's
+# peak resident size [MB]
+CASE_HARNESS = """
+import contextlib, io, json, os, resource, signal, sys, time
+request = json.loads(sys.stdin.read())
+os.chdir(request["cwd"])
 from cmmsd.cli import main
 
 class Hang(BaseException):
@@ -433,11 +440,11 @@ class Hang(BaseException):
 def alarm(*_):
     raise Hang()
 
-signal.signal(signal.SIGALRM, alarm)
-for line in sys.stdin:
-    argv = json.loads(line)
+def run(argv, seconds):
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     err = io.StringIO()
-    signal.setitimer(signal.ITIMER_REAL, float(sys.argv[2]))
+    started = time.perf_counter()
+    signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             code = main(argv)
@@ -449,8 +456,35 @@ for line in sys.stdin:
         code = "exception"
         err.write("Traceback: " + type(error).__name__ + ": " + str(error)[:300])
     signal.setitimer(signal.ITIMER_REAL, 0)
-    print(json.dumps({"code": code, "stderr": err.getvalue()[-600:]}), flush=True)
+    return {"code": code, "stderr": err.getvalue()[-600:],
+            "seconds": time.perf_counter() - started,
+            "grown_mb": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024}
+
+signal.signal(signal.SIGALRM, alarm)
+for argv in request["warm_up"]:
+    run(argv, request["seconds"])
+for argv in request["cases"]:
+    print(json.dumps(run(argv, request["seconds"])), flush=True)
 """
+
+
+def run_cases(cases: list[list[str]], cwd: Path, seconds: float,
+              warm_up: list[list[str]] = ()) -> list[dict]:
+    """Each command line of ``cases`` through :data:`CASE_HARNESS`, in one child process;
+    its result per case (a case the child did not answer, because it died, is missing)."""
+    import json
+
+    completed = subprocess.run(
+        [sys.executable, "-c", CASE_HARNESS],
+        input=json.dumps({"cwd": str(cwd), "seconds": seconds, "warm_up": list(warm_up),
+                          "cases": cases}),
+        capture_output=True, text=True, timeout=seconds * (len(cases) + len(warm_up)) + 600,
+        env={**os.environ, "COLUMNS": "200"})
+    results = [json.loads(line) for line in completed.stdout.splitlines() if line.strip()]
+    if len(results) < len(cases):
+        results.append({"code": "died", "stderr": "Traceback: " + completed.stderr[-500:],
+                        "seconds": 0.0, "grown_mb": 0.0})
+    return results
 
 
 def cli_folder(folder: Path) -> Path:
@@ -508,16 +542,12 @@ def cli_outcomes(corpus: list[list[str]], folder: Path, seconds: float = 120.0) 
     import json
 
     cli_folder(folder)
-    lines = [json.dumps([a.replace("{tmp}", str(folder)).replace("{fifo}",
-                                                                 str(folder / "fifo"))
-                         for a in argv]) for argv in corpus]
-    completed = subprocess.run([sys.executable, "-c", CLI_HARNESS, str(folder), str(seconds)],
-                               input="\n".join(lines) + "\n", capture_output=True, text=True,
-                               timeout=seconds * len(corpus) + 600)
+    filled = [[a.replace("{tmp}", str(folder)).replace("{fifo}", str(folder / "fifo"))
+               for a in argv] for argv in corpus]
+    results = run_cases(filled, folder, seconds)
     counts: Counter = Counter()
     details = []
-    for argv, line in zip(corpus, completed.stdout.splitlines()):
-        result = json.loads(line)
+    for argv, result in zip(corpus, results):
         code, err = result["code"], result["stderr"]
         if code == "hang":
             outcome = "hang"
@@ -535,7 +565,6 @@ def cli_outcomes(corpus: list[list[str]], folder: Path, seconds: float = 120.0) 
     missing = len(corpus) - sum(counts.values())
     if missing:  # the child died: what it did not answer counts as bare
         counts["bare"] += missing
-        details.append((corpus[sum(counts.values()) - missing], "died",
-                        completed.stderr[-500:]))
+        details.append((corpus[len(corpus) - missing], "died", results[-1]["stderr"]))
     counts.details = details  # type: ignore[attr-defined]
     return counts

@@ -2,9 +2,10 @@
 sparse file or a file that would decompress to 4x a limit, is refused with a typed
 error in under a second and with under 300 MB of memory (issue 27, item 1).
 
-The cases run in one child process (its imports paid once, outside the timing): each
-case's time is measured around ``cmmsd.cli.main``, its memory as the growth of the
-process's peak resident size (``resource``); an alarm ends a case that hangs."""
+The cases run in one child process (``fuzzing.run_cases``: its imports paid once,
+outside the timing): each case's time is measured around ``cmmsd.cli.main``, its memory
+as the growth of the process's peak resident size (``resource``); an alarm ends a case
+that hangs."""
 
 from __future__ import annotations
 
@@ -12,9 +13,6 @@ import gzip
 import json
 import os
 import struct
-import subprocess
-import sys
-import textwrap
 import zlib
 from pathlib import Path
 
@@ -25,6 +23,7 @@ from cmmsd.io.export_files import log_schema_document
 from cmmsd.io.logs import MAX_ELEMENTS
 
 from ..integration.test_export_sessions import S, make_log
+from .fuzzing import run_cases
 
 SECONDS = 1.0
 # what each refusal says: the stat names the file's kind before anything is opened
@@ -33,47 +32,6 @@ EXPECTED = {"fifo": "is a FIFO", "zero": "is a device", "device": "is a device",
 PEAK_MB = 300.0
 BOMB_ELEMENTS = 4 * MAX_ELEMENTS  # 1.6 GB of doubles once decompressed
 
-HARNESS = textwrap.dedent("""
-    import contextlib, io, json, resource, signal, sys, time
-    from cmmsd.cli import main
-
-    class Hang(Exception):
-        pass
-
-    def alarm(*_):
-        raise Hang()
-
-    signal.signal(signal.SIGALRM, alarm)
-    results = []
-    cases = json.loads(sys.stdin.read())
-    for argv in cases["warm_up"]:  # the modules a command imports on first use, loaded
-        with contextlib.redirect_stderr(io.StringIO()), \
-                contextlib.redirect_stdout(io.StringIO()):
-            try:
-                main(argv)
-            except SystemExit:
-                pass
-    for argv in cases["cases"]:
-        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        err = io.StringIO()
-        started = time.perf_counter()
-        signal.setitimer(signal.ITIMER_REAL, 20.0)
-        try:
-            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-                code = main(argv)
-        except Hang:
-            code = "hang"
-        except SystemExit as stop:
-            code = stop.code
-        except BaseException as error:
-            code = "exception " + type(error).__name__ + ": " + str(error)[:200]
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        elapsed = time.perf_counter() - started
-        grown = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024.0
-        results.append({"argv": argv, "code": code, "seconds": elapsed, "grown_mb": grown,
-                        "stderr": err.getvalue()[-400:]})
-    print(json.dumps(results))
-""")
 
 
 def _mat_bomb(path: Path, name: str, elements: int) -> None:
@@ -223,14 +181,8 @@ def outcomes(hostile):
     missing = str(root / "does-not-exist")
     hostile_paths = {str(p) for k in files.values() for p in k.values()}
     warm_up = [[missing if a in hostile_paths else a for a in argv] for _, _, argv in cases]
-    completed = subprocess.run([sys.executable, "-c", HARNESS],
-                               input=json.dumps({"warm_up": warm_up,
-                                                 "cases": [argv for _, _, argv in cases]}),
-                               capture_output=True, text=True, timeout=900,
-                               env={**os.environ, "COLUMNS": "200"})
-    assert completed.returncode == 0, completed.stderr[-2000:]
-    results = json.loads(completed.stdout.strip().splitlines()[-1])
-    assert len(results) == len(cases)
+    results = run_cases([argv for _, _, argv in cases], root, 20.0, warm_up)
+    assert len(results) == len(cases), results[-1]["stderr"]
     grouped: dict[str, list] = {}
     for (label, kind, _), result in zip(cases, results):
         grouped.setdefault(label, []).append((kind, result))

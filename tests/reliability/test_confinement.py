@@ -127,18 +127,12 @@ def test_reading_the_lock_note_does_not_hang_on_a_fifo(tmp_path):
 
 @pytest.fixture(scope="module")
 def session_folder(tmp_path_factory):
-    from cmmsd.experiments import PaperScenario
-    from cmmsd.sessions import SessionSettings, ingest, open_session, write_parameters
+    from cmmsd.sessions import ingest, open_session, write_parameters
 
-    from ..integration.test_sessions import section_v_log, two_mass_schema
+    from ..integration.test_sessions import section_v_log, section_v_settings
 
     root = tmp_path_factory.mktemp("state")
-    s = PaperScenario()
-    settings = SessionSettings(log_schema=two_mass_schema(root, unit_checks=False),
-                               n_masses=2, prior_masses=(100.0, 10.0), prior_std=100.0,
-                               measurement_std=5.0, bandwidth=s.bandwidth, a_max=s.a_max,
-                               stiffnesses=s.chain.stiffnesses, dampings=s.chain.dampings)
-    session = open_session(root / "s", settings)
+    session = open_session(root / "s", section_v_settings(root))
     ingest(session, section_v_log(root, "a.csv", 1))
     write_parameters(session)
     return root / "s"
