@@ -41,3 +41,12 @@ def test_damaged_scenario_files_give_typed_errors(tmp_path):
                          ids=" ".join)
 def test_hostile_command_lines_end_in_one_error_line(tmp_path, arguments):
     assert cli_outcome(arguments, tmp_path) == "typed"
+
+
+def test_a_corner_of_the_cli_corpus_ends_in_typed_errors_or_results(tmp_path):
+    """Every 25th of the 546 hostile command lines `make fuzz` runs (each command's
+    arguments in turn)."""
+    from .fuzzing import cli_corpus, cli_outcomes
+
+    counts = cli_outcomes(cli_corpus()[::25], tmp_path, seconds=60)
+    assert counts["typed"] >= 15 and not counts["bare"] + counts["hang"], counts.details
