@@ -84,7 +84,8 @@ def learn_through_files(work: Path, scenario: PaperScenario = PaperScenario(),
             run(["learn", str(session), str(log)])
         code = work / f"code-{i + 1}"
         run(["export", str(session), "--target", "c", "--out", str(code), "--no-cascades",
-             "--distance", str(scenario.distance), "--v-max", str(scenario.v_max)])
+             "--distance", str(scenario.distance), "--v-max", str(scenario.v_max),
+             "--force-limit", repr(scenario.drive.force_limit)])
     return json.loads((session / "parameters.json").read_text())
 
 

@@ -431,11 +431,41 @@ def _differences(args: argparse.Namespace, stored) -> list[tuple[str, object, ob
     return differences
 
 
+def _session_plant(parameters: dict, settings, drive):
+    """The plant a session's export is verified on (its self-test's vectors): the
+    learned masses on the session's springs, ideal sensors, the drive; None where the
+    session knows no springs for its N >= 2 masses."""
+    from .model import Chain, MotorFriction
+    from .sim import Sensors
+
+    masses = (parameters.get("controller") or {}).get("masses") if isinstance(
+        parameters, dict) else None
+    if not masses or (len(masses) > 1 and not (settings.stiffnesses and settings.dampings)):
+        return None
+    chain = Chain(tuple(masses), tuple(settings.stiffnesses or ()),
+                  tuple(settings.dampings or ()))
+    return chain, MotorFriction(), Sensors.ideal(), drive
+
+
+def _selftest_file(spec, plant, version: str) -> dict[str, str]:
+    """``cmmsd_selftest.c`` for a C export (cmmsd.export.selftest), or nothing where
+    there is no plant to record the vectors on (said in the notes)."""
+    from .export.selftest import SOURCE, generate_selftest, reference_vectors
+
+    if plant is None:
+        return {}
+    chain, friction, sensors, actuator = plant
+    vectors = reference_vectors(spec, chain, friction=friction, sensors=sensors,
+                                actuator=actuator)
+    return {SOURCE: generate_selftest(spec, vectors, version)}
+
+
 def _export(args: argparse.Namespace) -> int:
     """cmmsd export: generated code of the learned controller, from a session folder or
     a scenario file."""
     import json
     import math
+    import zlib
 
     from . import __version__
     from .export.c_code import generate_c
@@ -462,11 +492,16 @@ def _export(args: argparse.Namespace) -> int:
         from .model import Actuator
 
         drive = Actuator() if args.drive == "ideal" else Actuator.realistic()
+        if args.force_limit is None:
+            raise ExportError("--force-limit", None, "is required for a session export: the "
+                              "drive's force limit [N] (the code clips to it and its "
+                              "cascades stop integrating there; a drive that clips outside "
+                              "the code winds them up)")
+        plant = _session_plant(parameters, settings, drive)
         spec = export_from_session(
             parameters, settings, period, source=f"session {source}",
             distance=args.distance, v_max=args.v_max, a_max=args.a_max,
-            start=args.start or 0.0,
-            force_limit=math.inf if args.force_limit is None else args.force_limit,
+            start=args.start or 0.0, force_limit=args.force_limit,
             drive=drive, precision=args.precision, cascades=not args.no_cascades,
             version=__version__, shaping=shaping, anchor=anchor, unchecked=args.unchecked)
     else:
@@ -497,15 +532,44 @@ def _export(args: argparse.Namespace) -> int:
                               "move starts at 0")
         spec = export_from_paper_scenario(scenario, f"scenario {source}", args.precision,
                                           cascades=not args.no_cascades, shaping=shaping)
-    files = generate_c(spec, __version__) if args.target == "c" else generate_st(
-        spec, __version__)
-    files[SCHEMA_FILE] = json.dumps(log_schema_document(spec.n_masses, spec.period),
-                                    indent=1) + "\n"
+        plant = (scenario.chain, scenario.friction, scenario.sensors, scenario.drive)
+    import dataclasses
+
+    from .control import Supervision
+
+    spec = dataclasses.replace(spec, prefix=args.prefix, supervision=Supervision(
+        args.start_tolerance, args.hold_samples))
+    from .export.parameter_block import af_block, cascade_block
+
+    digest = parameters.get("state_sha256") if source.is_dir() else None
+    blocks = {"cmmsd_af_params.bin": af_block(spec, digest)}
+    blocks.update({f"cmmsd_cascade_{c.name.replace('-', '_')}_params.bin":
+                   cascade_block(spec, c, digest) for c in spec.cascades})
+    if args.params_only:
+        files = dict(blocks)
+    else:
+        files = generate_c(spec, __version__) if args.target == "c" else generate_st(
+            spec, __version__)
+        files.update(blocks)
+        if args.target == "c":
+            files.update(_selftest_file(spec, plant, __version__))
+            if "cmmsd_selftest.c" not in files:
+                spec = dataclasses.replace(spec, notes=spec.notes + (
+                    "no self-test (cmmsd_selftest.c): the session knows no springs for its "
+                    "masses, so there is no plant to record the reference vectors on",))
+        files[SCHEMA_FILE] = json.dumps(log_schema_document(spec.n_masses, spec.period),
+                                        indent=1) + "\n"
     document = export_document(spec, args.target, __version__)
+    document["parameter_blocks"] = {
+        name: {"bytes": len(data), "crc32": f"{zlib.crc32(data[:-4]):08x}",
+               "layout": "cmmsd.export.parameter_block, version 1"}
+        for name, data in blocks.items()}
+    document["params_only"] = bool(args.params_only)
     files["export.json"] = json.dumps(document, indent=1) + "\n"
-    files["README.md"] = target_readme(spec, args.target, __version__)
+    if not args.params_only:
+        files["README.md"] = target_readme(spec, args.target, __version__)
     out = write_export(args.out, files, command=args.command_line,
-                       kind=f"export {args.target}")
+                       kind=f"export {args.target}" + (" params" if args.params_only else ""))
     if args.json:
         _print_json({**document, "folder": str(out), "files": sorted(files)})
         return 0
@@ -884,8 +948,10 @@ EXAMPLES = {
               "--prior-masses 100 10 --stiffness 95000 --damping 80 --a-max 4",
               "cmmsd learn axis2 trial2.csv            # the stored settings are used",
               "cmmsd learn axis2 --reconfigure --bandwidth-hz 8   # recorded in the journal"],
-    "export": ["cmmsd export axis2 --target c --out axis2-c --distance 0.9 --v-max 2",
-               "cmmsd export axis2 --target st --out axis2-st --distance 0.9 --v-max 2",
+    "export": ["cmmsd export axis2 --target c --out axis2-c --distance 0.9 --v-max 2 "
+               "--force-limit 800",
+               "cmmsd export axis2 --target st --out axis2-st --distance 0.9 --v-max 2 "
+               "--force-limit 800",
                "cmmsd export paper-axis --target c --out paper-c --precision float"],
     "session": ["cmmsd session show axis2", "cmmsd session history axis2 --json",
                 "cmmsd session reset axis2"],
@@ -1097,7 +1163,21 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--start", type=float, default=None,
                         help="where the move starts [m] (a session; default 0)")
     export.add_argument("--force-limit", type=float, default=None,
-                        help="clip the command to +- this [N] (a session; default none)")
+                        help="the drive's force limit [N]: the code clips to it and the "
+                             "cascades stop integrating there (a session: required)")
+    export.add_argument("--start-tolerance", type=float, default=1e-4,
+                        help="the start check: the controller refuses a move (0 N, status "
+                             "START_REFUSED) unless the encoder reads within this [m] of "
+                             "its start (default 1e-4; inf: no check)")
+    export.add_argument("--hold-samples", type=int, default=5,
+                        help="non-finite samples over which the last valid command is held "
+                             "before 0 N and a latched fault (default 5)")
+    export.add_argument("--params-only", action="store_true",
+                        help="write only the run-time parameter blocks (and export.json): "
+                             "the code on the drive loads them without being rebuilt")
+    export.add_argument("--prefix", default="cmmsd_",
+                        help="what every exported symbol begins with (default cmmsd_; e.g. "
+                             "axis_x_ to link several axes into one program)")
     export.add_argument("--drive", choices=["realistic", "ideal"], default=None,
                         help="the drive the session's cascade baselines are tuned for "
                              "(default realistic: one sample of delay, a 1.5 kHz current "

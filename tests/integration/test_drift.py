@@ -184,7 +184,7 @@ def test_a_session_without_stiffness_keeps_the_budget_and_its_export_needs_unche
         assert controller["stability"].startswith("not checked")
     assert any("beyond the change budget" in (c.get("refused") or "") for c in written)
     capsys.readouterr()
-    move = ["--target", "c", "--distance", "0.9", "--v-max", "2"]
+    move = ["--target", "c", "--distance", "0.9", "--v-max", "2", "--force-limit", "800"]
     assert main(["export", str(folder), "--out", str(tmp_path / "c"), *move]) == 2
     assert "cannot check the stability" in capsys.readouterr().err
     assert main(["export", str(folder), "--out", str(tmp_path / "c"), *move, "--unchecked"]) \

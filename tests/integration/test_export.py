@@ -101,7 +101,7 @@ def test_the_object_allocates_nothing_prints_nothing_and_has_no_writable_globals
     forbidden = {"malloc", "calloc", "realloc", "free", "printf", "sprintf", "snprintf",
                  "fprintf", "puts", "putchar", "fwrite", "fopen", "abort", "exit"}
     assert not undefined & forbidden, undefined
-    assert undefined <= {"floor", "log10", "pow", "llround"}, undefined  # math.h only
+    assert undefined <= {"floor", "log10", "pow", "llround", "sqrt"}, undefined  # math.h only
     writable = [s for s in symbols if len(s) == 3 and s[1] in "DdBbCc"]
     assert not writable, f"writable data (globals) in the object: {writable}"
 

@@ -44,7 +44,7 @@ def sessions(tmp_path_factory) -> dict[str, Path]:
 
 def _export(folder: Path, out: Path, target: str) -> Path:
     assert main(["export", str(folder), "--out", str(out), "--target", target,
-                 "--distance", "0.9", "--v-max", "2"]) == 0
+                 "--distance", "0.9", "--v-max", "2", "--force-limit", "800"]) == 0
     return out
 
 

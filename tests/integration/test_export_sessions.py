@@ -61,7 +61,11 @@ def refused_session(tmp_path_factory) -> Path:
 
 
 def export(source, out, *extra) -> int:
-    return main(["export", str(source), "--out", str(out), *extra])
+    """cmmsd export of a session (with the drive's force limit it requires) or a
+    scenario."""
+    limit = ["--force-limit", "800"] if Path(source).is_dir() and "--force-limit" not in extra \
+        else []
+    return main(["export", str(source), "--out", str(out), *extra, *limit])
 
 
 def test_a_refused_session_exports_its_last_stable_controller_and_says_so(tmp_path,

@@ -395,7 +395,7 @@ def cli_corpus() -> list[list[str]]:
             "--v-max": HOSTILE_NUMBERS, "--a-max": HOSTILE_NUMBERS,
             "--shaper": HOSTILE_INPUTS},
         ("export", "{tmp}/session", "--target", "st", "--out", "{tmp}/exs", "--distance",
-         "0.9", "--v-max", "2"): {
+         "0.9", "--v-max", "2", "--force-limit", "800"): {
             "--distance": HOSTILE_NUMBERS, "--v-max": HOSTILE_NUMBERS,
             "--a-max": HOSTILE_NUMBERS, "--start": HOSTILE_NUMBERS,
             "--force-limit": HOSTILE_NUMBERS, "--drive": HOSTILE_CHOICES},

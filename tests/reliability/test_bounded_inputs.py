@@ -155,7 +155,8 @@ def _cases(root: Path, good: dict, files: dict) -> list[tuple[str, str, list[str
                 argv = {"session": ["session", "show", str(folder)],
                         "learn": ["learn", str(folder), log],
                         "export": ["export", str(folder), "--target", "c", "--out", out,
-                                   "--distance", "0.9", "--v-max", "2"]}[command]
+                                   "--distance", "0.9", "--v-max", "2",
+                                   "--force-limit", "800"]}[command]
             else:
                 argv = build(str(path), out)
             cases.append((label, kind, argv))

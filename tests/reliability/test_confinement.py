@@ -219,7 +219,7 @@ def test_a_session_is_shown_and_exported_without_writing_to_its_folder(tmp_path,
     monkeypatch.setattr(os, "access", lambda path, mode, **kw: False if Path(path) == folder
                         and mode == os.W_OK else real_access(path, mode, **kw))
     assert main(["export", str(folder), "--out", str(tmp_path / "c"), "--target", "c",
-                 "--distance", "0.9", "--v-max", "2"]) == 0
+                 "--distance", "0.9", "--v-max", "2", "--force-limit", "800"]) == 0
     assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
 
 

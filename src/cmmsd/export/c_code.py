@@ -12,10 +12,15 @@ recursion and no library call but ``math.h`` (the logger's number formatting).
 Contents:
 
 - ``cmmsd_move_reference(k, &r)``: the planned move at ``t_k = k Ts``, computed from k
-  (never accumulated) from the segment table;
+  (never accumulated) from the segment table, k clamped to [0, CMMSD_MOVE_SAMPLES];
+  ``cmmsd_move_clock_start`` / ``cmmsd_move_clock_next``: the sample counter of a move,
+  which saturates at CMMSD_MOVE_SAMPLES (``done``) and so never wraps;
 - ``cmmsd_af_init`` / ``cmmsd_af_step``: acceleration feedback, eq. (2);
 - ``cmmsd_cascade_init`` / ``cmmsd_cascade_step``: the P/PI cascade, one parameter set
-  per exported baseline;
+  per exported baseline, with conditional integration (anti-windup);
+- every controller runs under the supervision of :mod:`cmmsd.control.supervision`: a
+  start check in ``init``, non-finite inputs held and never passed to the output, a
+  latched fault, the status bits in ``state.status``; the simulator does the same;
 - ``cmmsd_log_header`` / ``cmmsd_log_row``: the trial log as CSV text in the columns
   ``cmmsd learn`` reads (``cmmsd_log_schema.json``), written into a caller's buffer.
 """
@@ -23,6 +28,8 @@ Contents:
 from __future__ import annotations
 
 import math
+
+import re
 
 from .comments import comment_text
 from .spec import ControllerExport
@@ -36,6 +43,19 @@ def log_row_capacity(n_masses: int) -> int:
     """Bytes of one log row (CMMSD_LOG_ROW_CAPACITY): t, encoder, force, reference and
     the N - 1 accelerometers, each with its separator, then the newline and the NUL."""
     return (4 + n_masses - 1) * NUMBER_WIDTH + 2
+
+
+# every exported symbol, type and macro begins with cmmsd_ / CMMSD_ in the templates; the
+# export's prefix replaces it (file names and the log schema's name are not symbols)
+_SYMBOL = re.compile(r"\b(cmmsd|CMMSD)_(?!controller\.[ch]\b|log_schema\.json\b)")
+
+
+def prefixed(text: str, prefix: str) -> str:
+    """``text`` with every ``cmmsd_`` symbol renamed to ``prefix`` (``axis_x_``) and
+    every ``CMMSD_`` macro to its upper case."""
+    if prefix == "cmmsd_":
+        return text
+    return _SYMBOL.sub(lambda m: prefix if m.group(1) == "cmmsd" else prefix.upper(), text)
 
 
 def c_real(value: float) -> str:
@@ -65,7 +85,11 @@ def _comment_block(spec: ControllerExport, version: str) -> str:
              f"Sampling period Ts = {spec.period!r} s; a rigid axis (N = 1, no accelerometer).",
              f"Acceleration feedback (eq. 2): masses {list(af.masses)} kg,",
              f"  k_1 = {af.derivative_gain!r} N s/m, k_2 = {af.proportional_gain!r} N/m.",
-             f"Force limit: {spec.force_limit!r} N.", ""]
+             f"Force limit: {spec.force_limit!r} N.",
+             f"Supervision: start check {spec.supervision.start_tolerance!r} m, non-finite "
+             f"input held for {spec.supervision.hold_samples} samples, then 0 N and a "
+             "latched fault; cascades integrate conditionally (no integration into the "
+             "limit).", ""]
     for cascade in spec.cascades:
         c = cascade.controller
         lines.append(f"Cascade {cascade.name} ({cascade.description}): k_p = "
@@ -102,6 +126,10 @@ def generate_header(spec: ControllerExport, version: str) -> str:
 #ifndef CMMSD_CONTROLLER_H
 #define CMMSD_CONTROLLER_H
 
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
 /* The real type: {default_real} as exported; -DCMMSD_REAL=float or =double overrides. */
 #ifndef CMMSD_REAL
 #define CMMSD_REAL {default_real}
@@ -119,6 +147,13 @@ typedef CMMSD_REAL cmmsd_real;
 extern const cmmsd_real CMMSD_PERIOD;  /* Ts [s] */
 extern const cmmsd_real CMMSD_FORCE_LIMIT;  /* [N] */
 
+/* The supervision status bits (state.status; cmmsd.control.supervision, the simulator's
+ * Trial.metrics["supervision"]). */
+#define CMMSD_STATUS_START_REFUSED 1  /* encoder beyond start_tolerance at init: 0 N */
+#define CMMSD_STATUS_NONFINITE_INPUT 2  /* a non-finite command: inputs discarded, held */
+#define CMMSD_STATUS_FAULT_LATCHED 4  /* over hold_samples non-finite in a row: 0 N */
+#define CMMSD_STATUS_SATURATED 8  /* the command was clipped at the force limit */
+
 /* The reference at t_k: position [m], velocity [m/s], acceleration [m/s^2]. */
 typedef struct {{
     cmmsd_real position;
@@ -126,8 +161,42 @@ typedef struct {{
     cmmsd_real acceleration;
 }} cmmsd_reference;
 
-/* The planned move at t_k = k Ts, from the sample index k (k < 0: at rest at the start). */
+/* The planned move at t_k = k Ts, from the sample index k (k < 0: at rest at the start;
+ * k is clamped to CMMSD_MOVE_SAMPLES, where the move rests at its target). */
 void cmmsd_move_reference(long k, cmmsd_reference *reference);
+
+/* The sample counter of one move: next() gives the reference of sample k and advances
+ * k, which saturates at CMMSD_MOVE_SAMPLES (done = 1 from there): it never wraps. */
+typedef struct {{
+    long k;
+    int done;
+}} cmmsd_move_clock;
+
+void cmmsd_move_clock_start(cmmsd_move_clock *clock);
+void cmmsd_move_clock_next(cmmsd_move_clock *clock, cmmsd_reference *reference);
+
+/* A move planned on the target (cmmsd.trajectory.plan_move's time-optimal jerk-limited
+ * rest-to-rest move, the same operations in double): from where the axis is to where it
+ * must go, e.g. the return move from the measured position. j_max = INFINITY gives the
+ * bang-bang profile. Returns CMMSD_PLAN_OK, or CMMSD_PLAN_ERROR_INPUT (distance 0 or a
+ * value not finite, a limit not > 0) or CMMSD_PLAN_ERROR_RANGE (a phase overflows);
+ * on an error *plan is not changed. */
+#define CMMSD_PLAN_OK 0
+#define CMMSD_PLAN_ERROR_INPUT 1
+#define CMMSD_PLAN_ERROR_RANGE 2
+typedef struct {{
+    cmmsd_real segments[8][5];  /* start [s], p0 [m], v0 [m/s], a0 [m/s^2], jerk [m/s^3] */
+    long samples;               /* samples until the move has ended */
+}} cmmsd_move_plan;
+
+int cmmsd_move_plan_new(cmmsd_move_plan *plan, double start, double distance, double v_max,
+                        double a_max, double j_max);
+/* The planned move at t_k (k clamped to [0, plan->samples], as cmmsd_move_reference). */
+void cmmsd_move_plan_reference(const cmmsd_move_plan *plan, long k,
+                               cmmsd_reference *reference);
+/* The plan's sample counter: as cmmsd_move_clock_next, saturating at plan->samples. */
+void cmmsd_move_plan_next(const cmmsd_move_plan *plan, cmmsd_move_clock *clock,
+                          cmmsd_reference *reference);
 
 /* Acceleration feedback, eq. (2):
  * u = m_1 a^d + k_1 (v^d - v) + k_2 (x^d - x) + sum_(i>=2) m_i a_i, clipped to +-limit,
@@ -137,19 +206,28 @@ typedef struct {{
     cmmsd_real proportional_gain;  /* k_2 [N/m] */
     cmmsd_real masses[CMMSD_N_MASSES];  /* m_1 .. m_N [kg] */
     cmmsd_real force_limit;        /* [N] */
+    cmmsd_real start_tolerance;    /* [m]: the start check of init */
+    unsigned int hold_samples;     /* non-finite samples held before the fault latches */
 }} cmmsd_af_params;
 
 typedef struct {{
-    cmmsd_real previous_encoder;   /* [m] */
+    cmmsd_real previous_encoder;   /* [m], of the last valid sample */
     cmmsd_real previous_reference; /* [m] */
+    cmmsd_real last_command;       /* [N], the last valid command (held) */
+    unsigned int missed;           /* non-finite samples since the last valid one */
+    int status;                    /* CMMSD_STATUS_* bits */
 }} cmmsd_af_state;
 
 extern const cmmsd_af_params CMMSD_AF_LEARNED;
 
-/* Before the first sample: the encoder reading and the reference position at k = 0. */
-void cmmsd_af_init(cmmsd_af_state *state, cmmsd_real encoder, cmmsd_real reference_position);
+/* Before the first sample: the encoder reading and the reference position at k = 0.
+ * Returns the status: CMMSD_STATUS_START_REFUSED when the encoder is not within
+ * params->start_tolerance of the reference (or not finite); the step then commands 0 N
+ * until init is called again from a valid position. */
+int cmmsd_af_init(cmmsd_af_state *state, const cmmsd_af_params *params, cmmsd_real encoder,
+                  cmmsd_real reference_position);
 /* One sample: the force command [N] from the reference and the measurements of t_k
- * (accelerometers: masses 2..N, CMMSD_N_ACCELEROMETERS values). */
+ * (accelerometers: masses 2..N, CMMSD_N_ACCELEROMETERS values); always finite. */
 cmmsd_real cmmsd_af_step(cmmsd_af_state *state, const cmmsd_af_params *params,
                          const cmmsd_reference *reference, cmmsd_real encoder,
                          const cmmsd_real *accelerometers);
@@ -165,6 +243,8 @@ typedef struct {{
     cmmsd_real acceleration_feedforward; /* m_ff [kg] */
     cmmsd_real filter_coefficient;      /* alpha = 1 - exp(-Ts / T_f) (1: no filter) */
     cmmsd_real force_limit;             /* [N] */
+    cmmsd_real start_tolerance;         /* [m] */
+    unsigned int hold_samples;
 }} cmmsd_cascade_params;
 
 typedef struct {{
@@ -172,13 +252,44 @@ typedef struct {{
     cmmsd_real previous_reference;
     cmmsd_real filtered_velocity;
     cmmsd_real integral;
+    cmmsd_real last_command;
+    unsigned int missed;
+    int status;
 }} cmmsd_cascade_state;
 
 {cascade_externs}
-void cmmsd_cascade_init(cmmsd_cascade_state *state, cmmsd_real encoder,
-                        cmmsd_real reference_position);
+/* As cmmsd_af_init. The integral is conditional: when the command is clipped and the
+ * sample's increment has the command's sign, the increment is undone (anti-windup). */
+int cmmsd_cascade_init(cmmsd_cascade_state *state, const cmmsd_cascade_params *params,
+                       cmmsd_real encoder, cmmsd_real reference_position);
 cmmsd_real cmmsd_cascade_step(cmmsd_cascade_state *state, const cmmsd_cascade_params *params,
                               const cmmsd_reference *reference, cmmsd_real encoder);
+
+/* Run-time parameter blocks (cmmsd export --params-only; cmmsd.export.parameter_block,
+ * layout version 1): a new controller without rebuilding. A loader checks the block's
+ * length, magic, version, CRC-32, kind, number of masses, its period against
+ * CMMSD_PERIOD and the task's cycle (within 1e-6), and every value; it writes *params
+ * only when every check passes (else *params is as it was) and returns
+ * CMMSD_BLOCK_OK or the code of the first failed check. Swap the controller's params
+ * pointer at standstill (clock.done, or before init). */
+#define CMMSD_BLOCK_AF_SIZE (84 + 8 * (CMMSD_N_MASSES + 2))
+#define CMMSD_BLOCK_CASCADE_SIZE (84 + 8 * 6)
+#define CMMSD_BLOCK_OK 0
+#define CMMSD_BLOCK_ERROR_LENGTH 1
+#define CMMSD_BLOCK_ERROR_MAGIC 2
+#define CMMSD_BLOCK_ERROR_VERSION 3
+#define CMMSD_BLOCK_ERROR_CRC 4
+#define CMMSD_BLOCK_ERROR_KIND 5
+#define CMMSD_BLOCK_ERROR_MASSES 6
+#define CMMSD_BLOCK_ERROR_PERIOD 7
+#define CMMSD_BLOCK_ERROR_VALUE 8
+
+int cmmsd_af_params_load(const unsigned char *block, unsigned long length,
+                         cmmsd_real task_period, cmmsd_af_params *params);
+int cmmsd_cascade_params_load(const unsigned char *block, unsigned long length,
+                              cmmsd_real task_period, cmmsd_cascade_params *params);
+/* The session digest a block carries (32 bytes of SHA-256, zeros: none) into digest. */
+void cmmsd_block_digest(const unsigned char *block, unsigned char digest[32]);
 
 /* The trial log, CSV in the columns cmmsd learn reads (cmmsd_log_schema.json):
  * {_log_columns(n)}
@@ -191,6 +302,10 @@ int cmmsd_log_header(char *buffer, int capacity);
 int cmmsd_log_row(char *buffer, int capacity, long k, cmmsd_real encoder,
                   cmmsd_real force, cmmsd_real reference_position,
                   const cmmsd_real *accelerometers);
+
+#ifdef __cplusplus
+}}
+#endif
 
 #endif /* CMMSD_CONTROLLER_H */
 """
@@ -206,6 +321,7 @@ def generate_source(spec: ControllerExport, version: str) -> str:
     n = spec.n_masses
     rows = ",\n".join("    {" + ", ".join(_r(x) for x in row) + "}" for row in spec.segments)
     masses = ", ".join(_r(m) for m in af.masses)
+    supervision = f"{_r(spec.supervision.start_tolerance)}, {spec.supervision.hold_samples}u"
     cascades = []
     for cascade in spec.cascades:
         p = cascade.controller.kernel_parameters()
@@ -213,9 +329,9 @@ def generate_source(spec: ControllerExport, version: str) -> str:
         cascades.append(
             f"const cmmsd_cascade_params CMMSD_CASCADE_{cascade.identifier} = {{\n"
             f"    {_r(p[0])}, {_r(p[1])}, {_r(p[2])},\n    {_r(p[3])}, {_r(p[4])}, "
-            f"{_r(alpha)},\n    {_r(spec.force_limit)}\n}};\n")
+            f"{_r(alpha)},\n    {_r(spec.force_limit)}, {supervision}\n}};\n")
     accelerometer_sum = "" if n == 1 else """    for (i = 1; i < CMMSD_N_MASSES; ++i) {
-        command += params->masses[i] * accelerometers[i - 1];
+        candidate += params->masses[i] * accelerometers[i - 1];
     }
 """
     columns = _log_columns(n)
@@ -236,51 +352,274 @@ static const cmmsd_real CMMSD_MOVE_SEGMENTS[CMMSD_N_SEGMENTS][5] = {{
 const cmmsd_af_params CMMSD_AF_LEARNED = {{
     {_r(af.derivative_gain)}, {_r(af.proportional_gain)},
     {{{masses}}},
-    {_r(spec.force_limit)}
+    {_r(spec.force_limit)}, {supervision}
 }};
 
 {"".join(cascades)}
-static cmmsd_real cmmsd_clip(cmmsd_real command, cmmsd_real limit)
+/* the samples since the last valid one, as a time [s]: Ts (1 + missed) */
+static cmmsd_real cmmsd_elapsed(unsigned int missed)
 {{
-    if (command > limit) {{
-        return limit;
-    }}
-    if (command < -limit) {{
-        return -limit;
-    }}
-    return command;
+    return CMMSD_PERIOD * ((cmmsd_real)1.0 + (cmmsd_real)missed);
 }}
 
-void cmmsd_move_reference(long k, cmmsd_reference *reference)
+/* The supervision of one sample (cmmsd.sim.kernels.supervise, the same operations):
+ * returns 1 when the sample is accepted (the caller commits its states), else 0, with
+ * the command to output in *command. */
+static int cmmsd_supervise(cmmsd_real candidate, cmmsd_real limit, unsigned int hold_samples,
+                           cmmsd_real *last_command, unsigned int *missed, int *status,
+                           cmmsd_real *command)
 {{
-    /* t_k from k: never accumulated, so sample 10^6 is as exact as sample 1 */
-    const cmmsd_real t = (cmmsd_real)k * CMMSD_PERIOD;
+    if ((*status & (CMMSD_STATUS_START_REFUSED | CMMSD_STATUS_FAULT_LATCHED)) != 0) {{
+        *command = 0;
+        return 0;
+    }}
+    if (!isfinite(candidate)) {{
+        *missed += 1u;
+        *status |= CMMSD_STATUS_NONFINITE_INPUT;
+        if (*missed > hold_samples) {{
+            *status |= CMMSD_STATUS_FAULT_LATCHED;
+            *command = 0;
+            return 0;
+        }}
+        *command = *last_command;
+        return 0;
+    }}
+    if (candidate > limit) {{
+        *command = limit;
+    }} else if (candidate < -limit) {{
+        *command = -limit;
+    }} else {{
+        *command = candidate;
+    }}
+    if (*command != candidate) {{
+        *status |= CMMSD_STATUS_SATURATED;
+    }}
+    *missed = 0u;
+    *last_command = *command;
+    return 1;
+}}
+
+static int cmmsd_start_refused(cmmsd_real encoder, cmmsd_real start, cmmsd_real tolerance)
+{{
+    const cmmsd_real offset = encoder - start;
+    return !((offset < 0 ? -offset : offset) <= tolerance);
+}}
+
+/* a segment table's reference at sample k (k clamped to [.., samples]) */
+static void cmmsd_table_reference(const cmmsd_real (*rows)[5], int n_rows, long samples,
+                                  long k, cmmsd_reference *reference)
+{{
+    /* t_k from k: never accumulated, so sample 10^6 is as exact as sample 1; past
+     * the move's end it rests at its target, so k is clamped there */
+    const long sample = k > samples ? samples : k;
+    const cmmsd_real t = (cmmsd_real)sample * CMMSD_PERIOD;
     int segment = 0;
     cmmsd_real tau, p0, v0, a0, jerk;
-    while (segment + 1 < CMMSD_N_SEGMENTS && t >= CMMSD_MOVE_SEGMENTS[segment + 1][0]) {{
+    while (segment + 1 < n_rows && t >= rows[segment + 1][0]) {{
         ++segment;
     }}
-    tau = t - CMMSD_MOVE_SEGMENTS[segment][0];
+    tau = t - rows[segment][0];
     if (tau < 0) {{
-        reference->position = CMMSD_MOVE_SEGMENTS[0][1];
+        reference->position = rows[0][1];
         reference->velocity = 0;
         reference->acceleration = 0;
         return;
     }}
-    p0 = CMMSD_MOVE_SEGMENTS[segment][1];
-    v0 = CMMSD_MOVE_SEGMENTS[segment][2];
-    a0 = CMMSD_MOVE_SEGMENTS[segment][3];
-    jerk = CMMSD_MOVE_SEGMENTS[segment][4];
+    p0 = rows[segment][1];
+    v0 = rows[segment][2];
+    a0 = rows[segment][3];
+    jerk = rows[segment][4];
     reference->position = p0 + v0 * tau + a0 * tau * tau / (cmmsd_real)2.0
         + jerk * tau * tau * tau / (cmmsd_real)6.0;
     reference->velocity = v0 + a0 * tau + jerk * tau * tau / (cmmsd_real)2.0;
     reference->acceleration = a0 + jerk * tau;
 }}
 
-void cmmsd_af_init(cmmsd_af_state *state, cmmsd_real encoder, cmmsd_real reference_position)
+void cmmsd_move_reference(long k, cmmsd_reference *reference)
+{{
+    cmmsd_table_reference(CMMSD_MOVE_SEGMENTS, CMMSD_N_SEGMENTS, CMMSD_MOVE_SAMPLES, k,
+                          reference);
+}}
+
+/* finite and > 0 (inf_allowed: or +inf) */
+static int cmmsd_plan_positive(double value, int inf_allowed)
+{{
+    if (!(value > 0.0)) {{
+        return 0;
+    }}
+    return inf_allowed || value - value == 0.0;
+}}
+
+/* rest to rest from w: (ramp time, constant-acceleration time) with limits a, j */
+static void cmmsd_plan_accel_phase(double w, double a, double j, double *t_jerk,
+                                   double *t_acc)
+{{
+    if (w * j >= a * a) {{
+        *t_jerk = a / j;
+        *t_acc = w / a - a / j;
+    }} else {{
+        *t_jerk = sqrt(w / j);
+        *t_acc = 0.0;
+    }}
+}}
+
+int cmmsd_move_plan_new(cmmsd_move_plan *plan, double start, double distance, double v_max,
+                        double a_max, double j_max)
+{{
+    /* cmmsd.trajectory.move._plan_move, operation for operation */
+    double length, sign, t_jerk, t_acc, t_cruise, peak, a_peak, v = v_max, a = a_max,
+        j = j_max;
+    double durations[7], jerks[7], accels[7], rows[8][5], position, velocity, time, total;
+    int bang_bang, i, c;
+    if (!(distance - distance == 0.0) || distance == 0.0 || !(start - start == 0.0)
+            || !cmmsd_plan_positive(v, 0) || !cmmsd_plan_positive(a, 0)
+            || !cmmsd_plan_positive(j, 1)) {{
+        return CMMSD_PLAN_ERROR_INPUT;
+    }}
+    length = distance < 0 ? -distance : distance;
+    sign = distance > 0 ? 1.0 : -1.0;
+    bang_bang = !(j - j == 0.0);
+    if (bang_bang) {{
+        t_jerk = 0.0;
+        if (v * v / a <= length) {{
+            t_acc = v / a;
+            peak = v;
+        }} else {{
+            peak = sqrt(length * a);
+            t_acc = peak / a;
+        }}
+        t_cruise = peak == v ? (length - peak * t_acc) / peak : 0.0;
+        a_peak = a;
+    }} else {{
+        cmmsd_plan_accel_phase(v, a, j, &t_jerk, &t_acc);
+        if (v * (2.0 * t_jerk + t_acc) <= length) {{
+            peak = v;
+        }} else if (length * j * j >= 2.0 * pow(a, 3.0)) {{
+            peak = 0.5 * a * (-a / j + sqrt(a * a / (j * j) + 4.0 * length / a));
+        }} else {{
+            peak = pow(length / 2.0, 2.0 / 3.0) * pow(j, 1.0 / 3.0);
+        }}
+        cmmsd_plan_accel_phase(peak, a, j, &t_jerk, &t_acc);
+        t_acc = t_acc > 0.0 ? t_acc : 0.0;
+        if (peak == v) {{
+            t_cruise = (length - peak * (2.0 * t_jerk + t_acc)) / peak;
+            t_cruise = t_cruise > 0.0 ? t_cruise : 0.0;
+        }} else {{
+            t_cruise = 0.0;
+        }}
+        a_peak = j * t_jerk;
+    }}
+    durations[0] = t_jerk; durations[1] = t_acc; durations[2] = t_jerk;
+    durations[3] = t_cruise; durations[4] = t_jerk; durations[5] = t_acc;
+    durations[6] = t_jerk;
+    /* the phases' jerks and initial accelerations, then times the sign (as Python's
+     * tuple of sign * x: a zero keeps the sign's sign) */
+    for (i = 0; i < 7; ++i) {{
+        jerks[i] = 0.0;
+        accels[i] = 0.0;
+    }}
+    if (bang_bang) {{
+        accels[1] = a;
+        accels[5] = -a;
+    }} else {{
+        jerks[0] = j; jerks[2] = -j; jerks[4] = -j; jerks[6] = j;
+        accels[1] = a_peak; accels[2] = a_peak; accels[5] = -a_peak; accels[6] = -a_peak;
+    }}
+    for (i = 0; i < 7; ++i) {{
+        jerks[i] = sign * jerks[i];
+        accels[i] = sign * accels[i];
+    }}
+    /* Move.segments(): the phases' start times (a running sum), their initial states
+     * (Move._phase_initial_states), then the rest at the target */
+    position = start;
+    velocity = 0.0;
+    time = 0.0;
+    total = 0.0;
+    for (i = 0; i < 7; ++i) {{
+        const double d = durations[i];
+        rows[i][0] = time;
+        rows[i][1] = position;
+        rows[i][2] = velocity;
+        rows[i][3] = accels[i];
+        rows[i][4] = jerks[i];
+        position = position + velocity * d + accels[i] * d * d / 2.0
+            + jerks[i] * pow(d, 3.0) / 6.0;
+        velocity = velocity + accels[i] * d + jerks[i] * d * d / 2.0;
+        time += d;
+        total += d;
+    }}
+    rows[7][0] = 0.0 + total;
+    rows[7][1] = start + distance;
+    rows[7][2] = 0.0;
+    rows[7][3] = 0.0;
+    rows[7][4] = 0.0;
+    for (i = 0; i < 8; ++i) {{
+        for (c = 0; c < 5; ++c) {{
+            if (!(rows[i][c] - rows[i][c] == 0.0)) {{
+                return CMMSD_PLAN_ERROR_RANGE;
+            }}
+        }}
+    }}
+    {{
+        const double periods = rows[7][0] / (double)CMMSD_PERIOD;
+        double whole = floor(periods);
+        if (!(periods < 2.0e9)) {{
+            return CMMSD_PLAN_ERROR_RANGE;  /* a sample count beyond a 32-bit long */
+        }}
+        if (whole < periods) {{
+            whole += 1.0;  /* ceil */
+        }}
+        plan->samples = (long)whole + 1L;
+    }}
+    for (i = 0; i < 8; ++i) {{
+        for (c = 0; c < 5; ++c) {{
+            plan->segments[i][c] = (cmmsd_real)rows[i][c];
+        }}
+    }}
+    return CMMSD_PLAN_OK;
+}}
+
+void cmmsd_move_plan_reference(const cmmsd_move_plan *plan, long k,
+                               cmmsd_reference *reference)
+{{
+    cmmsd_table_reference(plan->segments, 8, plan->samples, k, reference);
+}}
+
+void cmmsd_move_plan_next(const cmmsd_move_plan *plan, cmmsd_move_clock *clock,
+                          cmmsd_reference *reference)
+{{
+    cmmsd_move_plan_reference(plan, clock->k, reference);
+    if (clock->k < plan->samples) {{
+        clock->k += 1;
+    }}
+    clock->done = clock->k >= plan->samples;
+}}
+
+void cmmsd_move_clock_start(cmmsd_move_clock *clock)
+{{
+    clock->k = 0;
+    clock->done = 0;
+}}
+
+void cmmsd_move_clock_next(cmmsd_move_clock *clock, cmmsd_reference *reference)
+{{
+    cmmsd_move_reference(clock->k, reference);
+    if (clock->k < CMMSD_MOVE_SAMPLES) {{
+        clock->k += 1;
+    }}
+    clock->done = clock->k >= CMMSD_MOVE_SAMPLES;
+}}
+
+int cmmsd_af_init(cmmsd_af_state *state, const cmmsd_af_params *params, cmmsd_real encoder,
+                  cmmsd_real reference_position)
 {{
     state->previous_encoder = encoder;
     state->previous_reference = reference_position;
+    state->last_command = 0;
+    state->missed = 0u;
+    state->status = cmmsd_start_refused(encoder, reference_position, params->start_tolerance)
+        ? CMMSD_STATUS_START_REFUSED : 0;
+    return state->status;
 }}
 
 cmmsd_real cmmsd_af_step(cmmsd_af_state *state, const cmmsd_af_params *params,
@@ -289,45 +628,224 @@ cmmsd_real cmmsd_af_step(cmmsd_af_state *state, const cmmsd_af_params *params,
 {{
     /* the encoder's backward difference estimates v(t_k - Ts/2): it is compared with the
      * reference's own backward difference, not with v^d(t_k) */
-    const cmmsd_real velocity = (encoder - state->previous_encoder) / CMMSD_PERIOD;
+    const cmmsd_real elapsed = cmmsd_elapsed(state->missed);
+    const cmmsd_real velocity = (encoder - state->previous_encoder) / elapsed;
     const cmmsd_real reference_velocity =
-        (reference->position - state->previous_reference) / CMMSD_PERIOD;
-    cmmsd_real command;
+        (reference->position - state->previous_reference) / elapsed;
+    cmmsd_real candidate, command;
 {"    int i;" if n > 1 else "    (void)accelerometers;"}
-    state->previous_encoder = encoder;
-    state->previous_reference = reference->position;
-    command = params->masses[0] * reference->acceleration
+    candidate = params->masses[0] * reference->acceleration
         + params->derivative_gain * (reference_velocity - velocity)
         + params->proportional_gain * (reference->position - encoder);
-{accelerometer_sum}    return cmmsd_clip(command, params->force_limit);
+{accelerometer_sum}    if (cmmsd_supervise(candidate, params->force_limit, params->hold_samples,
+                        &state->last_command, &state->missed, &state->status, &command)) {{
+        state->previous_encoder = encoder;
+        state->previous_reference = reference->position;
+    }}
+    return command;
 }}
 
-void cmmsd_cascade_init(cmmsd_cascade_state *state, cmmsd_real encoder,
-                        cmmsd_real reference_position)
+int cmmsd_cascade_init(cmmsd_cascade_state *state, const cmmsd_cascade_params *params,
+                       cmmsd_real encoder, cmmsd_real reference_position)
 {{
     state->previous_encoder = encoder;
     state->previous_reference = reference_position;
     state->filtered_velocity = 0;
     state->integral = 0;
+    state->last_command = 0;
+    state->missed = 0u;
+    state->status = cmmsd_start_refused(encoder, reference_position, params->start_tolerance)
+        ? CMMSD_STATUS_START_REFUSED : 0;
+    return state->status;
 }}
 
 cmmsd_real cmmsd_cascade_step(cmmsd_cascade_state *state, const cmmsd_cascade_params *params,
                               const cmmsd_reference *reference, cmmsd_real encoder)
 {{
-    const cmmsd_real velocity = (encoder - state->previous_encoder) / CMMSD_PERIOD;
+    const cmmsd_real elapsed = cmmsd_elapsed(state->missed);
+    const cmmsd_real velocity = (encoder - state->previous_encoder) / elapsed;
     const cmmsd_real reference_velocity =
-        (reference->position - state->previous_reference) / CMMSD_PERIOD;
-    cmmsd_real velocity_error, command;
-    state->previous_encoder = encoder;
-    state->previous_reference = reference->position;
-    state->filtered_velocity += params->filter_coefficient * (velocity - state->filtered_velocity);
-    velocity_error = params->position_gain * (reference->position - encoder)
-        + params->velocity_feedforward * reference_velocity - state->filtered_velocity;
+        (reference->position - state->previous_reference) / elapsed;
+    const cmmsd_real filtered = state->filtered_velocity
+        + params->filter_coefficient * (velocity - state->filtered_velocity);
+    const cmmsd_real velocity_error = params->position_gain * (reference->position - encoder)
+        + params->velocity_feedforward * reference_velocity - filtered;
     /* backward Euler */
-    state->integral += velocity_error * CMMSD_PERIOD;
-    command = params->velocity_gain * velocity_error + params->integral_gain * state->integral
+    cmmsd_real integral = state->integral + velocity_error * CMMSD_PERIOD;
+    const cmmsd_real candidate = params->velocity_gain * velocity_error
+        + params->integral_gain * integral
         + params->acceleration_feedforward * reference->acceleration;
-    return cmmsd_clip(command, params->force_limit);
+    cmmsd_real command;
+    if (cmmsd_supervise(candidate, params->force_limit, params->hold_samples,
+                        &state->last_command, &state->missed, &state->status, &command)) {{
+        /* conditional integration: no integration into the limit */
+        if (command != candidate && (integral - state->integral) * candidate > 0) {{
+            integral = state->integral;
+        }}
+        state->previous_encoder = encoder;
+        state->previous_reference = reference->position;
+        state->filtered_velocity = filtered;
+        state->integral = integral;
+    }}
+    return command;
+}}
+
+/* --- run-time parameter blocks (cmmsd.export.parameter_block) --- */
+
+/* the block's doubles are IEEE 754 binary64, little-endian: this code needs a 64-bit
+ * double (every target with an FPU or soft double; compile-time check) */
+typedef char cmmsd_double_is_64_bits[(sizeof(double) == 8) ? 1 : -1];
+
+static unsigned long cmmsd_u32(const unsigned char *p)
+{{
+    return (unsigned long)p[0] | ((unsigned long)p[1] << 8) | ((unsigned long)p[2] << 16)
+        | ((unsigned long)p[3] << 24);
+}}
+
+static double cmmsd_f64(const unsigned char *p)
+{{
+    union {{
+        unsigned long long bits;
+        double value;
+    }} word;
+    int i;
+    word.bits = 0;
+    for (i = 7; i >= 0; --i) {{
+        word.bits = (word.bits << 8) | (unsigned long long)p[i];
+    }}
+    return word.value;
+}}
+
+/* CRC-32 of IEEE 802.3 (reflected 0xEDB88320; zlib.crc32), bit by bit: no table */
+static unsigned long cmmsd_crc32(const unsigned char *data, unsigned long length)
+{{
+    unsigned long crc = 0xFFFFFFFFUL;
+    unsigned long i;
+    int bit;
+    for (i = 0; i < length; ++i) {{
+        crc ^= (unsigned long)data[i];
+        for (bit = 0; bit < 8; ++bit) {{
+            crc = (crc >> 1) ^ (0xEDB88320UL & (0UL - (crc & 1UL)));
+        }}
+    }}
+    return (crc ^ 0xFFFFFFFFUL) & 0xFFFFFFFFUL;
+}}
+
+static int cmmsd_positive(double value)  /* > 0, inf allowed, NaN not */
+{{
+    return value > 0.0;
+}}
+
+static int cmmsd_finite_positive(double value)
+{{
+    return value > 0.0 && value - value == 0.0;
+}}
+
+static int cmmsd_block_header(const unsigned char *block, unsigned long length,
+                              unsigned long size, unsigned long kind, cmmsd_real task_period)
+{{
+    static const unsigned char magic[8] = {{'C', 'M', 'M', 'S', 'D', 'P', 'B', '1'}};
+    double task, offset;
+    int i;
+    if (block == 0 || length != size) {{
+        return CMMSD_BLOCK_ERROR_LENGTH;
+    }}
+    for (i = 0; i < 8; ++i) {{
+        if (block[i] != magic[i]) {{
+            return CMMSD_BLOCK_ERROR_MAGIC;
+        }}
+    }}
+    if (cmmsd_u32(block + 8) != 1UL) {{
+        return CMMSD_BLOCK_ERROR_VERSION;
+    }}
+    if (cmmsd_crc32(block, size - 4UL) != cmmsd_u32(block + size - 4UL)) {{
+        return CMMSD_BLOCK_ERROR_CRC;
+    }}
+    if (cmmsd_u32(block + 12) != kind) {{
+        return CMMSD_BLOCK_ERROR_KIND;
+    }}
+    if (cmmsd_u32(block + 16) != (unsigned long)CMMSD_N_MASSES) {{
+        return CMMSD_BLOCK_ERROR_MASSES;
+    }}
+    task = (double)task_period;
+    offset = task - (double)CMMSD_PERIOD;
+    if ((cmmsd_real)cmmsd_f64(block + 24) != CMMSD_PERIOD
+            || !((offset < 0 ? -offset : offset) <= 1e-6 * (double)CMMSD_PERIOD)) {{
+        return CMMSD_BLOCK_ERROR_PERIOD;
+    }}
+    if (!cmmsd_positive(cmmsd_f64(block + 32)) || !cmmsd_positive(cmmsd_f64(block + 40))
+            || cmmsd_u32(block + 20) > 1000000UL) {{
+        return CMMSD_BLOCK_ERROR_VALUE;
+    }}
+    return CMMSD_BLOCK_OK;
+}}
+
+void cmmsd_block_digest(const unsigned char *block, unsigned char digest[32])
+{{
+    int i;
+    for (i = 0; i < 32; ++i) {{
+        digest[i] = block[48 + i];
+    }}
+}}
+
+int cmmsd_af_params_load(const unsigned char *block, unsigned long length,
+                         cmmsd_real task_period, cmmsd_af_params *params)
+{{
+    cmmsd_af_params loaded;
+    int i, status = cmmsd_block_header(block, length, (unsigned long)CMMSD_BLOCK_AF_SIZE, 1UL,
+                                       task_period);
+    if (status != CMMSD_BLOCK_OK) {{
+        return status;
+    }}
+    for (i = 0; i < CMMSD_N_MASSES + 2; ++i) {{
+        if (!cmmsd_finite_positive(cmmsd_f64(block + 80 + 8 * i))) {{
+            return CMMSD_BLOCK_ERROR_VALUE;
+        }}
+    }}
+    loaded.derivative_gain = (cmmsd_real)cmmsd_f64(block + 80);
+    loaded.proportional_gain = (cmmsd_real)cmmsd_f64(block + 88);
+    for (i = 0; i < CMMSD_N_MASSES; ++i) {{
+        loaded.masses[i] = (cmmsd_real)cmmsd_f64(block + 96 + 8 * i);
+    }}
+    loaded.force_limit = (cmmsd_real)cmmsd_f64(block + 32);
+    loaded.start_tolerance = (cmmsd_real)cmmsd_f64(block + 40);
+    loaded.hold_samples = (unsigned int)cmmsd_u32(block + 20);
+    *params = loaded;
+    return CMMSD_BLOCK_OK;
+}}
+
+int cmmsd_cascade_params_load(const unsigned char *block, unsigned long length,
+                              cmmsd_real task_period, cmmsd_cascade_params *params)
+{{
+    cmmsd_cascade_params loaded;
+    double kp, kv, ki, cv, mff, alpha;
+    int status = cmmsd_block_header(block, length, (unsigned long)CMMSD_BLOCK_CASCADE_SIZE,
+                                    2UL, task_period);
+    if (status != CMMSD_BLOCK_OK) {{
+        return status;
+    }}
+    kp = cmmsd_f64(block + 80);
+    kv = cmmsd_f64(block + 88);
+    ki = cmmsd_f64(block + 96);
+    cv = cmmsd_f64(block + 104);
+    mff = cmmsd_f64(block + 112);
+    alpha = cmmsd_f64(block + 120);
+    if (!cmmsd_finite_positive(kp) || !cmmsd_finite_positive(kv) || !(ki >= 0.0)
+            || !(ki - ki == 0.0) || !(cv == 0.0 || cv == 1.0) || !(mff >= 0.0)
+            || !(mff - mff == 0.0) || !(alpha > 0.0 && alpha <= 1.0)) {{
+        return CMMSD_BLOCK_ERROR_VALUE;
+    }}
+    loaded.position_gain = (cmmsd_real)kp;
+    loaded.velocity_gain = (cmmsd_real)kv;
+    loaded.integral_gain = (cmmsd_real)ki;
+    loaded.velocity_feedforward = (cmmsd_real)cv;
+    loaded.acceleration_feedforward = (cmmsd_real)mff;
+    loaded.filter_coefficient = (cmmsd_real)alpha;
+    loaded.force_limit = (cmmsd_real)cmmsd_f64(block + 32);
+    loaded.start_tolerance = (cmmsd_real)cmmsd_f64(block + 40);
+    loaded.hold_samples = (unsigned int)cmmsd_u32(block + 20);
+    *params = loaded;
+    return CMMSD_BLOCK_OK;
 }}
 
 /* magnitude * 10^power, in two steps where 10^power alone would leave the double range;
@@ -456,20 +974,23 @@ int cmmsd_log_row(char *buffer, int capacity, long k, cmmsd_real encoder,
 
 
 def generate_c(spec: ControllerExport, version: str) -> dict[str, str]:
-    """The header and the source, by file name."""
-    return {HEADER: generate_header(spec, version), SOURCE: generate_source(spec, version)}
+    """The header and the source, by file name, their symbols prefixed with the
+    export's ``prefix``."""
+    return {HEADER: prefixed(generate_header(spec, version), spec.prefix),
+            SOURCE: prefixed(generate_source(spec, version), spec.prefix)}
 
 
-def cffi_declarations(header: str, precision: str) -> str:
+def cffi_declarations(header: str, precision: str, prefix: str = "cmmsd_") -> str:
     """A generated header's declarations for ``cffi.FFI.cdef`` (no preprocessor: its
     integer macros substituted), with the real type fixed to ``precision``."""
-    import re
-
     real = "float" if precision == "float" else "double"
-    defines = dict(re.findall(r"^#define (CMMSD_[A-Z_]+) (\d+)L?\b", header, re.M))
-    body = header[header.index("typedef CMMSD_REAL cmmsd_real;"):header.index("#endif /* CMMSD")]
-    body = "\n".join(line for line in body.splitlines() if not line.startswith("#"))
-    body = body.replace("typedef CMMSD_REAL cmmsd_real;", f"typedef {real} cmmsd_real;")
+    upper = prefix.upper()
+    typedef = f"typedef {upper}REAL {prefix}real;"
+    defines = dict(re.findall(rf"^#define ({upper}[A-Z_]+) (\d+)L?\b", header, re.M))
+    body = header[header.index(typedef):header.index(f"#endif /* {upper}CONTROLLER_H")]
+    body = "\n".join(line for line in body.splitlines()
+                     if not line.startswith("#") and line.strip() != "}")  # extern "C"'s
+    body = body.replace(typedef, f"typedef {real} {prefix}real;")
     for name, value in defines.items():
         body = re.sub(rf"\b{name}\b", value, body)
     # cffi reads an ``extern const`` as a compile-time constant, which a dlopen()ed

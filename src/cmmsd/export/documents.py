@@ -23,6 +23,12 @@ def export_document(spec: ControllerExport, target: str, version: str) -> dict:
         "schema": "cmmsd-export/1", "cmmsd_version": version, "target": target,
         "source": spec.source, "precision": spec.precision, "period": spec.period,
         "n_masses": spec.n_masses, "force_limit": number(spec.force_limit),
+        "prefix": spec.prefix,
+        "supervision": {"start_tolerance": number(spec.supervision.start_tolerance),
+                        "hold_samples": spec.supervision.hold_samples,
+                        "anti_windup": "conditional integration",
+                        "status_bits": {"start_refused": 1, "nonfinite_input": 2,
+                                        "fault_latched": 4, "saturated": 8}},
         "acceleration_feedback": {"masses": list(af.masses),
                                   "derivative_gain": af.derivative_gain,
                                   "proportional_gain": af.proportional_gain},
@@ -57,27 +63,36 @@ def target_readme(spec: ControllerExport, target: str, version: str) -> str:
 
 static cmmsd_af_state state;
 static cmmsd_reference reference;
-static long k = 0;
+static cmmsd_move_clock clock;
 
-void on_start_of_move(void)       /* before the first sample */
+int on_start_of_move(void)        /* before the first sample; 0: started */
 {{
-    k = 0;
+    cmmsd_move_clock_start(&clock);
     cmmsd_move_reference(0, &reference);
-    cmmsd_af_init(&state, read_encoder_m(), reference.position);
+    /* the start check: refused (CMMSD_STATUS_START_REFUSED, 0 N) unless the encoder
+     * reads within the exported start tolerance of the move's start */
+    return cmmsd_af_init(&state, &CMMSD_AF_LEARNED, read_encoder_m(), reference.position);
 }}
 
 void every_sample(void)           /* called every Ts = {spec.period!r} s */
 {{
     cmmsd_real accelerometers[CMMSD_ACCELEROMETER_SLOTS];
     cmmsd_real encoder, force;
-    cmmsd_move_reference(k, &reference);           /* x^d(t_k), from k */
+    cmmsd_move_clock_next(&clock, &reference);     /* x^d(t_k); k saturates: no wrap */
     encoder = read_encoder_m();                    /* sample everything at t_k */
     read_accelerometers_m_s2(accelerometers);      /* masses 2..N */
     force = cmmsd_af_step(&state, &CMMSD_AF_LEARNED, &reference, encoder, accelerometers);
-    write_force_command_n(force);                  /* held until t_k+1 */
-    k += 1;
+    write_force_command_n(force);                  /* finite, held until t_k+1 */
+    if (state.status & CMMSD_STATUS_FAULT_LATCHED) {{
+        report_fault(state.status);                /* non-finite inputs: 0 N */
+    }}
 }}
 ```
+
+`clock.done` is 1 once the move has ended (the reference rests at the target). The
+supervision (start check, non-finite inputs held for at most `hold_samples` samples
+and never passed to the output, then 0 N and a latched fault; anti-windup in the
+cascades) is what `cmmsd.simulate(supervision=...)` models, bit for bit.
 
 The cascade baselines run the same way with `cmmsd_cascade_state`,
 `cmmsd_cascade_init` and `cmmsd_cascade_step(&state, &CMMSD_CASCADE_PI_VFF, ...)`.
@@ -100,19 +115,18 @@ PROGRAM Axis
 VAR
     Move : FB_JerkLimitedMove;
     Servo : FB_AccelerationFeedback;
-    k : DINT := 0;
-    First : BOOL := TRUE;
+    StartMove : BOOL;  (* TRUE from the cycle the move begins *)
 END_VAR
 (* a task of cycle time Ts = {spec.period!r} s *)
-Move(Sample := k);
-Servo(Reset := First, ReferencePosition := Move.Position,
+Move(Start := StartMove);  (* its own sample count, saturating at the end: Done *)
+Servo(Reset := StartMove, ReferencePosition := Move.Position,
       ReferenceAcceleration := Move.Acceleration, Encoder := EncoderM{
       ", Accelerometers := AccelerometersM" if n > 1 else ""});
-ForceCommandN := Servo.Force;
-First := FALSE;
-k := k + 1;
+ForceCommandN := Servo.Force;  (* finite; Servo.Status: 1 start refused, 4 fault *)
 END_PROGRAM
 ```
+
+`Start` and `Reset` act on their rising edges: held TRUE they do nothing more.
 
 The gains are `VAR_INPUT`s with the learned values as defaults: a new export changes the
 defaults; a running program may also set them. `FB_Cascade` is the baseline, with the

@@ -10,6 +10,8 @@ never imports it. It needs ``cffi`` (``pip install 'cmmsd[sil]'``) and a C99 com
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 import shlex
 import shutil
@@ -116,23 +118,33 @@ class CompiledController:
 
 
 def run_in_the_loop(compiled: CompiledController, plant: PlantStepper, *,
-                    controller: str = "af", log: str | os.PathLike[str] | None = None
-                    ) -> Trial:
+                    controller: str = "af", log: str | os.PathLike[str] | None = None,
+                    encoder_dropout: np.ndarray | None = None,
+                    parameter_block: bytes | None = None) -> Trial:
     """One trial of the compiled controller on ``plant``: at every sample the generated
-    move gives the reference of ``t_k``, the plant's sensors are read, the generated
-    step computes the force and the plant advances with it. ``controller``: "af" or a
-    cascade's name (``pi-vff``). ``log``: write the trial's CSV with the generated
-    logger (atomically), as a machine would."""
+    move clock gives the reference of ``t_k``, the plant's sensors are read, the
+    generated step computes the force and the plant advances with it. ``controller``:
+    "af" or a cascade's name (``pi-vff``). ``log``: write the trial's CSV with the
+    generated logger (atomically), as a machine would. ``encoder_dropout``: where True,
+    the controller is given a NaN encoder reading (as ``simulate(encoder_dropout=)``).
+    The controller's supervision status is ``Trial.metrics["supervision"]``.
+    ``parameter_block``: run with the parameters loaded from this block
+    (:mod:`cmmsd.export.parameter_block`) by the generated loader, as a drive loads a
+    new controller without being rebuilt, instead of the exported constants."""
     ffi, lib = compiled.ffi, compiled.lib
     n = compiled.n_masses
     if plant.n != n:
         raise ExportError("plant", f"{plant.n} masses", f"must have the exported {n}")
     reference = ffi.new("cmmsd_reference *")
+    clock = ffi.new("cmmsd_move_clock *")
     accelerometers = ffi.new("cmmsd_real[]", max(n - 1, 1))
     if controller == "af":
         state = ffi.new("cmmsd_af_state *")
-        params = ffi.addressof(lib, "CMMSD_AF_LEARNED")
-        init = lib.cmmsd_af_init
+        params = ffi.addressof(lib, "CMMSD_AF_LEARNED") if parameter_block is None else \
+            load_parameter_block(compiled, parameter_block, "af")
+
+        def init(encoder: float, position: float) -> int:
+            return lib.cmmsd_af_init(state, params, encoder, position)
 
         def step(encoder: float) -> float:
             return lib.cmmsd_af_step(state, params, reference, encoder, accelerometers)
@@ -142,8 +154,12 @@ def run_in_the_loop(compiled: CompiledController, plant: PlantStepper, *,
             raise ExportError("controller", controller,
                               f"must be 'af' or an exported cascade {names}")
         state = ffi.new("cmmsd_cascade_state *")
-        params = ffi.addressof(lib, "CMMSD_CASCADE_" + controller.replace("-", "_").upper())
-        init = lib.cmmsd_cascade_init
+        params = ffi.addressof(lib, "CMMSD_CASCADE_" + controller.replace("-", "_").upper()) \
+            if parameter_block is None else load_parameter_block(compiled, parameter_block,
+                                                                 "cascade")
+
+        def init(encoder: float, position: float) -> int:
+            return lib.cmmsd_cascade_init(state, params, encoder, position)
 
         def step(encoder: float) -> float:
             return lib.cmmsd_cascade_step(state, params, reference, encoder)
@@ -155,17 +171,23 @@ def run_in_the_loop(compiled: CompiledController, plant: PlantStepper, *,
         if lib.cmmsd_log_header(header, 512) < 0:
             raise ExportError("log header", "", "did not fit its buffer")
         lines.append(ffi.string(header))
+    dropout = np.zeros(plant.n_samples, dtype=bool) if encoder_dropout is None else \
+        np.asarray(encoder_dropout, dtype=bool)
+    if dropout.shape != (plant.n_samples,):
+        raise ExportError("encoder_dropout", dropout.shape, f"must be ({plant.n_samples},)")
+    lib.cmmsd_move_clock_start(clock)
     for k in range(plant.n_samples):
-        lib.cmmsd_move_reference(k, reference)
+        lib.cmmsd_move_clock_next(clock, reference)
         measured = plant.measure()
+        encoder = math.nan if dropout[k] else measured.encoder
         for i in range(n - 1):
             accelerometers[i] = measured.accelerometers[i]
         if k == 0:
-            init(state, measured.encoder, reference.position)
-        command = step(measured.encoder)
+            init(encoder, reference.position)
+        command = step(encoder)
         plant.apply(command, (reference.position, reference.velocity, reference.acceleration))
         if log is not None:
-            length = lib.cmmsd_log_row(row, capacity, k, measured.encoder,
+            length = lib.cmmsd_log_row(row, capacity, k, encoder,
                                        float(plant.force_measured[k]), reference.position,
                                        accelerometers)
             if length < 0:
@@ -176,7 +198,27 @@ def run_in_the_loop(compiled: CompiledController, plant: PlantStepper, *,
 
         with atomic_path(log) as temporary:
             temporary.write_bytes(b"".join(lines))
-    return plant.trial()
+    trial = plant.trial()
+    metrics = dict(trial.metrics or {})
+    metrics["supervision"] = float(state.status)
+    return dataclasses.replace(trial, metrics=metrics)
+
+
+def load_parameter_block(compiled: CompiledController, block: bytes, kind: str,
+                         task_period: float | None = None):
+    """A parameter struct (cffi) filled by the generated loader from ``block``;
+    :class:`ExportError` with the loader's code when it refuses the block."""
+    from .parameter_block import ERRORS
+
+    ffi, lib = compiled.ffi, compiled.lib
+    params = ffi.new(f"cmmsd_{kind}_params *")
+    period = float(compiled.document["period"]) if task_period is None else task_period
+    load = lib.cmmsd_af_params_load if kind == "af" else lib.cmmsd_cascade_params_load
+    code = load(ffi.from_buffer("unsigned char[]", block), len(block), period, params)
+    if code != 0:
+        raise ExportError("parameter_block", f"error {code} ({ERRORS.get(code, '?')})",
+                          "must pass the generated loader's checks")
+    return params
 
 
 def relative_deviation(a: np.ndarray, b: np.ndarray) -> float:

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control import AccelerationFeedback, CascadeController
+from ..control import AccelerationFeedback, CascadeController, Supervision
 from ..control.baselines import BASELINE_DESCRIPTIONS, BASELINES, MarginRule, baseline, \
     tune_for_margins
 from ..errors import ControlError, ParameterError
@@ -32,6 +32,8 @@ from ..validation import positive
 
 PRECISIONS = ("double", "float")
 _CASCADE_NAME = re.compile(r"[a-z][a-z0-9-]{0,31}")
+# a symbol prefix (axis_x_): a C and ST identifier part, ending with its separator
+_PREFIX = re.compile(r"[a-z][a-z0-9]{0,15}(_[a-z0-9]{1,15}){0,3}_")
 
 
 class ExportError(ParameterError):
@@ -81,6 +83,10 @@ class ControllerExport:
         provenance: ``(what, where it came from)`` lines for the generated header.
         notes: what the user must know before loading the code (a refused update, a
             baseline not exported, ...).
+        supervision: the start check and non-finite hold the code runs under
+            (:mod:`cmmsd.control.supervision`; default :meth:`Supervision.for_drive`).
+        prefix: what every exported symbol begins with (``cmmsd_``; ``axis_x_`` for
+            one axis of several linked into one program), macros in upper case.
     """
 
     period: float
@@ -94,6 +100,8 @@ class ControllerExport:
     provenance: tuple[tuple[str, str], ...] = ()
     notes: tuple[str, ...] = ()
     move_description: str = ""
+    supervision: Supervision = field(default_factory=Supervision.for_drive)
+    prefix: str = "cmmsd_"
     segments: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -123,6 +131,12 @@ class ControllerExport:
             raise ExportError("force_limit", self.force_limit, "must be > 0 N (inf: none)")
         if self.precision not in PRECISIONS:
             raise ExportError("precision", self.precision, f"must be one of {PRECISIONS}")
+        if not isinstance(self.supervision, Supervision):
+            raise ExportError("supervision", self.supervision, "must be a Supervision")
+        if not isinstance(self.prefix, str) or not _PREFIX.fullmatch(self.prefix):
+            raise ExportError("prefix", self.prefix, "must be lower-case letters and digits "
+                              "in up to 4 words joined and ended by '_', beginning with a "
+                              "letter (axis_x_)")
 
     @property
     def move_samples(self) -> int:

@@ -6,12 +6,19 @@ Ts, the move with the sample index k, the controller with the measurements of t_
 
 Numbers are written as the shortest decimal that reads back as the same double
 (LREAL); a PLC that parses literals correctly rounded holds the simulator's exact
-constants. The sample index is a DINT (2^31 samples: 24 days at 1 kHz).
+constants. The move counts its own samples (a rising edge of ``Start`` restarts it); the
+count saturates at the move's end (``Done``), so it never wraps. The controllers run
+under the supervision of :mod:`cmmsd.control.supervision` (start check on a rising edge
+of ``Reset``, non-finite inputs held and never passed to ``Force``, a latched fault,
+``Status`` bits as the C code's; conditional integration in the cascade). A value ``x``
+is finite where ``x - x = 0.0`` (FALSE for NaN and infinities; IEC 61131-3 has no
+``isfinite``).
 """
 
 from __future__ import annotations
 
 import math
+import re
 
 from .comments import comment_text
 from .spec import ControllerExport
@@ -55,17 +62,22 @@ def _move_block(spec: ControllerExport) -> str:
     return f"""FUNCTION_BLOCK FB_JerkLimitedMove
 (* The planned move at t_k = k * Ts, computed from k (never accumulated): a
    piecewise-constant jerk profile; before its first segment and after its last start
-   the reference rests. *)
+   the reference rests. Each call gives the reference of sample k and advances k; a
+   rising edge of Start restarts at k = 0; k saturates at MoveSamples (Done), where the
+   move rests at its target, so the counter never wraps. *)
 VAR_INPUT
-    Sample : DINT;  (* k, samples since the move started *)
+    Start : BOOL;  (* a rising edge: the move begins at this call (k = 0) *)
 END_VAR
 VAR_OUTPUT
     Position : LREAL;  (* x_1^d [m] *)
     Velocity : LREAL;  (* [m/s] *)
     Acceleration : LREAL;  (* [m/s^2] *)
+    Sample : DINT;  (* k of this call's reference *)
+    Done : BOOL;  (* the move has ended: the reference rests at the target *)
 END_VAR
 VAR CONSTANT
     Period : LREAL := {st_real(spec.period)};
+    MoveSamples : DINT := {spec.move_samples};
     SegmentCount : DINT := {m};
     SegmentStart : ARRAY[0..{m - 1}] OF LREAL := {_array(rows[:, 0])};
     SegmentPosition : ARRAY[0..{m - 1}] OF LREAL := {_array(rows[:, 1])};
@@ -77,8 +89,15 @@ VAR
     t : LREAL;
     tau : LREAL;
     s : DINT;
+    k : DINT;
+    StartPrevious : BOOL;
 END_VAR
-t := DINT_TO_LREAL(Sample) * Period;
+IF Start AND NOT StartPrevious THEN
+    k := 0;
+END_IF;
+StartPrevious := Start;
+Sample := k;
+t := DINT_TO_LREAL(k) * Period;
 s := 0;
 WHILE s + 1 < SegmentCount DO
     IF t < SegmentStart[s + 1] THEN
@@ -99,40 +118,90 @@ ELSE
         + SegmentJerk[s] * tau * tau / 2.0;
     Acceleration := SegmentAcceleration[s] + SegmentJerk[s] * tau;
 END_IF;
+IF k < MoveSamples THEN
+    k := k + 1;
+END_IF;
+Done := k >= MoveSamples;
 END_FUNCTION_BLOCK
 """
 
 
 # the per-sample statements both controllers share, as the C code's step functions do:
-# the backward differences of the encoder and of the reference, then the clip
-_DIFFERENCES = """Velocity := (Encoder - PreviousEncoder) / Period;
-ReferenceVelocity := (ReferencePosition - PreviousReference) / Period;
-PreviousEncoder := Encoder;
-PreviousReference := ReferencePosition;
+# a rising edge of Reset starts the controller (the start check), the backward
+# differences over the samples since the last valid one, then the supervision
+# (cmmsd.sim.kernels.supervise: the same operations)
+_RESET = """IF Reset AND NOT ResetPrevious THEN
+    PreviousEncoder := Encoder;
+    PreviousReference := ReferencePosition;
+    LastCommand := 0.0;
+    Missed := 0;
+    Status := 0;
+{extra}    IF NOT (ABS(Encoder - ReferencePosition) <= StartTolerance) THEN
+        Status := 1;  (* START_REFUSED *)
+    END_IF;
+END_IF;
+ResetPrevious := Reset;
+Elapsed := Period * (1.0 + DINT_TO_LREAL(Missed));
+Velocity := (Encoder - PreviousEncoder) / Elapsed;
+ReferenceVelocity := (ReferencePosition - PreviousReference) / Elapsed;
 """
-_CLIP = """IF Command > ForceLimit THEN
-    Command := ForceLimit;
-ELSIF Command < -ForceLimit THEN
-    Command := -ForceLimit;
+_SUPERVISE = """Accepted := FALSE;
+IF (Status AND 5) <> 0 THEN  (* START_REFUSED or FAULT_LATCHED: 0 N *)
+    Command := 0.0;
+ELSIF NOT (Candidate - Candidate = 0.0) THEN  (* not finite: held, inputs discarded *)
+    Missed := Missed + 1;
+    Status := Status OR 2;  (* NONFINITE_INPUT *)
+    IF Missed > HoldSamples THEN
+        Status := Status OR 4;  (* FAULT_LATCHED *)
+        Command := 0.0;
+    ELSE
+        Command := LastCommand;
+    END_IF;
+ELSE
+    IF Candidate > ForceLimit THEN
+        Command := ForceLimit;
+    ELSIF Candidate < -ForceLimit THEN
+        Command := -ForceLimit;
+    ELSE
+        Command := Candidate;
+    END_IF;
+    IF Command <> Candidate THEN
+        Status := Status OR 8;  (* SATURATED *)
+    END_IF;
+    Missed := 0;
+    LastCommand := Command;
+    Accepted := TRUE;
+END_IF;
+"""
+_COMMIT = """IF Accepted THEN
+{extra}    PreviousEncoder := Encoder;
+    PreviousReference := ReferencePosition;
 END_IF;
 Force := Command;
 END_FUNCTION_BLOCK
 """
 
 
-AF_LOCALS = (("Velocity", "LREAL"), ("ReferenceVelocity", "LREAL"), ("Command", "LREAL"))
+_SUPERVISION_LOCALS = (("Velocity", "LREAL"), ("ReferenceVelocity", "LREAL"),
+                       ("Elapsed", "LREAL"), ("Candidate", "LREAL"), ("Command", "LREAL"),
+                       ("LastCommand", "LREAL"), ("Missed", "DINT"), ("Accepted", "BOOL"),
+                       ("ResetPrevious", "BOOL"))
+AF_LOCALS = _SUPERVISION_LOCALS
 CASCADE_LOCALS = (("FilteredVelocity", "LREAL"), ("Integral", "LREAL"),
-                  ("Velocity", "LREAL"), ("ReferenceVelocity", "LREAL"),
-                  ("VelocityError", "LREAL"), ("Command", "LREAL"))
+                  ("FilteredNext", "LREAL"), ("IntegralNext", "LREAL"),
+                  ("VelocityError", "LREAL")) + _SUPERVISION_LOCALS
 
 
 def _declarations_after_gains(spec: ControllerExport, locals_) -> str:
     """The force limit (the last input), the output, the period and the locals of a
     controller block: the states of the backward differences, then ``locals_``."""
     return (f"""    ForceLimit : LREAL := {st_real(spec.force_limit)};  (* [N] *)
+    StartTolerance : LREAL := {st_real(spec.supervision.start_tolerance)};  (* [m] *)
+    HoldSamples : DINT := {spec.supervision.hold_samples};
 END_VAR
 VAR_OUTPUT
-    Force : LREAL;  (* the command to hold over [t_k, t_k+1) [N] *)
+    Force : LREAL;  (* the command to hold over [t_k, t_k+1) [N], always finite *)
+    Status : DINT;  (* 1 START_REFUSED, 2 NONFINITE_INPUT, 4 FAULT_LATCHED, 8 SATURATED *)
 END_VAR
 VAR CONSTANT
     Period : LREAL := {st_real(spec.period)};
@@ -150,30 +219,26 @@ def _af_block(spec: ControllerExport) -> str:
         f"    Accelerometers : ARRAY[2..{n}] OF LREAL;  (* masses 2..N at t_k [m/s^2] *)\n")
     af_locals = AF_LOCALS + (() if n == 1 else (("i", "DINT"),))
     accelerometer_sum = "" if n == 1 else f"""FOR i := 2 TO {n} DO
-    Command := Command + Masses[i] * Accelerometers[i];
+    Candidate := Candidate + Masses[i] * Accelerometers[i];
 END_FOR;
 """
     return f"""FUNCTION_BLOCK FB_AccelerationFeedback
 (* Acceleration feedback, eq. (2): Force = m_1 a^d + k_1 (v^d - v) + k_2 (x^d - x)
    + sum_(i>=2) m_i a_i, clipped to +-ForceLimit; v and v^d are the backward differences
-   of the encoder and of the reference. Reset on the first cycle (the differences start
-   from its readings). *)
+   of the encoder and of the reference. A rising edge of Reset starts it (the
+   differences start from that cycle's readings; the start check). *)
 VAR_INPUT
-    Reset : BOOL;  (* TRUE on the first cycle of a move *)
+    Reset : BOOL;  (* a rising edge on the first cycle of a move *)
     ReferencePosition : LREAL;  (* x_1^d at t_k [m] *)
     ReferenceAcceleration : LREAL;  (* a_1^d at t_k [m/s^2] *)
     Encoder : LREAL;  (* motor position at t_k [m] *)
 {accelerometer_input}    Masses : ARRAY[1..{n}] OF LREAL := {_array(af.masses)};  (* [kg] *)
     DerivativeGain : LREAL := {st_real(af.derivative_gain)};  (* k_1 [N s/m] *)
     ProportionalGain : LREAL := {st_real(af.proportional_gain)};  (* k_2 [N/m] *)
-{_declarations_after_gains(spec, af_locals)}IF Reset THEN
-    PreviousEncoder := Encoder;
-    PreviousReference := ReferencePosition;
-END_IF;
-{_DIFFERENCES}Command := Masses[1] * ReferenceAcceleration
+{_declarations_after_gains(spec, af_locals)}{_RESET.format(extra="")}Candidate := Masses[1] * ReferenceAcceleration
     + DerivativeGain * (ReferenceVelocity - Velocity)
     + ProportionalGain * (ReferencePosition - Encoder);
-{accelerometer_sum}{_CLIP}"""
+{accelerometer_sum}{_SUPERVISE}{_COMMIT.format(extra="")}"""
 
 
 def _cascade_block(spec: ControllerExport) -> str:
@@ -191,12 +256,13 @@ def _cascade_block(spec: ControllerExport) -> str:
 (* The P/PI cascade baseline: VelocityCommand = k_p (x^d - x) + c_v v^d;
    e_v = VelocityCommand - v_f, v_f the encoder's backward-difference velocity through
    v_f := v_f + alpha (v - v_f); Force = K_v e_v + (K_v / T_i) integral(e_v) + m_ff a^d
-   (backward Euler), clipped to +-ForceLimit. The defaults are {spec.cascades[0].name if
+   (backward Euler), clipped to +-ForceLimit; the integral is conditional (no
+   integration into the limit). The defaults are {spec.cascades[0].name if
    spec.cascades else 'placeholders (no baseline was exported)'}; the exported sets:
 {sets or '   none'}
 *)
 VAR_INPUT
-    Reset : BOOL;  (* TRUE on the first cycle of a move *)
+    Reset : BOOL;  (* a rising edge on the first cycle of a move *)
     ReferencePosition : LREAL;  (* [m] *)
     ReferenceAcceleration : LREAL;  (* [m/s^2] *)
     Encoder : LREAL;  (* [m] *)
@@ -206,23 +272,45 @@ VAR_INPUT
     VelocityFeedforward : LREAL := {st_real(p[3])};  (* c_v, 1 or 0 *)
     AccelerationFeedforward : LREAL := {st_real(p[4])};  (* m_ff [kg] *)
     FilterCoefficient : LREAL := {st_real(alpha)};  (* alpha = 1 - exp(-Ts / T_f) *)
-{_declarations_after_gains(spec, CASCADE_LOCALS)}IF Reset THEN
-    PreviousEncoder := Encoder;
-    PreviousReference := ReferencePosition;
-    FilteredVelocity := 0.0;
-    Integral := 0.0;
-END_IF;
-{_DIFFERENCES}FilteredVelocity := FilteredVelocity + FilterCoefficient * (Velocity - FilteredVelocity);
+{_declarations_after_gains(spec, CASCADE_LOCALS)}{_RESET.format(extra=_CASCADE_RESET)}FilteredNext := FilteredVelocity + FilterCoefficient * (Velocity - FilteredVelocity);
 VelocityError := PositionGain * (ReferencePosition - Encoder)
-    + VelocityFeedforward * ReferenceVelocity - FilteredVelocity;
-Integral := Integral + VelocityError * Period;
-Command := VelocityGain * VelocityError + IntegralGain * Integral
+    + VelocityFeedforward * ReferenceVelocity - FilteredNext;
+IntegralNext := Integral + VelocityError * Period;
+Candidate := VelocityGain * VelocityError + IntegralGain * IntegralNext
     + AccelerationFeedforward * ReferenceAcceleration;
-{_CLIP}"""
+{_SUPERVISE}{_COMMIT.format(extra=_CASCADE_COMMIT)}"""
+
+
+_CASCADE_RESET = """    FilteredVelocity := 0.0;
+    Integral := 0.0;
+"""
+_CASCADE_COMMIT = """    IF Command <> Candidate AND (IntegralNext - Integral) * Candidate > 0.0 THEN
+        IntegralNext := Integral;  (* conditional integration *)
+    END_IF;
+    FilteredVelocity := FilteredNext;
+    Integral := IntegralNext;
+"""
 
 
 def generate_st(spec: ControllerExport, version: str) -> dict[str, str]:
     """The Structured Text file, by name."""
     text = "\n".join((_header(spec, version), _move_block(spec), _af_block(spec),
                       _cascade_block(spec)))
-    return {FILE: text}
+    return {FILE: st_prefixed(text, spec.prefix)}
+
+
+BLOCKS = ("FB_JerkLimitedMove", "FB_AccelerationFeedback", "FB_Cascade")
+
+
+def block_names(prefix: str) -> tuple[str, ...]:
+    """The function blocks' names for a symbol prefix (``FB_axis_x_Cascade``)."""
+    if prefix == "cmmsd_":
+        return BLOCKS
+    return tuple("FB_" + prefix + name[3:] for name in BLOCKS)
+
+
+def st_prefixed(text: str, prefix: str) -> str:
+    """``text`` with the function blocks renamed for ``prefix``."""
+    for old, new in zip(BLOCKS, block_names(prefix)):
+        text = re.sub(rf"\b{old}\b", new, text)
+    return text

@@ -153,9 +153,10 @@ def _check_target(target: Path, kind: str) -> dict | None:
     return manifest
 
 
-def write_export(target: str | os.PathLike[str], files: dict[str, str], *,
+def write_export(target: str | os.PathLike[str], files: dict[str, str | bytes], *,
                  command: str, kind: str = EXPORT_KIND) -> Path:
-    """Write ``files`` (name -> text) as the folder ``target``, whole or not at all;
+    """Write ``files`` (name -> text, or bytes for a parameter block) as the folder
+    ``target``, whole or not at all;
     ``kind`` (``export c``, ``export st``) keeps one target's code from replacing the
     other's."""
     from filelock import FileLock, Timeout
@@ -183,7 +184,9 @@ def write_export(target: str | os.PathLike[str], files: dict[str, str], *,
                         "files": sorted(files)}
             for name, text in {**files, MANIFEST: json.dumps(manifest, indent=1) + "\n"}.items():
                 path = staging / name
-                with open(path, "w", encoding="utf-8") as handle:
+                binary = isinstance(text, bytes)  # a parameter block
+                with open(path, "wb" if binary else "w",
+                          **({} if binary else {"encoding": "utf-8"})) as handle:
                     handle.write(text)
                     handle.flush()
                     os.fsync(handle.fileno())

@@ -55,6 +55,12 @@ COLUMN_SUMS_FROM = 16  # states from which the sums run down columns (measured: 
 STATUS_DIVERGED = 1
 STATUS_OUTSIDE_MAP = 2
 
+# the supervision status bits (cmmsd.control.supervision, the exported code's status)
+SUPERVISION_START_REFUSED = 1
+SUPERVISION_NONFINITE_INPUT = 2
+SUPERVISION_FAULT_LATCHED = 4
+SUPERVISION_SATURATED = 8
+
 # Streaming metrics, one row per trial
 METRIC_RISE_TIME = 0
 METRIC_CYCLE_TIME = 1
@@ -64,17 +70,20 @@ METRIC_RMS_TRACKING_ERROR = 4
 METRIC_MAX_FORCE = 5
 METRIC_FINAL_MOTOR_ERROR = 6
 METRIC_FINAL_LOAD_ERROR = 7
-N_METRICS = 8
+METRIC_SUPERVISION = 8
+N_METRICS = 9
 
 # The kernel's inputs, grouped by what they describe: an effect added to the simulator
 # changes one record (and the code that fills it), not every call site. Named tuples
 # compile to plain structs in numba, and run_trial unpacks them once, before its loop.
-Controller = collections.namedtuple("Controller", "kind params open_loop_force feedforward")
+Controller = collections.namedtuple("Controller", "kind params open_loop_force feedforward "
+                                                  "start_tolerance hold_samples")
 Plant = collections.namedtuple("Plant", "phi gamma masses stiffnesses dampings hardening "
                                         "viscous coulomb static levels n_sub")
 Drive = collections.namedtuple("Drive", "lag force_limit delay")
 Sensing = collections.namedtuple("Sensing", "encoder_resolution accelerometer_bias "
-                                            "filter_rate accelerometer_noise force_noise")
+                                            "filter_rate accelerometer_noise force_noise "
+                                            "encoder_dropout")
 Workspace = collections.namedtuple("Workspace", "nodes offsets values own_dimension schedule")
 Settling = collections.namedtuple("Settling", "target start rise_tolerance cycle_tolerance "
                                               "divergence_limit")
@@ -371,11 +380,48 @@ def control_command(kind, params, a_ref, reference_velocity, velocity, x_ref, en
     return command, filtered_velocity, integral
 
 
+@hot
+def supervise(candidate, limit, cascade, integral_before, integral_after, missed,
+              hold_samples, last_command, supervision):
+    """The supervision of one sample (:mod:`cmmsd.control.supervision`), after the
+    control law computed ``candidate`` (the unclipped command, feed-forward included)
+    and, for a cascade, the integral ``integral_after`` from ``integral_before``.
+
+    Returns ``(command, integral, accepted, missed, last_command, supervision)``:
+    ``accepted`` False means the sample's inputs are discarded (the caller keeps its
+    previous encoder, reference and filter states). The exported code does the same
+    operations in the same order."""
+    if supervision & (SUPERVISION_START_REFUSED | SUPERVISION_FAULT_LATCHED):
+        return 0.0, integral_before, False, missed, last_command, supervision
+    if not math.isfinite(candidate):
+        missed += 1
+        supervision |= SUPERVISION_NONFINITE_INPUT
+        if missed > hold_samples:
+            return 0.0, integral_before, False, missed, last_command, \
+                supervision | SUPERVISION_FAULT_LATCHED
+        return last_command, integral_before, False, missed, last_command, supervision
+    command = min(max(candidate, -limit), limit)
+    integral = integral_after
+    if command != candidate:
+        supervision |= SUPERVISION_SATURATED
+        # conditional integration: no integration into the limit
+        if cascade and (integral_after - integral_before) * candidate > 0.0:
+            integral = integral_before
+    return command, integral, True, 0, command, supervision
+
+
+@hot
+def start_refused(encoder, start, tolerance):
+    """The start check of sample 0: the encoder beyond ``tolerance`` of the move's
+    start, or not finite."""
+    return not abs(encoder - start) <= tolerance
+
+
 @jit
 def finish_metrics(metrics, period, n_samples, rise_tolerance, cycle_tolerance,
                    last_out_motor, dev_out_motor, dev_after_motor, last_out_load,
                    dev_out_load, dev_after_load, over_motor, over_load, squared_error,
-                   max_force, stop_sample, motor_error, load_error):
+                   max_force, stop_sample, motor_error, load_error, supervision):
     """A trial's metrics row from its streaming state (every kernel's last step)."""
     metrics[METRIC_RISE_TIME] = settle(last_out_motor, dev_out_motor, dev_after_motor,
                                        rise_tolerance, period, n_samples)
@@ -387,6 +433,7 @@ def finish_metrics(metrics, period, n_samples, rise_tolerance, cycle_tolerance,
     metrics[METRIC_MAX_FORCE] = max_force
     metrics[METRIC_FINAL_MOTOR_ERROR] = motor_error
     metrics[METRIC_FINAL_LOAD_ERROR] = load_error
+    metrics[METRIC_SUPERVISION] = supervision
 
 
 @jit
@@ -400,6 +447,7 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
     per-sample loop below works on their fields as locals."""
     kind, params = controller.kind, controller.params
     open_loop_force, feedforward = controller.open_loop_force, controller.feedforward
+    start_tolerance, hold_samples = controller.start_tolerance, controller.hold_samples
     phi_in, gamma_in = plant.phi, plant.gamma
     masses_in, stiffnesses_in, dampings_in = plant.masses, plant.stiffnesses, plant.dampings
     hardening, viscous, coulomb, static = (plant.hardening, plant.viscous, plant.coulomb,
@@ -409,6 +457,8 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
     encoder_resolution, accelerometer_bias, filter_rate = (
         sensing.encoder_resolution, sensing.accelerometer_bias, sensing.filter_rate)
     accelerometer_noise, force_noise = sensing.accelerometer_noise, sensing.force_noise
+    encoder_dropout = sensing.encoder_dropout
+    has_dropout = encoder_dropout.shape[0] > 0
     map_nodes, map_offsets, map_values = workspace.nodes, workspace.offsets, workspace.values
     own_dimension, schedule = workspace.own_dimension, workspace.schedule
     target, start, rise_tolerance, cycle_tolerance, divergence_limit = (
@@ -487,6 +537,10 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
     direction = direction0
     pending = 0.0
     segment = 0
+    supervision = 0
+    missed = 0
+    last_command = 0.0
+    closed_loop = kind != CONTROLLER_OPEN_LOOP
     sign = 1.0 if target >= start else -1.0
     last_out_motor, last_out_load = -1, -1
     dev_out_motor = dev_after_motor = dev_out_load = dev_after_load = 0.0
@@ -523,6 +577,8 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
         segment, x_ref, v_ref, a_ref = reference_at(segments, segment, t)
         # measure at t_k
         enc = quantise(z[0], encoder_resolution)
+        if has_dropout and encoder_dropout[k]:
+            enc = math.nan  # a lost encoder frame
         if nonlinear:
             cubic_forces(z, hardening, w)
         # the accelerations of masses 2..N; a long chain runs their sums down the columns
@@ -552,20 +608,31 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
                 accelerations[k, i] = a_i
             sensed = z[i_filter + i - 1] if has_filter else a_i
             meas_acc[i - 1] = sensed + accelerometer_bias + accelerometer_noise[k, i - 1]
-        # control from the measurements of t_k; velocity by backward difference
-        velocity = (enc - previous_encoder) / period
-        previous_encoder = enc
-        reference_velocity = (x_ref - previous_reference) / period
-        previous_reference = x_ref
-        command, filtered_velocity, integral = control_command(
+        # control from the measurements of t_k; velocity by backward difference (over
+        # the samples since the last valid one: 1 + missed periods)
+        if k == 0 and closed_loop and start_refused(enc, x_ref, start_tolerance):
+            supervision |= SUPERVISION_START_REFUSED
+        elapsed = period * (1.0 + missed)
+        velocity = (enc - previous_encoder) / elapsed
+        reference_velocity = (x_ref - previous_reference) / elapsed
+        candidate, filtered_next, integral_next = control_command(
             kind, params, a_ref, reference_velocity, velocity, x_ref, enc, period,
             filter_alpha, filtered_velocity, integral, open_loop_force, k)
         if kind == CONTROLLER_ACCELERATION_FEEDBACK:
             for i in range(n - 1):  # eq. (2)'s accelerometers' term
-                command += params[3 + i] * meas_acc[i]
+                candidate += params[3 + i] * meas_acc[i]
         if feedforward.shape[0] > 0:
-            command += feedforward[k]  # a learned feed-forward force (direct ILC)
-        command = min(max(command, -force_limit), force_limit)
+            candidate += feedforward[k]  # a learned feed-forward force (direct ILC)
+        if closed_loop:
+            command, integral, accepted, missed, last_command, supervision = supervise(
+                candidate, force_limit, kind == CONTROLLER_CASCADE, integral, integral_next,
+                missed, hold_samples, last_command, supervision)
+            if accepted:
+                previous_encoder = enc
+                previous_reference = x_ref
+                filtered_velocity = filtered_next
+        else:
+            command = min(max(candidate, -force_limit), force_limit)
         if delay:
             applied = pending
             pending = command
@@ -700,18 +767,19 @@ def run_trial(z0, direction0, n_samples, period, segments, controller, plant, dr
     finish_metrics(metrics, period, n_samples, rise_tolerance, cycle_tolerance,
                    last_out_motor, dev_out_motor, dev_after_motor, last_out_load,
                    dev_out_load, dev_after_load, over_motor, over_load, squared_error,
-                   max_force, stop_sample, z[0] - target, z[n - 1] - target)
+                   max_force, stop_sample, z[0] - target, z[n - 1] - target, supervision)
     return status, stop_sample
 
 @parallel_jit
 def run_batch(z0, direction0, n_samples, period, segments, segment_index, plants, plant_index,
               kind, params, accelerometer_noise, force_noise, drive, sensing, settling,
-              target, start, metrics, status, stop_sample):
+              target, start, supervision, metrics, status, stop_sample):
     """Metrics of many trials in parallel; no signal is kept. Per-trial arrays have
     a leading trial axis; ``plants`` is a :data:`Plant` whose fields have a leading axis
     of the distinct plants (each trial's through ``plant_index``; ``levels`` is shared),
     references are shared through ``segment_index``; ``settling``'s target and start are
-    replaced by each trial's."""
+    replaced by each trial's; ``supervision`` is ``[start_tolerance, hold_samples]``
+    for every trial."""
     n_trials = z0.shape[0]
     n = plants.masses.shape[1]
     workspace = Workspace(np.empty(0), np.zeros(2, dtype=np.int64), np.empty((0, 1)), 0,
@@ -723,14 +791,16 @@ def run_batch(z0, direction0, n_samples, period, segments, segment_index, plants
         own = Settling(target[t], start[t], settling.rise_tolerance,
                        settling.cycle_tolerance, settling.divergence_limit)
         trial_sensing = Sensing(sensing.encoder_resolution, sensing.accelerometer_bias,
-                                sensing.filter_rate, accelerometer_noise[t], force_noise[t])
+                                sensing.filter_rate, accelerometer_noise[t], force_noise[t],
+                                sensing.encoder_dropout)
         p = plant_index[t]
         plant = Plant(plants.phi[p], plants.gamma[p], plants.masses[p], plants.stiffnesses[p],
                       plants.dampings[p], plants.hardening[p], plants.viscous[p],
                       plants.coulomb[p], plants.static[p], plants.levels, plants.n_sub[p])
         outcome = run_trial(
             z0[t], direction0[t], n_samples, period, segments[segment_index[t]],
-            Controller(kind[t], params[t], np.empty(0), np.empty(0)), plant,
+            Controller(kind[t], params[t], np.empty(0), np.empty(0), supervision[0],
+                       int(supervision[1])), plant,
             drive, trial_sensing, workspace, own, signals, metrics[t])
         status[t] = outcome[0]
         stop_sample[t] = outcome[1]

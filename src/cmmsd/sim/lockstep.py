@@ -23,17 +23,18 @@ import numpy as np
 
 from . import kernels
 from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, REGIME_SLIP,
-                      REGIME_STUCK, STATUS_DIVERGED, STATUS_OK)
+                      SUPERVISION_START_REFUSED, REGIME_STUCK, STATUS_DIVERGED, STATUS_OK)
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
 def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plant, drive,
-                 sensing, noisy, settling, metrics, status, stop_sample):
+                 sensing, noisy, settling, supervision_rules, metrics, status, stop_sample):
     """Run trials ``z0 (nz, T)`` (trials last) of one plant (:data:`kernels.Plant`, its
     tables for every level valid), one reference ``segments`` and one controller
     ``kind`` with their own ``params (P, T)`` and noise (``sensing.accelerometer_noise
     (T, n_samples, N-1)``, read only when ``noisy``); fill ``metrics (T, N_METRICS)``,
-    ``status`` and ``stop_sample``."""
+    ``status`` and ``stop_sample``; ``supervision_rules`` is ``[start_tolerance,
+    hold_samples]`` (:func:`kernels.supervise`, for every trial)."""
     nz, n_trials = z0.shape
     n = plant.masses.shape[0]
     nw = 2 + max(n - 1, 0)
@@ -68,7 +69,16 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
     applied = np.empty(n_trials)
     pending = np.zeros(n_trials)
     integral = np.zeros(n_trials)
+    integral_next = np.zeros(n_trials)
     filtered_velocity = np.zeros(n_trials)
+    filtered_next = np.zeros(n_trials)
+    previous_reference = np.full(n_trials, segments[0, 1])
+    supervision = np.zeros(n_trials, dtype=np.int64)
+    missed = np.zeros(n_trials, dtype=np.int64)
+    last_command = np.zeros(n_trials)
+    start_tolerance = supervision_rules[0]
+    hold_samples = int(supervision_rules[1])
+    cascade = kind == CONTROLLER_CASCADE
     alpha = np.ones(n_trials)
     direction = direction0.copy()
     stuck = np.empty(n_trials, dtype=np.bool_)
@@ -96,7 +106,6 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
         stop_sample[t] = n_samples
         if kind == CONTROLLER_CASCADE and params[5, t] > 0.0:
             alpha[t] = -math.expm1(-period / params[5, t])
-    previous_reference = segments[0, 1]
     sign = 1.0 if target >= start else -1.0
     segment = 0
     running = n_trials
@@ -105,8 +114,6 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
             break
         # the reference at t_k, once for every trial (run_trial's expressions)
         segment, x_ref, _, a_ref = kernels.reference_at(segments, segment, k * period)
-        reference_velocity = (x_ref - previous_reference) / period
-        previous_reference = x_ref
         # measure at t_k (kernels.quantise, its branch taken once for every trial; the
         # floor as a float: the value of math.floor's integer below 2^53 counts, and it
         # stays in the vector lanes)
@@ -151,11 +158,18 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
             else:
                 for t in range(n_trials):
                     row[t] = row[t] + bias + 0.0
-        # the control law of t_k
+        # the control law of t_k: each trial's candidate command, then its supervision
+        # (kernels.supervise, run_trial's operations; backward differences over the
+        # samples since the trial's last valid one)
+        if k == 0:
+            for t in range(n_trials):
+                if kernels.start_refused(encoder[t], x_ref, start_tolerance):
+                    supervision[t] |= SUPERVISION_START_REFUSED
         if kind == CONTROLLER_ACCELERATION_FEEDBACK:
             for t in range(n_trials):
-                velocity = (encoder[t] - previous_encoder[t]) / period
-                previous_encoder[t] = encoder[t]
+                elapsed = period * (1.0 + missed[t])
+                velocity = (encoder[t] - previous_encoder[t]) / elapsed
+                reference_velocity = (x_ref - previous_reference[t]) / elapsed
                 applied[t] = params[2, t] * a_ref + params[0, t] * (
                     reference_velocity - velocity) + params[1, t] * (x_ref - encoder[t])
             for i in range(n - 1):
@@ -164,19 +178,25 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
                     applied[t] += mass[t] * row[t]
         else:
             for t in range(n_trials):
-                velocity = (encoder[t] - previous_encoder[t]) / period
-                previous_encoder[t] = encoder[t]
-                filtered_velocity[t] += alpha[t] * (velocity - filtered_velocity[t])
+                elapsed = period * (1.0 + missed[t])
+                velocity = (encoder[t] - previous_encoder[t]) / elapsed
+                reference_velocity = (x_ref - previous_reference[t]) / elapsed
+                filtered_next[t] = filtered_velocity[t] + alpha[t] * (
+                    velocity - filtered_velocity[t])
                 velocity_error = params[0, t] * (x_ref - encoder[t]) \
-                    + params[3, t] * reference_velocity - filtered_velocity[t]
-                integral[t] += velocity_error * period
-                applied[t] = params[1, t] * velocity_error + params[2, t] * integral[t] \
+                    + params[3, t] * reference_velocity - filtered_next[t]
+                integral_next[t] = integral[t] + velocity_error * period
+                applied[t] = params[1, t] * velocity_error + params[2, t] * integral_next[t] \
                     + params[4, t] * a_ref
         for t in range(n_trials):
-            # min(max(.)) as selects (the same values; numba's min and max are calls)
-            command = applied[t]
-            command = -force_limit if command < -force_limit else command
-            command = force_limit if command > force_limit else command
+            command, integral[t], accepted, missed[t], last_command[t], supervision[t] = \
+                kernels.supervise(applied[t], force_limit, cascade, integral[t],
+                                  integral_next[t], missed[t], hold_samples, last_command[t],
+                                  supervision[t])
+            if accepted:
+                previous_encoder[t] = encoder[t]
+                previous_reference[t] = x_ref
+                filtered_velocity[t] = filtered_next[t]
             if delay:
                 applied[t] = pending[t]
                 pending[t] = command
@@ -341,4 +361,5 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
                                last_out_motor[t], dev_out_motor[t], dev_after_motor[t],
                                last_out_load[t], dev_out_load[t], dev_after_load[t],
                                over_motor[t], over_load[t], squared_error[t], max_force[t],
-                               stop_sample[t], z[0, t] - target, z[n - 1, t] - target)
+                               stop_sample[t], z[0, t] - target, z[n - 1, t] - target,
+                               supervision[t])

@@ -46,7 +46,8 @@ import numpy as np
 import scipy.linalg
 
 from . import kernels
-from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, REGIME_SLIP,
+from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE,
+                      CONTROLLER_OPEN_LOOP, REGIME_SLIP, SUPERVISION_START_REFUSED,
                       REGIME_STUCK, STATUS_DIVERGED, STATUS_OK)
 
 # The sums over the modes may be reassociated, so that they run in vector lanes (the
@@ -425,6 +426,7 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
     positions relative to the target (for the tests)."""
     kind, params = controller.kind, controller.params
     open_loop_force, feedforward = controller.open_loop_force, controller.feedforward
+    start_tolerance, hold_samples = controller.start_tolerance, controller.hold_samples
     stiffnesses, dampings = plant.stiffnesses, plant.dampings
     coulomb, static = plant.coulomb, plant.static
     lag, force_limit, delay = drive.lag, drive.force_limit, drive.delay
@@ -510,6 +512,10 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
         filter_alpha = -math.expm1(-period / params[5])
     pending = 0.0
     segment = 0
+    supervision = 0
+    missed = 0
+    last_command = 0.0
+    closed_loop = kind != CONTROLLER_OPEN_LOOP
     sign = 1.0 if target >= start else -1.0
     last_out_motor, last_out_load = -1, -1
     dev_out_motor = dev_after_motor = dev_out_load = dev_after_load = 0.0
@@ -525,22 +531,34 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
                 trace[k, r] = y[r]
         segment, x_ref, v_ref, a_ref = kernels.reference_at(segments, segment, t)
         enc = kernels.quantise(origin + y[OUT_MOTOR_POSITION], encoder_resolution)
-        velocity = (enc - previous_encoder) / period
-        previous_encoder = enc
-        reference_velocity = (x_ref - previous_reference) / period
-        previous_reference = x_ref
-        command, filtered_velocity, integral = kernels.control_command(
+        # run_trial's supervision (cmmsd.control.supervision), the same operations
+        if k == 0 and closed_loop and kernels.start_refused(enc, x_ref, start_tolerance):
+            supervision |= SUPERVISION_START_REFUSED
+        elapsed = period * (1.0 + missed)
+        velocity = (enc - previous_encoder) / elapsed
+        reference_velocity = (x_ref - previous_reference) / elapsed
+        candidate, filtered_next, integral_next = kernels.control_command(
             kind, params, a_ref, reference_velocity, velocity, x_ref, enc, period,
             filter_alpha, filtered_velocity, integral, open_loop_force, k)
         if af:
             # eq. (2)'s sum_i m_i (reading_i + bias + noise_i), taken as the readings'
             # weighted sum, then the bias's and the noise's
-            command += readings
+            candidate += readings
             for i in range(n - 1):
-                command += weights[i] * (accelerometer_bias + accelerometer_noise[k, i])
+                candidate += weights[i] * (accelerometer_bias + accelerometer_noise[k, i])
         if feedforward.shape[0] > 0:
-            command += feedforward[k]
-        command = min(max(command, -force_limit), force_limit)
+            candidate += feedforward[k]
+        if closed_loop:
+            command, integral, accepted, missed, last_command, supervision = \
+                kernels.supervise(candidate, force_limit, kind == CONTROLLER_CASCADE,
+                                  integral, integral_next, missed, hold_samples, last_command,
+                                  supervision)
+            if accepted:
+                previous_encoder = enc
+                previous_reference = x_ref
+                filtered_velocity = filtered_next
+        else:
+            command = min(max(candidate, -force_limit), force_limit)
         if delay:
             applied = pending
             pending = command
@@ -665,14 +683,14 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
                            dev_out_load, dev_after_load, over_motor, over_load,
                            squared_error, max_force, stop_sample,
                            origin + y[OUT_MOTOR_POSITION] - target,
-                           origin + y[OUT_LOAD_POSITION] - target)
+                           origin + y[OUT_LOAD_POSITION] - target, supervision)
     return status, stop_sample
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def run_batch_modal(z0, direction0, n_samples, period, segments, segment_index, plants,
                     plant_index, forms, kind, params, accelerometer_noise, drive, sensing,
-                    settling, target, start, metrics, status, stop_sample):
+                    settling, target, start, supervision, metrics, status, stop_sample):
     """:func:`cmmsd.sim.kernels.run_batch` with every trial stepped in the modes of its
     plant: ``forms`` is a :data:`ModalForm` whose fields have a leading axis of the
     distinct plants, as ``plants``'."""
@@ -683,7 +701,8 @@ def run_batch_modal(z0, direction0, n_samples, period, segments, segment_index, 
                                settling.cycle_tolerance, settling.divergence_limit)
         trial_sensing = kernels.Sensing(sensing.encoder_resolution,
                                         sensing.accelerometer_bias, sensing.filter_rate,
-                                        accelerometer_noise[t], np.empty(0))
+                                        accelerometer_noise[t], np.empty(0),
+                                        sensing.encoder_dropout)
         p = plant_index[t]
         plant = kernels.Plant(plants.phi[p], plants.gamma[p], plants.masses[p],
                               plants.stiffnesses[p], plants.dampings[p], plants.hardening[p],
@@ -696,7 +715,8 @@ def run_batch_modal(z0, direction0, n_samples, period, segments, segment_index, 
                          forms.divergence_bound[p])
         outcome = run_trial_modal(
             z0[t], direction0[t], n_samples, period, segments[segment_index[t]],
-            kernels.Controller(kind[t], params[t], np.empty(0), np.empty(0)), plant,
+            kernels.Controller(kind[t], params[t], np.empty(0), np.empty(0), supervision[0],
+                               int(supervision[1])), plant,
             drive, trial_sensing, own, form, no_trace, metrics[t])
         status[t] = outcome[0]
         stop_sample[t] = outcome[1]

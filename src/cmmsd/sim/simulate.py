@@ -16,6 +16,7 @@ import scipy.linalg
 
 from ..analysis import CYCLE_TOLERANCE, RISE_TOLERANCE
 from ..control import AccelerationFeedback, CascadeController
+from ..control.supervision import Supervision
 from ..errors import SimulationError
 from ..model import Chain, MotorFriction, ParameterMap
 from ..trajectory import Move, Path, ShapedMove
@@ -29,8 +30,10 @@ from .trial import Trial
 DEFAULT_PERIOD = 1e-3  # [s], the paper's dSPACE card runs the loop at 1 kHz
 FRICTION_LEVELS = 16  # friction events located to period / 2^16
 NONLINEAR_SUBSTEPS = 8  # sub-steps per sample when springs harden (power of two)
+# "supervision": the supervision status bits of the trial (cmmsd.control.supervision)
 METRIC_NAMES = ("rise_time", "cycle_time", "motor_overshoot", "load_overshoot",
-                "rms_tracking_error", "max_force", "final_motor_error", "final_load_error")
+                "rms_tracking_error", "max_force", "final_motor_error", "final_load_error",
+                "supervision")
 
 
 @checked_fields(SimulationError)
@@ -179,6 +182,22 @@ def _fill_noise(sensors: Sensors, rng, accelerometer_noise: np.ndarray,
             out[...] = 0.0
 
 
+def _supervision_fields(supervision: Supervision) -> tuple[float, int]:
+    """The kernel's ``(start_tolerance, hold_samples)`` of a :class:`Supervision`."""
+    if not isinstance(supervision, Supervision):
+        raise SimulationError("supervision", supervision,
+                              "must be a cmmsd.control.Supervision")
+    return supervision.start_tolerance, supervision.hold_samples
+
+
+def _dropout_mask(encoder_dropout, n_samples: int) -> np.ndarray:
+    mask = np.asarray(encoder_dropout)
+    if mask.dtype != np.bool_ or mask.shape != (n_samples,):
+        raise SimulationError("encoder_dropout", f"{mask.dtype} of shape {mask.shape}",
+                              f"must be booleans of shape ({n_samples},)")
+    return np.ascontiguousarray(mask)
+
+
 def _engine(name: str):
     return kernels if name == "compiled" else kernels.reference_module()
 
@@ -232,6 +251,8 @@ def simulate(
     map_coordinate: str | None = None,
     coordinate_schedule: np.ndarray | None = None,
     feedforward: np.ndarray | None = None,
+    supervision: Supervision = Supervision(),
+    encoder_dropout: np.ndarray | None = None,
     engine: Literal["compiled", "reference"] = "compiled",
 ) -> Trial:
     """Run one sampled-data trial of ``n_samples`` samples.
@@ -259,6 +280,11 @@ def simulate(
             the own coordinate only.
         feedforward: ``(n_samples,)`` force [N] added to the controller's command at every
             sample (for example what a direct ILC learned).
+        supervision: the controller's start check and non-finite hold
+            (:mod:`cmmsd.control.supervision`; anti-windup is always on); default: no
+            start check, 5 samples of hold. ``Trial.metrics["supervision"]``: its bits.
+        encoder_dropout: ``(n_samples,)`` booleans: where True the encoder reads NaN (a
+            lost frame), to test the supervision's hold.
         engine: "compiled" (numba) or "reference" (the same steps, interpreted).
     """
     if engine not in ("compiled", "reference"):
@@ -305,18 +331,21 @@ def simulate(
     bound = 1e9 * max(1.0, float(np.max(np.abs(z0)))) if open_loop is not None else \
         excursion_bound(segments, z0[:n], start)
     kernel = _engine(engine)
+    dropout = np.empty(0, dtype=np.bool_) if encoder_dropout is None else \
+        _dropout_mask(encoder_dropout, n_samples)
     status, stop = kernel.run_trial(
         z0, direction0, n_samples, ts, segments,
         kernel.Controller(kind, params, open_loop if open_loop is not None else np.empty(0),
                           np.empty(0) if feedforward is None else finite_array(
-                              "feedforward", feedforward, SimulationError, shape=(n_samples,))),
+                              "feedforward", feedforward, SimulationError, shape=(n_samples,)),
+                          *_supervision_fields(supervision)),
         kernel.Plant(phi, gamma, np.array(masses), np.array(stiffnesses), np.array(dampings),
                      np.array(chain.hardening), friction.viscous, friction.coulomb,
                      friction.static, FRICTION_LEVELS,
                      1 if chain.is_linear else NONLINEAR_SUBSTEPS),
         _drive_record(kernel, actuator),
         kernel.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
-                       _filter_rate(sensors), accelerometer_noise, force_noise),
+                       _filter_rate(sensors), accelerometer_noise, force_noise, dropout),
         kernel.Workspace(*map_args),
         kernel.Settling(target, start, RISE_TOLERANCE, CYCLE_TOLERANCE, bound),
         kernel.Signals(True, positions, velocities, accelerations, encoder, accelerometers,
@@ -369,6 +398,7 @@ def simulate_in_modes(
     actuator: Actuator = Actuator(),
     rng: np.random.Generator | None = None,
     initial_state: np.ndarray | None = None,
+    supervision: Supervision = Supervision(),
 ) -> ModalTrace:
     """One trial stepped in the chain's modes, as ``simulate_batch(step="modal")`` steps
     it, with the quantities it computes at every sample: to check the modal step against
@@ -400,13 +430,15 @@ def simulate_in_modes(
     metrics = np.empty(kernels.N_METRICS)
     status, stop = modal.run_trial_modal(
         z0, direction0, n_samples, ts, segments,
-        kernels.Controller(kind, params, np.empty(0), np.empty(0)),
+        kernels.Controller(kind, params, np.empty(0), np.empty(0),
+                           *_supervision_fields(supervision)),
         kernels.Plant(phi, gamma, np.array(chain.masses), np.array(chain.stiffnesses),
                       np.array(chain.dampings), np.array(chain.hardening), friction.viscous,
                       friction.coulomb, friction.static, FRICTION_LEVELS, 1),
         _drive_record(kernels, actuator),
         kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
-                        _filter_rate(sensors), accelerometer_noise, force_noise),
+                        _filter_rate(sensors), accelerometer_noise, force_noise,
+                        np.empty(0, dtype=np.bool_)),
         kernels.Settling(target, start, RISE_TOLERANCE, CYCLE_TOLERANCE,
                          excursion_bound(segments, z0[:n], start)),
         form, trace, metrics)
@@ -420,7 +452,8 @@ def simulate_in_modes(
 
 
 def _run_lockstep(pool, z0, direction0, n_samples, ts, segments, kind, params, plants, drive,
-                  sensors, acc_noise, force_noise, settling, metrics, status, stop) -> None:
+                  sensors, acc_noise, force_noise, settling, rules, metrics, status,
+                  stop) -> None:
     """One chunk in lockstep, its trials split in contiguous slices over numba's
     threads (the kernel releases the GIL)."""
     import numba
@@ -438,11 +471,12 @@ def _run_lockstep(pool, z0, direction0, n_samples, ts, segments, kind, params, p
 
     def run(a: int, b: int) -> None:
         sensing = kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
-                                  _filter_rate(sensors), acc_noise[a:b], force_noise[a:b])
+                                  _filter_rate(sensors), acc_noise[a:b], force_noise[a:b],
+                                  np.empty(0, dtype=np.bool_))
         lockstep.run_lockstep(np.ascontiguousarray(z0[a:b].T), direction0[a:b].copy(),
                               n_samples, ts, segments, kind,
                               np.ascontiguousarray(params[a:b].T), plant, drive, sensing,
-                              noisy, settling, metrics[a:b], status[a:b], stop[a:b])
+                              noisy, settling, rules, metrics[a:b], status[a:b], stop[a:b])
 
     list(pool.map(lambda i: run(bounds[i], bounds[i + 1]), range(slices)))
 
@@ -582,6 +616,7 @@ def simulate_batch(
     engine: Literal["compiled", "reference"] = "compiled",
     lockstep: bool = True,
     step: Literal["auto", "dense", "modal"] = "auto",
+    supervision: Supervision = Supervision(),
 ) -> BatchResult:
     """Run many trials on all cores and keep only their metrics.
 
@@ -608,6 +643,9 @@ def simulate_batch(
     trial-samples in the batch to repay its decomposition (``modal.MODAL_MIN_TRIAL_SAMPLES``;
     the decomposition costs about 4 ms at N = 8 and 11 ms at N = 20, measured).
     ``BatchResult.in_modes`` says which trials were stepped in modes.
+
+    ``supervision``: every trial's start check and non-finite hold, as for
+    :func:`simulate`.
     """
     specs = list(specs)
     if not specs:
@@ -653,7 +691,7 @@ def simulate_batch(
         _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
                     acc_buffer, force_buffer, pool, kernel, all_metrics,
                     lockstep and engine == "compiled", step if engine == "compiled" else "dense",
-                    in_modes)
+                    in_modes, np.array(_supervision_fields(supervision), dtype=float))
     radii = np.array([np.nan if r is None else r for r in (
         loop_spectral_radius(spec.chain, spec.controller, ts, actuator,
                              sensors.accelerometer_bandwidth, spec.friction.viscous)
@@ -704,7 +742,7 @@ def _chunk_forms(plant_keys, step, long_enough, actuator, sensors, ts, nz, n_sub
 
 def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
                 acc_buffer, force_buffer, pool, kernel, all_metrics, lockstep, step,
-                in_modes) -> None:
+                in_modes, rules) -> None:
     samples_per_plant: dict[tuple, int] = {}
     for spec in specs:
         key = _plant_key(spec)
@@ -800,20 +838,22 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
                 z0, direction0, n_samples, ts, segments, segment_index, plants, plant_index,
                 forms, kinds, params, acc_noise, drive,
                 kernel.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
-                               _filter_rate(sensors), np.empty((0, 0)), np.empty(0)),
-                settling, targets, starts, all_metrics[first:first + m], status, stop)
+                               _filter_rate(sensors), np.empty((0, 0)), np.empty(0),
+                               np.empty(0, dtype=np.bool_)),
+                settling, targets, starts, rules, all_metrics[first:first + m], status, stop)
         elif in_lockstep:
             _run_lockstep(pool, z0, direction0, n_samples, ts, segment_tables[0], int(kinds[0]),
                           params, plants, drive, sensors, acc_noise, force_noise,
-                          settling._replace(target=targets[0], start=starts[0]),
+                          settling._replace(target=targets[0], start=starts[0]), rules,
                           all_metrics[first:first + m], status, stop)
         else:
             kernel.run_batch(
                 z0, direction0, n_samples, ts, segments, segment_index, plants, plant_index,
                 kinds, params, acc_noise, force_noise, drive,
                 kernel.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
-                               _filter_rate(sensors), np.empty((0, 0)), np.empty(0)),
-                settling, targets, starts, all_metrics[first:first + m], status, stop)
+                               _filter_rate(sensors), np.empty((0, 0)), np.empty(0),
+                               np.empty(0, dtype=np.bool_)),
+                settling, targets, starts, rules, all_metrics[first:first + m], status, stop)
         for j in range(m):
             if status[j] != kernels.STATUS_OK:
                 _raise_for_status(int(status[j]), int(stop[j]), ts,

@@ -50,8 +50,9 @@ class PlantStepper:
     """One trial of ``simulate``'s plant, advanced by an external controller.
 
     ``reference``: the move the controller follows (a Move, ShapedMove, Path, None, or
-    its segment table ``(M, 5)``): the plant starts at rest at its start, and its span
-    sets the divergence bound, as in ``simulate``.
+    its segment table ``(M, 5)``): the plant starts at rest at its start (or at
+    ``initial_state``, as ``simulate``'s), and its span sets the divergence bound, as in
+    ``simulate``.
 
     Call :meth:`measure` then :meth:`apply` once per sample, ``n_samples`` times; then
     :meth:`trial` returns the signals (the reference columns are the ones the controller
@@ -60,7 +61,8 @@ class PlantStepper:
     def __init__(self, chain: Chain, reference, n_samples: int, *,
                  period: float = DEFAULT_PERIOD, friction: MotorFriction = MotorFriction(),
                  sensors: Sensors = Sensors.ideal(), actuator: Actuator = Actuator(),
-                 rng: np.random.Generator | None = None) -> None:
+                 rng: np.random.Generator | None = None,
+                 initial_state: np.ndarray | None = None) -> None:
         if not isinstance(chain, Chain):
             raise SimulationError("chain", chain, "must be a cmmsd.model.Chain")
         self.n_samples = _check_n_samples(n_samples)
@@ -76,11 +78,12 @@ class PlantStepper:
             if segments.ndim != 2 or segments.shape[1] != 5 or not segments.shape[0]:
                 raise SimulationError("reference", f"array of shape {segments.shape}",
                                       "must be a segment table (M, 5) or a move")
-            self.z, self.direction = _initial(n, nz, None, None, friction)
-            self.z[:n] = segments[0, 1]
+            self.z, self.direction = _initial(n, nz, None, initial_state, friction)
+            if initial_state is None:
+                self.z[:n] = segments[0, 1]
         else:
             segments = _segments(reference, 0.0)
-            self.z, self.direction = _initial(n, nz, reference, None, friction)
+            self.z, self.direction = _initial(n, nz, reference, initial_state, friction)
         self.phi, self.gamma = (np.array(t) for t in _tables(
             chain.masses, chain.stiffnesses, chain.dampings, friction.viscous,
             actuator.current_loop_time_constant, _filter_rate(sensors), self.period,

@@ -1,0 +1,122 @@
+"""The generated Structured Text, run by an independent interpreter
+(``tests/st_interpreter.py``) against the simulator's plant: in the loop it is the
+simulated controller bit for bit, with the same supervision (start check, non-finite
+hold, latched fault, conditional integration), a move counter that saturates, and
+Reset and Start acting on their rising edges."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from cmmsd import simulate
+from cmmsd.control import Supervision
+from cmmsd.control.supervision import (FAULT_LATCHED, NONFINITE_INPUT, SATURATED,
+                                       START_REFUSED)
+from cmmsd.experiments import PaperScenario
+from cmmsd.export import export_from_paper_scenario
+from cmmsd.export.st_code import generate_st
+from cmmsd.sim.stepper import PlantStepper
+
+from ..st_interpreter import Instance, load
+
+SCENARIO = PaperScenario()
+N_SAMPLES = 1600
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return dataclasses.replace(export_from_paper_scenario(SCENARIO, "built-in paper-axis"),
+                               supervision=Supervision(start_tolerance=1e-4, hold_samples=3))
+
+
+@pytest.fixture(scope="module")
+def blocks(spec):
+    return load(generate_st(spec, "test")["cmmsd_controller.st"])
+
+
+def cascade_inputs(spec, index: int) -> dict:
+    c = spec.cascades[index].controller
+    p = c.kernel_parameters()
+    return dict(PositionGain=p[0], VelocityGain=p[1], IntegralGain=p[2],
+                VelocityFeedforward=p[3], AccelerationFeedforward=p[4],
+                FilterCoefficient=c.filter_coefficient(spec.period))
+
+
+def run_st(spec, blocks, controller: str, *, initial_state=None, dropout=None,
+           reset_pulse=False, start_tolerance=None):
+    s = SCENARIO
+    move = Instance(blocks["FB_JerkLimitedMove"])
+    if controller == "af":
+        servo, gains = Instance(blocks["FB_AccelerationFeedback"]), {}
+    else:
+        servo = Instance(blocks["FB_Cascade"])
+        gains = cascade_inputs(spec, [c.name for c in spec.cascades].index(controller))
+    if start_tolerance is not None:
+        gains["StartTolerance"] = start_tolerance
+    plant = PlantStepper(s.chain, spec.segments, N_SAMPLES, period=s.period,
+                         friction=s.friction, sensors=s.sensors, actuator=s.drive,
+                         rng=np.random.default_rng(6), initial_state=initial_state)
+    samples = []
+    for k in range(N_SAMPLES):
+        move(Start=True)  # a rising edge at k = 0, held from there
+        samples.append(move.Sample)
+        measured = plant.measure()
+        encoder = math.nan if dropout is not None and dropout[k] else measured.encoder
+        inputs = dict(Reset=(k == 0) if reset_pulse else True,
+                      ReferencePosition=move.Position,
+                      ReferenceAcceleration=move.Acceleration, Encoder=encoder, **gains)
+        if controller == "af":
+            inputs["Accelerometers"] = list(measured.accelerometers)
+        servo(**inputs)
+        assert math.isfinite(servo.Force)
+        plant.apply(servo.Force, (move.Position, move.Velocity, move.Acceleration))
+    return plant.trial(), servo.Status, samples, move
+
+
+def law(spec, controller):
+    if controller == "af":
+        return spec.acceleration_feedback
+    return next(c.controller for c in spec.cascades if c.name == controller)
+
+
+@pytest.mark.parametrize("case", ["nominal", "offset", "saturated", "dropout", "latched"])
+@pytest.mark.parametrize("controller", ["af", "pi-vff"])
+def test_the_interpreted_st_is_the_simulated_controller(spec, blocks, controller, case):
+    s = SCENARIO
+    n = s.chain.n_masses
+    z0 = np.concatenate([np.full(n, 0.3), np.zeros(n)]) if case in ("offset", "saturated") \
+        else None
+    # saturated: from the offset without a start check, so that the limit is reached and
+    # the cascade's conditional integration decides the trial
+    rules = Supervision(math.inf, 3) if case == "saturated" else spec.supervision
+    dropout = None
+    if case in ("dropout", "latched"):
+        dropout = np.zeros(N_SAMPLES, dtype=bool)
+        dropout[[300, 900, 901]] = True
+        if case == "latched":
+            dropout[1200:1210] = True
+    expected = simulate(s.chain, law(spec, controller), spec.move, N_SAMPLES,
+                        period=s.period, friction=s.friction, sensors=s.sensors,
+                        actuator=s.drive, rng=np.random.default_rng(6), initial_state=z0,
+                        supervision=rules, encoder_dropout=dropout)
+    got, status, _, _ = run_st(spec, blocks, controller, initial_state=z0, dropout=dropout,
+                               start_tolerance=rules.start_tolerance)
+    assert np.array_equal(got.force, expected.force), (controller, case)
+    assert np.array_equal(got.positions, expected.positions), (controller, case)
+    assert status == int(expected.metrics["supervision"]), (controller, case)
+    bits = {"nominal": 0, "offset": START_REFUSED, "saturated": SATURATED,
+            "dropout": NONFINITE_INPUT, "latched": FAULT_LATCHED}[case]
+    assert status & bits == bits
+
+
+def test_reset_and_start_act_on_their_rising_edges_and_the_count_saturates(spec, blocks):
+    held, _, samples, move = run_st(spec, blocks, "af")
+    pulsed, _, _, _ = run_st(spec, blocks, "af", reset_pulse=True)
+    assert np.array_equal(held.force, pulsed.force)  # held TRUE: no re-initialisation
+    assert samples[:3] == [0, 1, 2] and samples[-1] == spec.move_samples
+    assert move.Done and move.Position == spec.segments[-1, 1]
+    assert samples.count(spec.move_samples) == N_SAMPLES - spec.move_samples
