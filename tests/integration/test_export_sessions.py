@@ -312,3 +312,34 @@ def test_an_export_while_cmmsd_learn_writes_the_session_is_refused(tmp_path, ref
     finally:
         holder.kill()
         holder.wait()
+
+
+@pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
+def test_a_log_says_which_controller_wrote_it_and_learn_checks_it(tmp_path, capsys):
+    """The generated logger's first line names the export and the session state its
+    controller came from; cmmsd learn records it and warns when a log was written by
+    another controller than the one the session applies (an older export)."""
+    pytest.importorskip("cffi")
+    from cmmsd.io.logs import log_identity
+
+    example = _load_example()
+    parameters = example.learn_through_files(tmp_path, iterations=2)
+    session = tmp_path / "session"
+    state = json.loads((session / "state.json").read_text())
+    identities = [entry.get("identity") for entry in state["payload"]["history"]]
+    assert identities[0]["session"] is None  # the scenario's export: no session yet
+    assert identities[1]["session"] == identities[1]["applied"] and identities[1]["matches"]
+    exported = json.loads((tmp_path / "code-1" / "export.json").read_text())
+    assert identities[1]["session"] == exported["provenance"]["session state"].split()[-1]
+    assert parameters["state_sha256"] != identities[1]["session"]  # the session moved on
+    # a new trial of the old code (code-1), learned now: written by another controller
+    stale = tmp_path / "stale.csv"
+    example.trial_on_the_machine(tmp_path / "code-1", stale, S,
+                                 np.random.SeedSequence(99))
+    assert log_identity(stale)["session"] == identities[1]["session"]
+    capsys.readouterr()
+    assert main(["learn", str(session), str(stale)]) in (0, 3)
+    err = capsys.readouterr()
+    assert "was written by the controller of export" in err.out + err.err
+    last = json.loads((session / "state.json").read_text())["payload"]["history"][-1]
+    assert last["identity"]["matches"] is False

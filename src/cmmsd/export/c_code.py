@@ -142,7 +142,7 @@ typedef CMMSD_REAL cmmsd_real;
 #define CMMSD_N_SEGMENTS {spec.segments.shape[0]}
 #define CMMSD_MOVE_SAMPLES {spec.move_samples}L  /* samples until the move has ended */
 #define CMMSD_LOG_ROW_CAPACITY {log_row_capacity(n)}  /* bytes for one row */
-#define CMMSD_LOG_HEADER_CAPACITY {len(_log_columns(n)) + 2}
+#define CMMSD_LOG_HEADER_CAPACITY {len(_identity_line(spec)) + len(_log_columns(n)) + 3}
 
 extern const cmmsd_real CMMSD_PERIOD;  /* Ts [s] */
 extern const cmmsd_real CMMSD_FORCE_LIMIT;  /* [N] */
@@ -291,7 +291,10 @@ int cmmsd_cascade_params_load(const unsigned char *block, unsigned long length,
 /* The session digest a block carries (32 bytes of SHA-256, zeros: none) into digest. */
 void cmmsd_block_digest(const unsigned char *block, unsigned char digest[32]);
 
-/* The trial log, CSV in the columns cmmsd learn reads (cmmsd_log_schema.json):
+/* The trial log, CSV in the columns cmmsd learn reads (cmmsd_log_schema.json), after
+ * a line that identifies the controller that wrote it (cmmsd learn checks it against
+ * the controller the session applies):
+ * {_identity_line(spec)}
  * {_log_columns(n)}
  * Each call writes one NUL-terminated line into buffer and returns its length, or -1
  * when capacity is too small. The row of sample k: the encoder and accelerometers of
@@ -309,6 +312,13 @@ int cmmsd_log_row(char *buffer, int capacity, long k, cmmsd_real encoder,
 
 #endif /* CMMSD_CONTROLLER_H */
 """
+
+
+def _identity_line(spec: ControllerExport) -> str:
+    """The log's first line: the export's identity and the session state it came from
+    (``cmmsd.io.logs.log_identity`` reads it)."""
+    return (f"# cmmsd log: export {spec.identity}, session state "
+            f"{spec.session_digest or 'none'}")
 
 
 def _log_columns(n: int) -> str:
@@ -934,7 +944,7 @@ static char *cmmsd_put_number(char *out, double value)
 
 int cmmsd_log_header(char *buffer, int capacity)
 {{
-    static const char columns[] = "{columns}\\n";
+    static const char columns[] = "{_identity_line(spec)}\\n{columns}\\n";
     int i;
     if (capacity < (int)sizeof columns) {{
         return -1;

@@ -87,6 +87,9 @@ class ControllerExport:
             (:mod:`cmmsd.control.supervision`; default :meth:`Supervision.for_drive`).
         prefix: what every exported symbol begins with (``cmmsd_``; ``axis_x_`` for
             one axis of several linked into one program), macros in upper case.
+        session_digest: the SHA-256 of the session state the controller comes from
+            (hex; "" for a scenario): the logger writes it into every log it writes,
+            so that ``cmmsd learn`` can tell which controller a log came from.
     """
 
     period: float
@@ -102,6 +105,7 @@ class ControllerExport:
     move_description: str = ""
     supervision: Supervision = field(default_factory=Supervision.for_drive)
     prefix: str = "cmmsd_"
+    session_digest: str = ""
     segments: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -133,10 +137,29 @@ class ControllerExport:
             raise ExportError("precision", self.precision, f"must be one of {PRECISIONS}")
         if not isinstance(self.supervision, Supervision):
             raise ExportError("supervision", self.supervision, "must be a Supervision")
+        if not isinstance(self.session_digest, str) or not re.fullmatch(
+                r"(|[0-9a-f]{64})", self.session_digest):
+            raise ExportError("session_digest", self.session_digest,
+                              "must be a SHA-256 in hex, or empty")
         if not isinstance(self.prefix, str) or not _PREFIX.fullmatch(self.prefix):
             raise ExportError("prefix", self.prefix, "must be lower-case letters and digits "
                               "in up to 4 words joined and ended by '_', beginning with a "
                               "letter (axis_x_)")
+
+    @property
+    def identity(self) -> str:
+        """What identifies the exported controller: the first 16 hex digits of the
+        SHA-256 of its parameter blocks and its move's segment table (the same
+        numbers, the same identity; the logger writes it into every log)."""
+        import hashlib
+
+        from .parameter_block import af_block, cascade_block
+
+        digest = hashlib.sha256(af_block(self, self.session_digest or None))
+        for cascade in self.cascades:
+            digest.update(cascade_block(self, cascade, self.session_digest or None))
+        digest.update(np.ascontiguousarray(self.segments).tobytes())
+        return digest.hexdigest()[:16]
 
     @property
     def move_samples(self) -> int:
@@ -400,10 +423,14 @@ def export_from_session(parameters: dict, settings, period: float, *, source: st
         ("drive", f"force limit {force_limit:g} N; cascades tuned for {_describe_drive(drive)}"),
         ("cmmsd", version),
     )
+    state_digest = parameters.get("state_sha256")
+    state_digest = state_digest if isinstance(state_digest, str) and re.fullmatch(
+        r"[0-9a-f]{64}", state_digest) else ""
     return ControllerExport(period=period, n_masses=n, move=move, acceleration_feedback=af,
                             cascades=family, force_limit=force_limit, precision=precision,
                             source=source, provenance=provenance, notes=tuple(notes),
-                            move_description=_describe_move(move))
+                            move_description=_describe_move(move),
+                            session_digest=state_digest)
 
 
 def _describe_move(move: Move | ShapedMove) -> str:

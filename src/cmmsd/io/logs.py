@@ -17,6 +17,7 @@ from ..boundary import checked, checked_fields
 import json
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -196,6 +197,24 @@ def _read_columns(path: Path, wanted: set[str] | None = None) -> dict[str, np.nd
 
 
 CSV_HEAD_BYTES = 64 << 10  # the header line must end within the first 64 KiB
+_IDENTITY = re.compile(rb"# cmmsd log: export ([0-9a-f]{16}), session state ([0-9a-f]{64}|none)")
+
+
+def log_identity(path: str | os.PathLike[str]) -> dict | None:
+    """What the exported logger wrote on a CSV log's first line: ``{"export": the
+    export's identity, "session": the session state's SHA-256 or None}``; None for a
+    log without that line (another logger, a simulated trial)."""
+    path = Path(path)
+    if path.suffix.lower() != ".csv":
+        return None
+    check_log_file(path)
+    with open(path, "rb") as handle:
+        first = handle.readline(256)
+    match = _IDENTITY.match(first)
+    if match is None:
+        return None
+    session = match.group(2).decode()
+    return {"export": match.group(1).decode(), "session": None if session == "none" else session}
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
@@ -216,7 +235,13 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     if b"\n" not in head:
         raise LogFormatError("log", str(path), "has no line break in its first "
                              f"{CSV_HEAD_BYTES >> 10} KiB: not a CSV table")
-    first = head.split(b"\n", 1)[0].rstrip(b"\r")
+    # leading lines that begin with '#' are comments (the exported logger's identity
+    # line, read by log_identity): the header is the first other line
+    lines = head.split(b"\n")
+    comments = 0
+    while comments < len(lines) - 1 and lines[comments].startswith(b"#"):
+        comments += 1
+    first = lines[comments].rstrip(b"\r")
     try:
         header = [h.strip() for h in next(csv.reader([first.decode("utf-8")]))]
     except UnicodeDecodeError as error:
@@ -232,7 +257,7 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
                                        null_values=[], quoted_strings_can_be_null=False)
     try:
         table = arrow_csv.read_csv(path, read_options=arrow_csv.ReadOptions(
-            column_names=header, skip_rows=1), convert_options=options)
+            column_names=header, skip_rows=1 + comments), convert_options=options)
     except pa.ArrowInvalid as error:
         text = str(error).splitlines()[0][:200]
         what = ("has rows of different lengths" if "columns, got" in text else

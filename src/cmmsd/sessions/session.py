@@ -43,7 +43,7 @@ from ..learning.uncertainty import (BLOCKS, MISMATCH_PROBABILITY, PooledUncertai
                                     consistency, correlated_pairs, pool, sandwich_fit)
 from ..io.atomic import _fsync_directory, atomic_path
 from ..io.locking import FolderLockedError, exclusive
-from ..io.logs import LogSchema, builtin_schema, check_log_file, read_log
+from ..io.logs import LogSchema, builtin_schema, check_log_file, log_identity, read_log
 
 SCHEMA_VERSION = 1
 STATE = "state.json"
@@ -747,6 +747,19 @@ def ingest(session: Session, log: str | os.PathLike[str]) -> bool:
         raise SessionError(f"{path.name}", f"{trial.n_masses} masses",
                            f"must match the session's {session.settings.n_masses}")
     entry = {"log": path.name, "sha256": digest, "period": trial.period}
+    identity = log_identity(path)
+    if identity is not None:
+        # the exported logger names the session state its controller came from: a log
+        # of another state's controller (an older export, another session) is learned
+        # from, and said so
+        entry["identity"] = {**identity, "applied": session.seen,
+                             "matches": identity["session"] == session.seen}
+        if not entry["identity"]["matches"]:
+            session.warnings.append(
+                f"{path.name} was written by the controller of export {identity['export']} "
+                f"(session state {identity['session'] or 'none: a scenario export'}), not "
+                f"by the one this session applies (state {session.seen}); it is learned "
+                "from as a log of that controller")
     if session.learner is not None:
         learner = session.learner
         learner.events = []
