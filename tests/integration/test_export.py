@@ -193,8 +193,9 @@ def test_the_generated_logger_writes_what_cmmsd_learn_reads(tmp_path, paper_code
         assert relative_deviation(logged, getattr(trial, name)) <= 1e-15, name
     # the same layout simulate's own export writes
     write_log_csv(tmp_path / "simulated.csv", trial)
-    assert (tmp_path / "simulated.csv").read_text().splitlines()[0] == \
-        (tmp_path / "trial.csv").read_text().splitlines()[0]
+    identity, columns = (tmp_path / "trial.csv").read_text().splitlines()[:2]
+    assert (tmp_path / "simulated.csv").read_text().splitlines()[0] == columns
+    assert identity == f"# cmmsd log: export {paper_spec.identity}, session state none"
 
 
 @pytest.fixture(scope="module")
