@@ -5,7 +5,7 @@ generated text, not the generator's own model).
 Function blocks with VAR_INPUT / VAR_OUTPUT / VAR / VAR CONSTANT sections (scalars
 and one-dimensional arrays with bounds, initial values), assignments, IF / ELSIF /
 ELSE, WHILE with EXIT, FOR, expressions with the usual precedence (OR < AND <
-comparison < + - < * / < unary), ABS, DINT_TO_LREAL; LREAL arithmetic in IEEE double
+comparison < + - < * / < unary), ABS, SQRT, EXPT, TRUNC, DINT_TO_LREAL, LREAL_TO_DINT; LREAL arithmetic in IEEE double
 (Python floats), DINT in Python ints, BOOL in Python bools, DINT AND/OR as bitwise.
 An instance keeps its variables between calls, as a PLC's does."""
 
@@ -256,11 +256,14 @@ class Parser:
             return ("const", float(token))
         if token.upper() in ("TRUE", "FALSE"):
             return ("const", token.upper() == "TRUE")
-        if self.peek() == "(":  # ABS(x), DINT_TO_LREAL(x)
+        if self.peek() == "(":  # ABS(x), SQRT(x), EXPT(x, y), TRUNC(x), conversions
             self.take()
-            argument = self.expression()
+            arguments = [self.expression()]
+            while self.peek() == ",":
+                self.take()
+                arguments.append(self.expression())
             self.take(")")
-            return ("call", token.upper(), argument)
+            return ("call", token.upper(), arguments)
         if self.peek() == "[":
             self.take()
             index = self.expression()
@@ -341,12 +344,21 @@ class Instance:
             variable = self.vars[node[1]]
             return variable.values[self._eval(node[2]) - variable.low]
         if op == "call":
-            argument = self._eval(node[2])
-            if node[1] == "ABS":
+            arguments = [self._eval(a) for a in node[2]]
+            name, argument = node[1], arguments[0]
+            if name == "ABS":
                 return abs(argument)
-            if node[1] == "DINT_TO_LREAL":
+            if name == "DINT_TO_LREAL":
                 return float(argument)
-            raise NameError(node[1])
+            if name == "SQRT":
+                return math.sqrt(argument) if argument >= 0.0 else math.nan
+            if name == "EXPT":  # LREAL ** LREAL: the C library's pow, as Python's
+                return float(argument) ** float(arguments[1])
+            if name == "TRUNC":
+                return int(argument)
+            if name == "LREAL_TO_DINT":
+                return int(round(argument))
+            raise NameError(name)
         if op == "neg":
             return -self._eval(node[1])
         if op == "not":

@@ -239,7 +239,8 @@ def test_the_structured_text_is_parsed_by_an_iec_61131_3_grammar(paper_spec, whi
     result = blark.parse_source_code(text)
     assert result.exception is None, result.exception
     names = [str(block.children[2]) for block in result.tree.children]
-    assert names == ["FB_JerkLimitedMove", "FB_AccelerationFeedback", "FB_Cascade"]
+    assert names == ["FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback",
+                     "FB_Cascade"]
     # the constants are the exported ones, exactly
     starts = re.search(r"SegmentStart : ARRAY\[0\.\.\d+\] OF LREAL := \[([^\]]*)\]", text)
     assert [float(x) for x in starts.group(1).split(",")] == spec.segments[:, 0].tolist()
@@ -295,3 +296,27 @@ def test_a_shaped_move_from_calibrate_runs_in_the_loop_as_simulated(tmp_path, sh
     with pytest.raises(ExportError, match="is not a shaper.toml"):
         (tmp_path / "bad.toml").write_text("[other]\n")
         read_shaping(tmp_path / "bad.toml")
+
+
+@pytest.mark.parametrize("which", ["paper", "three", "rigid"])
+def test_the_twincat_pou_files_hold_the_st_blocks_and_parse(tmp_path, paper_spec, which):
+    """Beside the .st: one TwinCAT 3 .TcPOU per function block (its declaration and
+    implementation), which blark reads as TwinCAT's own files; together they are the
+    .st's text."""
+    blark = pytest.importorskip("blark.parse", reason="the ST grammar test needs blark")
+    spec = {"paper": lambda: paper_spec, "three": lambda: three_mass_spec()[0],
+            "rigid": rigid_spec}[which]()
+    files = generate_st(spec, "test")
+    pous = sorted(name for name in files if name.endswith(".TcPOU"))
+    assert pous == ["FB_AccelerationFeedback.TcPOU", "FB_Cascade.TcPOU",
+                    "FB_JerkLimitedMove.TcPOU", "FB_MovePlanner.TcPOU"]
+    text = files["cmmsd_controller.st"]
+    for name in pous:
+        (tmp_path / name).write_text(files[name])
+        parts = list(blark.parse(tmp_path / name))
+        assert [p.identifier.split("/")[-1] for p in parts] == ["declaration",
+                                                              "implementation"], name
+        assert all(p.exception is None for p in parts), name
+        declaration, implementation = re.findall(r"<!\[CDATA\[(.*?)\]\]>", files[name], re.S)
+        assert declaration + implementation + "END_FUNCTION_BLOCK\n" in text, name
+    assert generate_st(spec, "test") == files  # the same export, the same object ids

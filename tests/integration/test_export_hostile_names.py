@@ -90,7 +90,7 @@ def test_a_hostile_folder_gives_exactly_the_intended_st_blocks(sessions, tmp_pat
         assert result.exception is None, result.exception
     names = {kind: [str(block.children[2]) for block in result.tree.children]
              for kind, result in parsed.items()}
-    assert names["hostile"] == names["benign"] == ["FB_JerkLimitedMove",
+    assert names["hostile"] == names["benign"] == ["FB_JerkLimitedMove", "FB_MovePlanner",
                                                    "FB_AccelerationFeedback", "FB_Cascade"]
     assert "{" not in texts["hostile"].split("FUNCTION_BLOCK")[0]  # no pragma in the header
     code = [line for line in texts["hostile"].splitlines() if not line.startswith("(*")]

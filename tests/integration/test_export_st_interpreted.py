@@ -11,8 +11,9 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
-from cmmsd import simulate
+from cmmsd import plan_move, simulate
 from cmmsd.control import Supervision
 from cmmsd.control.supervision import (FAULT_LATCHED, NONFINITE_INPUT, SATURATED,
                                        START_REFUSED)
@@ -74,6 +75,8 @@ def run_st(spec, blocks, controller: str, *, initial_state=None, dropout=None,
         servo(**inputs)
         assert math.isfinite(servo.Force)
         plant.apply(servo.Force, (move.Position, move.Velocity, move.Acceleration))
+    assert servo.Error == bool(servo.Status & (START_REFUSED | FAULT_LATCHED))
+    assert servo.ErrorID == (servo.Status if servo.Error else 0)
     return plant.trial(), servo.Status, samples, move
 
 
@@ -120,3 +123,37 @@ def test_reset_and_start_act_on_their_rising_edges_and_the_count_saturates(spec,
     assert samples[:3] == [0, 1, 2] and samples[-1] == spec.move_samples
     assert move.Done and move.Position == spec.segments[-1, 1]
     assert samples.count(spec.move_samples) == N_SAMPLES - spec.move_samples
+
+
+@settings(max_examples=60, derandomize=True, deadline=None)
+@given(st.tuples(st.floats(-1.0, 1.0),
+                 st.floats(1e-4, 2.0).flatmap(lambda d: st.sampled_from([d, -d])),
+                 st.floats(0.05, 3.0), st.floats(0.1, 20.0),
+                 st.one_of(st.floats(1.0, 1e4), st.just(math.inf))))
+def test_the_plc_plans_plan_move_s_move(blocks, move):
+    """FB_MovePlanner (PLCopen style) against cmmsd.trajectory.plan_move: the same
+    segment table to 1e-12, the same sample count, Done at the end."""
+    start, distance, v, a, j = move
+    planner = Instance(blocks["FB_MovePlanner"])
+    planner(Execute=True, StartPosition=start, Distance=distance, VMax=v, AMax=a,
+            JMax=0.0 if math.isinf(j) else j)
+    assert not planner.Error and planner.ErrorID == 0
+    expected = plan_move(distance, v, a, j, start=start).segments()
+    got = np.column_stack([planner.SegmentStart, planner.SegmentPosition,
+                           planner.SegmentVelocity, planner.SegmentAcceleration,
+                           planner.SegmentJerk])
+    assert np.all(np.abs(got - expected) <= 1e-12 * np.maximum(1.0, np.abs(expected)))
+    assert planner.MoveSamples == int(math.ceil(expected[-1, 0] / SCENARIO.period)) + 1
+
+
+def test_the_plc_planner_follows_plcopen_conventions(blocks):
+    planner = Instance(blocks["FB_MovePlanner"])
+    planner(Execute=True, StartPosition=0.9, Distance=-0.9, VMax=2.0, AMax=4.0, JMax=65.0)
+    assert planner.Busy and not planner.Done and planner.Sample == 0
+    for _ in range(planner.MoveSamples + 3):
+        planner(Execute=True)  # held: no re-planning
+    assert planner.Done and not planner.Busy and planner.Position == 0.0
+    planner(Execute=False)
+    planner(Execute=True, Distance=0.0)  # a rising edge with a bad input
+    assert planner.Error and planner.ErrorID == 1
+    assert planner.Done and planner.Position == 0.0  # the last good plan is kept

@@ -311,8 +311,8 @@ def test_three_prefixed_st_exports_parse_as_one_project(spec):
     assert blark.parse_source_code(project).exception is None if hasattr(
         blark.parse_source_code(project), "exception") else True
     names = re.findall(r"^FUNCTION_BLOCK (\w+)", project, re.M)
-    assert len(names) == 9 and len(set(names)) == 9
-    assert names[:3] == list(block_names("axis_x_"))
+    assert len(names) == 12 and len(set(names)) == 12
+    assert names[:4] == list(block_names("axis_x_"))
 
 
 def test_the_export_refuses_a_bad_prefix(spec):

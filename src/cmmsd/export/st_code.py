@@ -126,6 +126,233 @@ END_FUNCTION_BLOCK
 """
 
 
+def _planner_block(spec: ControllerExport) -> str:
+    """FB_MovePlanner: plan_move's move planned on the PLC (PLCopen style: Execute,
+    Busy, Done, Error, ErrorID), then stepped like FB_JerkLimitedMove."""
+    return f"""FUNCTION_BLOCK FB_MovePlanner
+(* A move planned on the PLC: cmmsd.trajectory.plan_move's time-optimal jerk-limited
+   rest-to-rest move, the same operations in LREAL (the C code's cmmsd_move_plan_new).
+   A rising edge of Execute plans from StartPosition by Distance within VMax, AMax and
+   JMax (JMax <= 0: no jerk limit, the bang-bang profile) and restarts at k = 0; every
+   call then gives the reference of sample k and advances k, which saturates at the
+   move's end (Done). Error with ErrorID 1: an input not finite, Distance 0 or a limit
+   not > 0; 2: a phase overflows; the last good plan is kept. *)
+VAR_INPUT
+    Execute : BOOL;
+    StartPosition : LREAL;  (* [m], e.g. the measured position: the return move *)
+    Distance : LREAL;  (* [m], signed, non-zero *)
+    VMax : LREAL;  (* [m/s] *)
+    AMax : LREAL;  (* [m/s^2] *)
+    JMax : LREAL;  (* [m/s^3]; <= 0: none *)
+END_VAR
+VAR_OUTPUT
+    Position : LREAL;
+    Velocity : LREAL;
+    Acceleration : LREAL;
+    Sample : DINT;
+    Busy : BOOL;
+    Done : BOOL;
+    Error : BOOL;
+    ErrorID : DINT;
+    MoveSamples : DINT;  (* samples until the planned move has ended *)
+END_VAR
+VAR CONSTANT
+    Period : LREAL := {st_real(spec.period)};
+END_VAR
+VAR
+    SegmentStart : ARRAY[0..7] OF LREAL;
+    SegmentPosition : ARRAY[0..7] OF LREAL;
+    SegmentVelocity : ARRAY[0..7] OF LREAL;
+    SegmentAcceleration : ARRAY[0..7] OF LREAL;
+    SegmentJerk : ARRAY[0..7] OF LREAL;
+    Durations : ARRAY[0..6] OF LREAL;
+    Jerks : ARRAY[0..6] OF LREAL;
+    Accels : ARRAY[0..6] OF LREAL;
+    NewStart : ARRAY[0..7] OF LREAL;
+    NewPosition : ARRAY[0..7] OF LREAL;
+    NewVelocity : ARRAY[0..7] OF LREAL;
+    Planned : BOOL;
+    ExecutePrevious : BOOL;
+    BangBang : BOOL;
+    Len : LREAL;
+    Sign : LREAL;
+    TJerk : LREAL;
+    TAcc : LREAL;
+    TCruise : LREAL;
+    Peak : LREAL;
+    APeak : LREAL;
+    W : LREAL;
+    D : LREAL;
+    Pos : LREAL;
+    Vel : LREAL;
+    Time : LREAL;
+    Total : LREAL;
+    Periods : LREAL;
+    Whole : LREAL;
+    Bad : BOOL;
+    i : DINT;
+    k : DINT;
+    s : DINT;
+    t : LREAL;
+    tau : LREAL;
+END_VAR
+IF Execute AND NOT ExecutePrevious THEN
+    Error := FALSE;
+    ErrorID := 0;
+    IF NOT (Distance - Distance = 0.0) OR Distance = 0.0 OR NOT (StartPosition - StartPosition = 0.0)
+            OR NOT (VMax > 0.0) OR NOT (VMax - VMax = 0.0) OR NOT (AMax > 0.0)
+            OR NOT (AMax - AMax = 0.0) OR NOT (JMax - JMax = 0.0) THEN
+        Error := TRUE;
+        ErrorID := 1;
+    ELSE
+        Len := ABS(Distance);
+        IF Distance > 0.0 THEN
+            Sign := 1.0;
+        ELSE
+            Sign := -1.0;
+        END_IF;
+        BangBang := JMax <= 0.0;
+        IF BangBang THEN
+            TJerk := 0.0;
+            IF VMax * VMax / AMax <= Len THEN
+                TAcc := VMax / AMax;
+                Peak := VMax;
+            ELSE
+                Peak := SQRT(Len * AMax);
+                TAcc := Peak / AMax;
+            END_IF;
+            IF Peak = VMax THEN
+                TCruise := (Len - Peak * TAcc) / Peak;
+            ELSE
+                TCruise := 0.0;
+            END_IF;
+            APeak := AMax;
+        ELSE
+            W := VMax;
+            IF W * JMax >= AMax * AMax THEN
+                TJerk := AMax / JMax;
+                TAcc := W / AMax - AMax / JMax;
+            ELSE
+                TJerk := SQRT(W / JMax);
+                TAcc := 0.0;
+            END_IF;
+            IF VMax * (2.0 * TJerk + TAcc) <= Len THEN
+                Peak := VMax;
+            ELSIF Len * JMax * JMax >= 2.0 * EXPT(AMax, 3.0) THEN
+                Peak := 0.5 * AMax * (-AMax / JMax + SQRT(AMax * AMax / (JMax * JMax) + 4.0 * Len / AMax));
+            ELSE
+                Peak := EXPT(Len / 2.0, 2.0 / 3.0) * EXPT(JMax, 1.0 / 3.0);
+            END_IF;
+            W := Peak;
+            IF W * JMax >= AMax * AMax THEN
+                TJerk := AMax / JMax;
+                TAcc := W / AMax - AMax / JMax;
+            ELSE
+                TJerk := SQRT(W / JMax);
+                TAcc := 0.0;
+            END_IF;
+            IF TAcc < 0.0 THEN
+                TAcc := 0.0;
+            END_IF;
+            IF Peak = VMax THEN
+                TCruise := (Len - Peak * (2.0 * TJerk + TAcc)) / Peak;
+                IF TCruise < 0.0 THEN
+                    TCruise := 0.0;
+                END_IF;
+            ELSE
+                TCruise := 0.0;
+            END_IF;
+            APeak := JMax * TJerk;
+        END_IF;
+        Durations[0] := TJerk; Durations[1] := TAcc; Durations[2] := TJerk;
+        Durations[3] := TCruise; Durations[4] := TJerk; Durations[5] := TAcc;
+        Durations[6] := TJerk;
+        FOR i := 0 TO 6 DO
+            Jerks[i] := 0.0;
+            Accels[i] := 0.0;
+        END_FOR;
+        IF BangBang THEN
+            Accels[1] := AMax;
+            Accels[5] := -AMax;
+        ELSE
+            Jerks[0] := JMax; Jerks[2] := -JMax; Jerks[4] := -JMax; Jerks[6] := JMax;
+            Accels[1] := APeak; Accels[2] := APeak; Accels[5] := -APeak; Accels[6] := -APeak;
+        END_IF;
+        Pos := StartPosition;
+        Vel := 0.0;
+        Time := 0.0;
+        Total := 0.0;
+        Bad := FALSE;
+        FOR i := 0 TO 6 DO
+            Jerks[i] := Sign * Jerks[i];
+            Accels[i] := Sign * Accels[i];
+            D := Durations[i];
+            NewStart[i] := Time;
+            NewPosition[i] := Pos;
+            NewVelocity[i] := Vel;
+            Pos := Pos + Vel * D + Accels[i] * D * D / 2.0 + Jerks[i] * EXPT(D, 3.0) / 6.0;
+            Vel := Vel + Accels[i] * D + Jerks[i] * D * D / 2.0;
+            Time := Time + D;
+            Total := Total + D;
+            Bad := Bad OR NOT (Pos - Pos = 0.0) OR NOT (Vel - Vel = 0.0) OR NOT (D - D = 0.0);
+        END_FOR;
+        NewStart[7] := 0.0 + Total;
+        NewPosition[7] := StartPosition + Distance;
+        Periods := NewStart[7] / Period;
+        IF Bad OR NOT (Periods < 2.0E9) THEN
+            Error := TRUE;
+            ErrorID := 2;
+        ELSE
+            FOR i := 0 TO 6 DO
+                SegmentStart[i] := NewStart[i];
+                SegmentPosition[i] := NewPosition[i];
+                SegmentVelocity[i] := NewVelocity[i];
+                SegmentAcceleration[i] := Accels[i];
+                SegmentJerk[i] := Jerks[i];
+            END_FOR;
+            SegmentStart[7] := NewStart[7];
+            SegmentPosition[7] := NewPosition[7];
+            SegmentVelocity[7] := 0.0;
+            SegmentAcceleration[7] := 0.0;
+            SegmentJerk[7] := 0.0;
+            Whole := DINT_TO_LREAL(TRUNC(Periods));  (* Periods >= 0: the floor *)
+            IF Whole < Periods THEN
+                Whole := Whole + 1.0;
+            END_IF;
+            MoveSamples := LREAL_TO_DINT(Whole) + 1;
+            Planned := TRUE;
+            k := 0;
+        END_IF;
+    END_IF;
+END_IF;
+ExecutePrevious := Execute;
+IF Planned THEN
+    Sample := k;
+    t := DINT_TO_LREAL(k) * Period;
+    s := 0;
+    WHILE s + 1 < 8 DO
+        IF t < SegmentStart[s + 1] THEN
+            EXIT;
+        END_IF;
+        s := s + 1;
+    END_WHILE;
+    tau := t - SegmentStart[s];
+    Position := SegmentPosition[s] + SegmentVelocity[s] * tau
+        + SegmentAcceleration[s] * tau * tau / 2.0
+        + SegmentJerk[s] * tau * tau * tau / 6.0;
+    Velocity := SegmentVelocity[s] + SegmentAcceleration[s] * tau
+        + SegmentJerk[s] * tau * tau / 2.0;
+    Acceleration := SegmentAcceleration[s] + SegmentJerk[s] * tau;
+    IF k < MoveSamples THEN
+        k := k + 1;
+    END_IF;
+    Done := k >= MoveSamples;
+    Busy := NOT Done;
+END_IF;
+END_FUNCTION_BLOCK
+"""
+
+
 # the per-sample statements both controllers share, as the C code's step functions do:
 # a rising edge of Reset starts the controller (the start check), the backward
 # differences over the samples since the last valid one, then the supervision
@@ -178,6 +405,12 @@ _COMMIT = """IF Accepted THEN
     PreviousReference := ReferencePosition;
 END_IF;
 Force := Command;
+Error := (Status AND 5) <> 0;
+IF Error THEN
+    ErrorID := Status;
+ELSE
+    ErrorID := 0;
+END_IF;
 END_FUNCTION_BLOCK
 """
 
@@ -202,6 +435,8 @@ END_VAR
 VAR_OUTPUT
     Force : LREAL;  (* the command to hold over [t_k, t_k+1) [N], always finite *)
     Status : DINT;  (* 1 START_REFUSED, 2 NONFINITE_INPUT, 4 FAULT_LATCHED, 8 SATURATED *)
+    Error : BOOL;  (* PLCopen: the block commands 0 N (start refused, fault latched) *)
+    ErrorID : DINT;  (* the Status bits while Error *)
 END_VAR
 VAR CONSTANT
     Period : LREAL := {st_real(spec.period)};
@@ -294,12 +529,13 @@ _CASCADE_COMMIT = """    IF Command <> Candidate AND (IntegralNext - Integral) *
 
 def generate_st(spec: ControllerExport, version: str) -> dict[str, str]:
     """The Structured Text file, by name."""
-    text = "\n".join((_header(spec, version), _move_block(spec), _af_block(spec),
-                      _cascade_block(spec)))
-    return {FILE: st_prefixed(text, spec.prefix)}
+    text = st_prefixed("\n".join((_header(spec, version), _move_block(spec),
+                                  _planner_block(spec), _af_block(spec),
+                                  _cascade_block(spec))), spec.prefix)
+    return {FILE: text, **tcpou_files(text, spec.identity)}
 
 
-BLOCKS = ("FB_JerkLimitedMove", "FB_AccelerationFeedback", "FB_Cascade")
+BLOCKS = ("FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback", "FB_Cascade")
 
 
 def block_names(prefix: str) -> tuple[str, ...]:
@@ -314,3 +550,33 @@ def st_prefixed(text: str, prefix: str) -> str:
     for old, new in zip(BLOCKS, block_names(prefix)):
         text = re.sub(rf"\b{old}\b", new, text)
     return text
+
+
+def tcpou_files(text: str, identity: str) -> dict[str, str]:
+    """The function blocks of a generated ST file as TwinCAT 3 ``.TcPOU`` files (one
+    per block: its declaration and its implementation, as TwinCAT keeps them), by
+    file name. The object ids are derived from the block's name and the export's
+    identity, so that the same export gives the same files."""
+    import uuid
+
+    files = {}
+    for match in re.finditer(r"^FUNCTION_BLOCK (\w+)\n(.*?)^END_FUNCTION_BLOCK\n", text,
+                             re.M | re.S):
+        name, inner = match.group(1), match.group(2)
+        split = inner.rfind("END_VAR\n") + len("END_VAR\n")
+        declaration = f"FUNCTION_BLOCK {name}\n{inner[:split]}"
+        implementation = inner[split:]
+        if "]]>" in declaration + implementation:  # cannot happen: no "]]" is generated
+            raise ValueError(f"{name} holds ']]>', which would end its CDATA section")
+        object_id = uuid.uuid5(uuid.NAMESPACE_URL, f"cmmsd:{identity}:{name}")
+        files[f"{name}.TcPOU"] = (
+            '<?xml version="1.0" encoding="utf-8"?>\n'
+            '<TcPlcObject Version="1.1.0.1" ProductVersion="3.1.4024.0">\n'
+            f'  <POU Name="{name}" Id="{{{object_id}}}" SpecialFunc="None">\n'
+            f"    <Declaration><![CDATA[{declaration}]]></Declaration>\n"
+            "    <Implementation>\n"
+            f"      <ST><![CDATA[{implementation}]]></ST>\n"
+            "    </Implementation>\n"
+            "  </POU>\n"
+            "</TcPlcObject>\n")
+    return files
