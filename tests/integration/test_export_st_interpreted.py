@@ -48,14 +48,15 @@ def cascade_inputs(spec, index: int) -> dict:
 
 
 def run_st(spec, blocks, controller: str, *, initial_state=None, dropout=None,
-           reset_pulse=False, start_tolerance=None):
+           reset_pulse=False, start_tolerance=None, by_set=False):
     s = SCENARIO
     move = Instance(blocks["FB_JerkLimitedMove"])
     if controller == "af":
         servo, gains = Instance(blocks["FB_AccelerationFeedback"]), {}
     else:
         servo = Instance(blocks["FB_Cascade"])
-        gains = cascade_inputs(spec, [c.name for c in spec.cascades].index(controller))
+        index = [c.name for c in spec.cascades].index(controller)
+        gains = {"ParameterSet": index + 1} if by_set else cascade_inputs(spec, index)
     if start_tolerance is not None:
         gains["StartTolerance"] = start_tolerance
     plant = PlantStepper(s.chain, spec.segments, N_SAMPLES, period=s.period,
@@ -157,3 +158,15 @@ def test_the_plc_planner_follows_plcopen_conventions(blocks):
     planner(Execute=True, Distance=0.0)  # a rising edge with a bad input
     assert planner.Error and planner.ErrorID == 1
     assert planner.Done and planner.Position == 0.0  # the last good plan is kept
+
+
+@pytest.mark.parametrize("controller", ["pi-paper", "pi-vff", "pi-vff-aff"])
+def test_every_baseline_is_a_selectable_parameter_set(spec, blocks, controller):
+    """FB_Cascade's ParameterSet n runs the n-th exported baseline, the simulated one."""
+    s = SCENARIO
+    expected = simulate(s.chain, law(spec, controller), spec.move, N_SAMPLES,
+                        period=s.period, friction=s.friction, sensors=s.sensors,
+                        actuator=s.drive, rng=np.random.default_rng(6),
+                        supervision=spec.supervision)
+    got, _, _, _ = run_st(spec, blocks, controller, by_set=True)
+    assert np.array_equal(got.force, expected.force), controller

@@ -481,19 +481,21 @@ def _cascade_block(spec: ControllerExport) -> str:
     p = default.kernel_parameters() if default is not None else [14.0, 1.0, 1.0, 1.0, 0.0, 0.0]
     alpha = default.filter_coefficient(spec.period) if default is not None else 1.0
     sets = "\n".join(
-        f"   {c.name}: PositionGain {st_real(c.controller.position_gain)}, VelocityGain "
+        f"   {i + 1} {c.name}: PositionGain {st_real(c.controller.position_gain)}, VelocityGain "
         f"{st_real(c.controller.velocity_gain)}, IntegralGain "
         f"{st_real(c.controller.kernel_parameters()[2])}, VelocityFeedforward "
         f"{st_real(c.controller.kernel_parameters()[3])}, AccelerationFeedforward "
         f"{st_real(c.controller.acceleration_feedforward)}, FilterCoefficient "
-        f"{st_real(c.controller.filter_coefficient(spec.period))}" for c in spec.cascades)
+        f"{st_real(c.controller.filter_coefficient(spec.period))}"
+        for i, c in enumerate(spec.cascades))
     return f"""FUNCTION_BLOCK FB_Cascade
 (* The P/PI cascade baseline: VelocityCommand = k_p (x^d - x) + c_v v^d;
    e_v = VelocityCommand - v_f, v_f the encoder's backward-difference velocity through
    v_f := v_f + alpha (v - v_f); Force = K_v e_v + (K_v / T_i) integral(e_v) + m_ff a^d
    (backward Euler), clipped to +-ForceLimit; the integral is conditional (no
-   integration into the limit). The defaults are {spec.cascades[0].name if
-   spec.cascades else 'placeholders (no baseline was exported)'}; the exported sets:
+   integration into the limit). The gain inputs' defaults are {spec.cascades[0].name if
+   spec.cascades else 'placeholders (no baseline was exported)'}; ParameterSet 1..n
+   chooses an exported set instead (0, or outside 1..n: the gain inputs):
 {sets or '   none'}
 *)
 VAR_INPUT
@@ -507,13 +509,44 @@ VAR_INPUT
     VelocityFeedforward : LREAL := {st_real(p[3])};  (* c_v, 1 or 0 *)
     AccelerationFeedforward : LREAL := {st_real(p[4])};  (* m_ff [kg] *)
     FilterCoefficient : LREAL := {st_real(alpha)};  (* alpha = 1 - exp(-Ts / T_f) *)
-{_declarations_after_gains(spec, CASCADE_LOCALS)}{_RESET.format(extra=_CASCADE_RESET)}FilteredNext := FilteredVelocity + FilterCoefficient * (Velocity - FilteredVelocity);
-VelocityError := PositionGain * (ReferencePosition - Encoder)
-    + VelocityFeedforward * ReferenceVelocity - FilteredNext;
+    ParameterSet : DINT := 0;  (* 0: the gain inputs above; 1..{len(spec.cascades)}: an exported set *)
+{_declarations_after_gains(spec, CASCADE_LOCALS + _SET_LOCALS)}{_parameter_sets(spec)}{_RESET.format(extra=_CASCADE_RESET)}FilteredNext := FilteredVelocity + Alpha * (Velocity - FilteredVelocity);
+VelocityError := Kp * (ReferencePosition - Encoder)
+    + Cv * ReferenceVelocity - FilteredNext;
 IntegralNext := Integral + VelocityError * Period;
-Candidate := VelocityGain * VelocityError + IntegralGain * IntegralNext
-    + AccelerationFeedforward * ReferenceAcceleration;
+Candidate := Kv * VelocityError + Ki * IntegralNext
+    + Mff * ReferenceAcceleration;
 {_SUPERVISE}{_COMMIT.format(extra=_CASCADE_COMMIT)}"""
+
+
+_SET_LOCALS = (("Kp", "LREAL"), ("Kv", "LREAL"), ("Ki", "LREAL"), ("Cv", "LREAL"),
+               ("Mff", "LREAL"), ("Alpha", "LREAL"))
+_SET_FIELDS = ("PositionGain", "VelocityGain", "IntegralGain", "VelocityFeedforward",
+               "AccelerationFeedforward", "FilterCoefficient")
+
+
+def _parameter_sets(spec: ControllerExport) -> str:
+    """Every exported baseline's gains as a constant set (ParameterSet 1..n, in the
+    order of the header's list), and the statements that choose the gains."""
+    choose = "".join(f"{local} := {name};\n" for (local, _), name in zip(_SET_LOCALS,
+                                                                        _SET_FIELDS))
+    n = len(spec.cascades)
+    if n == 0:
+        return choose
+    columns = []
+    for c in spec.cascades:
+        p = c.controller.kernel_parameters()
+        columns.append((p[0], p[1], p[2], p[3], p[4],
+                        c.controller.filter_coefficient(spec.period)))
+    arrays = "".join(f"    Set{name} : ARRAY[1..{n}] OF LREAL := "
+                     f"{_array([column[i] for column in columns])};\n"
+                     for i, name in enumerate(_SET_FIELDS))
+    names = ", ".join(f"{i + 1} {c.name}" for i, c in enumerate(spec.cascades))
+    return (f"VAR CONSTANT  (* the exported sets: {names} *)\n{arrays}END_VAR\n" + choose
+            + f"IF ParameterSet >= 1 AND ParameterSet <= {n} THEN\n"
+            + "".join(f"    {local} := Set{name}[ParameterSet];\n"
+                      for (local, _), name in zip(_SET_LOCALS, _SET_FIELDS))
+            + "END_IF;\n")
 
 
 _CASCADE_RESET = """    FilteredVelocity := 0.0;
