@@ -16,6 +16,7 @@ from .test_cli import cmmsd_command
 from .test_sessions import section_v_log, two_mass_schema
 
 TRIALS = 20
+SWEEP_TRIALS = 10  # each spawns two sweeps with their workers: about 9 s a trial
 
 
 def settings(schema):
@@ -131,7 +132,7 @@ def test_two_sweeps_on_one_folder_lose_no_row(tmp_path):
     document["scenario"]["iterations"] = 1
     script = tmp_path / "sweep_writer.py"
     script.write_text(SWEEP)
-    for trial in range(TRIALS):
+    for trial in range(SWEEP_TRIALS):
         out = tmp_path / f"sweep{trial}"
         writers = [subprocess.Popen([sys.executable, str(script), json.dumps(document),
                                      str(out)], stdout=subprocess.PIPE, text=True)

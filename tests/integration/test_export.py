@@ -312,11 +312,13 @@ def test_the_twincat_pou_files_hold_the_st_blocks_and_parse(tmp_path, paper_spec
                     "FB_JerkLimitedMove.TcPOU", "FB_MovePlanner.TcPOU"]
     text = files["cmmsd_controller.st"]
     for name in pous:
+        declaration, implementation = re.findall(r"<!\[CDATA\[(.*?)\]\]>", files[name], re.S)
+        assert declaration + implementation + "END_FUNCTION_BLOCK\n" in text, name
+        if which != "paper":
+            continue  # the same blocks, other numbers: the grammar test reads their .st
         (tmp_path / name).write_text(files[name])
         parts = list(blark.parse(tmp_path / name))
         assert [p.identifier.split("/")[-1] for p in parts] == ["declaration",
                                                               "implementation"], name
         assert all(p.exception is None for p in parts), name
-        declaration, implementation = re.findall(r"<!\[CDATA\[(.*?)\]\]>", files[name], re.S)
-        assert declaration + implementation + "END_FUNCTION_BLOCK\n" in text, name
     assert generate_st(spec, "test") == files  # the same export, the same object ids

@@ -85,13 +85,14 @@ def test_a_hostile_folder_gives_exactly_the_intended_st_blocks(sessions, tmp_pat
     blark = pytest.importorskip("blark.parse", reason="the ST grammar test needs blark")
     texts = {kind: (_export(folder, tmp_path / kind, "st") / "cmmsd_controller.st").read_text()
              for kind, folder in sessions.items()}
-    parsed = {kind: blark.parse_source_code(text) for kind, text in texts.items()}
-    for result in parsed.values():
-        assert result.exception is None, result.exception
-    names = {kind: [str(block.children[2]) for block in result.tree.children]
-             for kind, result in parsed.items()}
-    assert names["hostile"] == names["benign"] == ["FB_JerkLimitedMove", "FB_MovePlanner",
-                                                   "FB_AccelerationFeedback", "FB_Cascade"]
+    # the hostile text through the grammar; the benign one must be the same code (its
+    # lines other than comments), so it need not be parsed again (15 s a text)
+    result = blark.parse_source_code(texts["hostile"])
+    assert result.exception is None, result.exception
+    assert [str(block.children[2]) for block in result.tree.children] == [
+        "FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback", "FB_Cascade"]
+    assert [line for line in texts["hostile"].splitlines() if not line.startswith("(*")] == \
+        [line for line in texts["benign"].splitlines() if not line.startswith("(*")]
     assert "{" not in texts["hostile"].split("FUNCTION_BLOCK")[0]  # no pragma in the header
     code = [line for line in texts["hostile"].splitlines() if not line.startswith("(*")]
     benign_code = [line for line in texts["benign"].splitlines() if not line.startswith("(*")]
