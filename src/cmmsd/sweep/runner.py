@@ -20,7 +20,6 @@ import math
 import multiprocessing
 import os
 import signal
-import threading
 import sys
 import time
 from dataclasses import dataclass
@@ -207,24 +206,6 @@ def die_with_parent(parent: int | None) -> bool:
     return True
 
 
-@contextlib.contextmanager
-def _interrupts_ignored_by_new_workers():
-    """SIGINT ignored while the pool spawns its workers (it spawns them as tasks are
-    submitted): a process started with SIGINT ignored keeps it ignored from its first
-    instruction (the disposition survives exec, and Python then installs no
-    KeyboardInterrupt handler), so a Ctrl-C that reaches a worker still importing, before
-    its initializer ran, cannot print a traceback. The parent's own handler is back at
-    once after the submissions (only the main thread can set one)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def _stop_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
     """Terminate the pool's processes now, instead of letting the running tasks finish
     (which ``shutdown`` waits for: 13-21 s on a default sweep). The executor has no
@@ -252,8 +233,7 @@ def _run_pool(tasks, arguments, workers, record, restarts: int) -> None:
                                                       initializer=_ignore_interrupts,
                                                       initargs=(os.getpid(),))
         try:
-            with _interrupts_ignored_by_new_workers():
-                futures = {pool.submit(run_task, *arguments, task): task for task in pending}
+            futures = {pool.submit(run_task, *arguments, task): task for task in pending}
             lost, finished = [], 0
             for future in concurrent.futures.as_completed(futures):
                 try:
