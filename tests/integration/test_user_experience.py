@@ -303,10 +303,13 @@ def test_a_signal_stops_the_sweep_at_once(tmp_path, signum, status, group):
     spec = tmp_path / "spec.toml"
     spec.write_text(tomli_w.dumps(data))
     out = tmp_path / "out"
+    # SIGINT restored to its default in the child: a test run started in the background
+    # of a non-interactive shell inherits SIGINT ignored, and so would the sweep
     process = subprocess.Popen(cmmsd_command() + ["sweep", str(spec), "--out", str(out),
                                                   "--workers", "2"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               start_new_session=group)
+                               start_new_session=group,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(out.glob("points/part-*.parquet"))) < 2:
         time.sleep(0.05)
