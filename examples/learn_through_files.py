@@ -5,8 +5,11 @@ Each iteration: ``cmmsd export`` writes the C code of the current controller; th
 is compiled and run on the simulated Section V axis (the simulator's exact plant, with
 its friction, sensors, noise and realistic drive), and its generated logger writes the
 trial's CSV; ``cmmsd learn`` ingests that log into the session. The first controller
-is the scenario's initial guess (``cmmsd export paper-axis``); the next ones are exported
-from the session.
+is the scenario's initial guess (``cmmsd export paper-axis``); the session is created
+with the settings that export writes (``cmmsd_session.toml``: the learner of ``cmmsd
+reproduce``'s estimator study, "pooled, with friction terms", the axis's spring and
+damper, the log schema and a 25 Hz low-pass); the next controllers are exported from
+the session.
 
 Needs a C compiler and cffi (``pip install 'cmmsd[sil]'``).
 Run: python examples/learn_through_files.py [WORK_FOLDER]
@@ -26,7 +29,7 @@ from cmmsd.experiments import PaperScenario
 from cmmsd.export.sil import CompiledController, run_in_the_loop
 from cmmsd.sim.stepper import PlantStepper
 
-ITERATIONS = 3
+ITERATIONS = 5
 SEED = 2026
 
 
@@ -48,23 +51,6 @@ def trial_on_the_machine(code: Path, log: Path, scenario: PaperScenario, seed) -
     print(f"  trial of {code.name} on the axis -> {log.name}")
 
 
-def session_settings(scenario: PaperScenario, schema: str) -> str:
-    """The session's settings (a scenario file of kind learn): the learner of
-    ``cmmsd reproduce``'s estimator study, "pooled, with friction terms" (prior std 100 kg,
-    measurement std 5 N, the 25 Hz regression cut-off), the axis's known spring and
-    damper for eq. (6) and the stability check, and the logger's schema."""
-    from cmmsd.io.scenario_files import dumps_toml
-    from cmmsd.learning.regression import DEFAULT_CUTOFF
-
-    return dumps_toml({"kind": "learn", "scenario": {
-        "log_schema": schema, "n_masses": scenario.chain.n_masses, "friction": True,
-        "cutoff": DEFAULT_CUTOFF, "prior_masses": list(scenario.initial_masses),
-        "prior_std": 100.0, "measurement_std": scenario.measurement_std,
-        "bandwidth": scenario.bandwidth, "a_max": scenario.a_max,
-        "stiffnesses": list(scenario.chain.stiffnesses),
-        "dampings": list(scenario.chain.dampings)}})
-
-
 def learn_through_files(work: Path, scenario: PaperScenario = PaperScenario(),
                         iterations: int = ITERATIONS, seed: int = SEED) -> dict:
     """Run the loop in ``work``; return the session's parameters.json."""
@@ -75,11 +61,9 @@ def learn_through_files(work: Path, scenario: PaperScenario = PaperScenario(),
     for i in range(iterations):
         log = work / f"trial-{i}.csv"
         trial_on_the_machine(code, log, scenario, seeds[i])
-        schema = str(code / "cmmsd_log_schema.json")
-        if i == 0:
-            settings = work / "session-settings.toml"
-            settings.write_text(session_settings(scenario, schema))
-            run(["learn", str(session), str(log), "--settings", str(settings)])
+        if i == 0:  # the session's settings as the first export wrote them
+            run(["learn", str(session), str(log), "--settings",
+                 str(code / "cmmsd_session.toml")])
         else:
             run(["learn", str(session), str(log)])
         code = work / f"code-{i + 1}"

@@ -403,7 +403,14 @@ def _requested_settings(args: argparse.Namespace, stored):
                                "settings would silently override them; give one or the other")
         from .io.catalog import load_scenario
 
-        return load_scenario(args.settings, ("learn",))[1]
+        settings = load_scenario(args.settings, ("learn",))[1]
+        schema = Path(settings.log_schema)
+        if schema.suffix == ".json" and not schema.is_absolute():
+            # a schema file named in a settings file is where the settings file is (as
+            # an export writes cmmsd_session.toml beside cmmsd_log_schema.json)
+            settings = dataclasses.replace(
+                settings, log_schema=str(Path(args.settings).parent / schema))
+        return settings
     if stored is None:
         if "n_masses" in given and "prior_masses" not in given:
             given["prior_masses"] = (100.0,) * given["n_masses"]
@@ -463,13 +470,15 @@ def _selftest_file(spec, plant, version: str) -> dict[str, str]:
 def _export(args: argparse.Namespace) -> int:
     """cmmsd export: generated code of the learned controller, from a session folder or
     a scenario file."""
+    import dataclasses
     import json
     import math
     import zlib
 
     from . import __version__
     from .export.c_code import generate_c
-    from .export.documents import SCHEMA_FILE, export_document, target_readme
+    from .export.documents import (SCHEMA_FILE, SETTINGS_FILE, export_document,
+                                   session_settings, target_readme)
     from .export.spec import ExportError, export_from_paper_scenario, export_from_session
     from .export.st_code import generate_st
     from .io.export_files import (log_schema_document, read_session_for_export, read_shaping,
@@ -520,7 +529,6 @@ def _export(args: argparse.Namespace) -> int:
         if refused:
             raise ExportError(", ".join(refused), "given", "apply to a session; a scenario "
                               "exports its own drive")
-        import dataclasses
 
         changes = {field: value for field, value in (
             ("distance", args.distance), ("v_max", args.v_max), ("a_max", args.a_max))
@@ -533,8 +541,6 @@ def _export(args: argparse.Namespace) -> int:
         spec = export_from_paper_scenario(scenario, f"scenario {source}", args.precision,
                                           cascades=not args.no_cascades, shaping=shaping)
         plant = (scenario.chain, scenario.friction, scenario.sensors, scenario.drive)
-    import dataclasses
-
     from .control import Supervision
 
     spec = dataclasses.replace(spec, prefix=args.prefix, supervision=Supervision(
@@ -559,6 +565,8 @@ def _export(args: argparse.Namespace) -> int:
                     "masses, so there is no plant to record the reference vectors on",))
         files[SCHEMA_FILE] = json.dumps(log_schema_document(spec.n_masses, spec.period),
                                         indent=1) + "\n"
+        if not source.is_dir():  # a session starts from a scenario's export
+            files[SETTINGS_FILE] = session_settings(scenario)
     document = export_document(spec, args.target, __version__)
     document["parameter_blocks"] = {
         name: {"bytes": len(data), "crc32": f"{zlib.crc32(data[:-4]):08x}",
@@ -567,7 +575,8 @@ def _export(args: argparse.Namespace) -> int:
     document["params_only"] = bool(args.params_only)
     files["export.json"] = json.dumps(document, indent=1) + "\n"
     if not args.params_only:
-        files["README.md"] = target_readme(spec, args.target, __version__)
+        files["README.md"] = target_readme(spec, args.target, __version__,
+                                           settings_file=SETTINGS_FILE in files)
     out = write_export(args.out, files, command=args.command_line,
                        kind=f"export {args.target}" + (" params" if args.params_only else ""))
     if args.json:

@@ -251,20 +251,30 @@ def _load_example():
 
 
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
-def test_three_iterations_through_files_learn_what_the_reproduction_learns(tmp_path):
-    """The loop of examples/learn_through_files.py against cmmsd reproduce's learning
-    with the same learner (its estimator study's "pooled, with friction terms"), in
-    memory: with the same noise streams, and with the reproduction's own."""
+def test_five_iterations_through_files_learn_what_the_reproduction_learns(tmp_path):
+    """The loop of examples/learn_through_files.py, its session created with the
+    export's cmmsd_session.toml, against cmmsd reproduce's learning with the same learner
+    (its estimator study's "pooled, with friction terms"), in memory: with the same noise
+    streams, and with the reproduction's own. Every log's estimate stays within 1 % of the
+    axis's masses (with the session defaults, a 100 Hz low-pass, m2 drifted to +0.8 to
+    +2.3 % in six seeds; with the export's settings at 100 Hz, this seed's loop leaves the
+    in-memory learner's masses by 1.4 %)."""
     pytest.importorskip("cffi")
     from cmmsd.experiments.estimators import learners
     from cmmsd.learning import run_jerk_tuning
 
     example = _load_example()
-    parameters = example.learn_through_files(tmp_path, S, iterations=3, seed=7)
+    iterations = 5
+    seed = 2
+    parameters = example.learn_through_files(tmp_path, S, iterations=iterations, seed=seed)
     masses = np.array(parameters["masses"])
     jerk = parameters["controller"]["jerk"]
     assert parameters["controller"]["refused"] is None
-    assert len(parameters["logs"]) == 3
+    assert len(parameters["logs"]) == iterations
+    state = json.loads((tmp_path / "session" / "state.json").read_text())["payload"]
+    for entry in state["history"]:
+        estimate = np.array([entry["parameters"]["m1"], entry["parameters"]["m2"]])
+        assert np.all(np.abs(estimate / np.array(S.chain.masses) - 1) <= 0.01), entry["log"]
 
     def in_memory(streams):
         def trial(m, j):
@@ -273,12 +283,13 @@ def test_three_iterations_through_files_learn_what_the_reproduction_learns(tmp_p
                             S.n_samples, period=S.period, friction=S.friction,
                             sensors=S.sensors, actuator=S.drive,
                             rng=np.random.default_rng(next(streams))), move
-        records = run_jerk_tuning(trial, learners(S)["pooled, with friction terms"](), 3,
+        records = run_jerk_tuning(trial, learners(S)["pooled, with friction terms"](),
+                                  iterations,
                                   stiffnesses=S.chain.stiffnesses, a_max=S.a_max)
         learned = np.array(records[-1].learned_masses)
         return learned, jerk_from_masses(learned, S.chain.stiffnesses, S.a_max)
 
-    same_noise = in_memory(iter(np.random.SeedSequence(7).spawn(3)))
+    same_noise = in_memory(iter(np.random.SeedSequence(seed).spawn(iterations)))
     # the reproduction's estimator study draws its streams so (index 2: that learner;
     # 1: the servo-and-jerk learning)
     reproduction = in_memory(iter(np.random.SeedSequence([0, 2, 1]).spawn(S.n_iterations)))
@@ -288,8 +299,8 @@ def test_three_iterations_through_files_learn_what_the_reproduction_learns(tmp_p
     assert np.all(np.abs(masses / np.array(S.chain.masses) - 1) <= 0.01)
     # each iteration's code was exported from the session as it stood
     codes = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("code-"))
-    assert codes == ["code-0", "code-1", "code-2", "code-3"]
-    final = json.loads((tmp_path / "code-3" / "export.json").read_text())
+    assert codes == [f"code-{i}" for i in range(iterations + 1)]
+    final = json.loads((tmp_path / f"code-{iterations}" / "export.json").read_text())
     assert final["acceleration_feedback"]["masses"] == parameters["controller"]["masses"]
 
 
