@@ -126,6 +126,18 @@ MUTANTS = (
            "    return not abs(encoder - start) <= tolerance",
            "    return False",
            ("tests/integration/test_export_supervision.py",)),
+    Mutant("a parameter change is taken while the reference moves", "export/c_code.py",
+           "    return while_moving != 0 || (reference->position == previous_reference",
+           "    return 1 || (reference->position == previous_reference",
+           ("tests/integration/test_parameter_change.py",)),
+    Mutant("the cascade's change of gains is not bumpless", "export/st_code.py",
+           '"    Integral := Integral * (Ki / ReqKi);  (* bumpless: its force kept *)",',
+           '"    Integral := Integral;",',
+           ("tests/integration/test_parameter_change.py",)),
+    Mutant("the export's session settings keep the 100 Hz low-pass", "export/documents.py",
+           "SESSION_CUTOFF = 25.0", "SESSION_CUTOFF = 100.0",
+           ("tests/integration/test_export_sessions.py::"
+            "test_five_iterations_through_files_learn_what_the_reproduction_learns",)),
 )
 
 

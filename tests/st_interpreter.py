@@ -5,8 +5,11 @@ generated text, not the generator's own model).
 Function blocks with VAR_INPUT / VAR_OUTPUT / VAR / VAR CONSTANT sections (scalars
 and one-dimensional arrays with bounds, initial values), assignments, IF / ELSIF /
 ELSE, WHILE with EXIT, FOR, expressions with the usual precedence (OR < AND <
-comparison < + - < * / < unary), ABS, SQRT, EXPT, TRUNC, DINT_TO_LREAL, LREAL_TO_DINT; LREAL arithmetic in IEEE double
-(Python floats), DINT in Python ints, BOOL in Python bools, DINT AND/OR as bitwise.
+comparison < + - < * / MOD < unary), ABS, SQRT, EXPT, LOG, TRUNC, DINT_TO_LREAL,
+LREAL_TO_DINT, LREAL_TO_LINT, LINT_TO_DINT, CONCAT and MID; LREAL arithmetic in IEEE
+double (Python floats), DINT and LINT in Python ints (integer division truncating toward
+zero, exactly), BOOL in Python bools, DINT AND/OR as bitwise, STRING(n) in Python str
+(with '$N'-style escapes; an assignment longer than n is cut to n, as a PLC does).
 An instance keeps its variables between calls, as a PLC's does."""
 
 from __future__ import annotations
@@ -17,12 +20,19 @@ from dataclasses import dataclass, field
 
 TOKEN = re.compile(r"""\s*(?:
     (?P<comment>\(\*.*?\*\))
+  | (?P<string>'(?:\$.|[^'$])*')
   | (?P<number>\d+\.(?!\.)\d*(?:[eE][-+]?\d+)?|\d+[eE][-+]?\d+|\d+)
   | (?P<name>[A-Za-z_][A-Za-z0-9_]*)
   | (?P<op>:=|<=|>=|<>|\.\.|[-+*/()\[\];:,=<>.])
 )""", re.S | re.X)
 KEYWORDS = {"IF", "THEN", "ELSIF", "ELSE", "END_IF", "WHILE", "DO", "END_WHILE", "FOR",
-            "TO", "END_FOR", "EXIT", "AND", "OR", "NOT", "TRUE", "FALSE"}
+            "TO", "END_FOR", "EXIT", "AND", "OR", "NOT", "TRUE", "FALSE", "MOD"}
+ESCAPES = {"N": "\n", "L": "\n", "R": "\r", "T": "\t", "$": "$", "'": "'"}
+
+
+def string_literal(token: str) -> str:
+    """The text of an ST string literal (quotes removed, $ escapes read)."""
+    return re.sub(r"\$(.)", lambda m: ESCAPES[m.group(1).upper()], token[1:-1])
 
 
 def tokenize(text: str) -> list[str]:
@@ -34,7 +44,8 @@ def tokenize(text: str) -> list[str]:
             raise SyntaxError(f"cannot read ST at {text[position:position + 30]!r}")
         position = match.end()
         if match.group("comment") is None:
-            tokens.append(match.group("number") or match.group("name") or match.group("op"))
+            tokens.append(match.group("string") or match.group("number")
+                          or match.group("name") or match.group("op"))
     return tokens
 
 
@@ -44,6 +55,7 @@ class Variable:
     low: int | None = None
     values: list | None = None
     value: object = None
+    length: int | None = None  # a STRING's declared length
 
 
 @dataclass
@@ -114,11 +126,20 @@ class Parser:
                 block.variables[name] = Variable(kind, low, values)
             else:
                 kind = self.take().upper()
+                length = None
+                if kind == "STRING":
+                    length = 80  # IEC 61131-3's default length
+                    if self.peek() == "(":
+                        self.take()
+                        length = int(self.take())
+                        self.take(")")
                 value = _zero(kind)
                 if self.peek() == ":=":
                     self.take()
                     value = self.literal(kind)
-                block.variables[name] = Variable(kind, value=value)
+                    if length is not None and len(value) > length:
+                        raise SyntaxError(f"{name}: initial value longer than STRING({length})")
+                block.variables[name] = Variable(kind, value=value, length=length)
             self.take(";")
         self.take("END_VAR")
 
@@ -128,6 +149,8 @@ class Parser:
             self.take()
             sign = -1
         token = self.take()
+        if token.startswith("'"):
+            return string_literal(token)
         if token.upper() in ("TRUE", "FALSE"):
             return token.upper() == "TRUE"
         if kind == "LREAL":
@@ -229,8 +252,8 @@ class Parser:
 
     def multiplicative(self):
         left = self.unary()
-        while self.peek() in ("*", "/"):
-            op = self.take()
+        while self.peek() in ("*", "/") or (self.peek() or "").upper() == "MOD":
+            op = self.take().upper()
             left = (op, left, self.unary())
         return left
 
@@ -250,9 +273,11 @@ class Parser:
             inner = self.expression()
             self.take(")")
             return inner
+        if token.startswith("'"):
+            return ("const", string_literal(token))
         if re.fullmatch(r"\d+", token):
             return ("const", int(token))
-        if re.fullmatch(r"[\d.eE+-]+", token):
+        if re.fullmatch(r"\d[\d.eE+-]*", token):
             return ("const", float(token))
         if token.upper() in ("TRUE", "FALSE"):
             return ("const", token.upper() == "TRUE")
@@ -273,7 +298,7 @@ class Parser:
 
 
 def _zero(kind: str):
-    return {"LREAL": 0.0, "DINT": 0, "BOOL": False}[kind]
+    return {"LREAL": 0.0, "DINT": 0, "LINT": 0, "BOOL": False, "STRING": ""}[kind]
 
 
 class Instance:
@@ -283,7 +308,7 @@ class Instance:
     def __init__(self, block: Block):
         self.block = block
         self.vars = {name: Variable(v.kind, v.low, None if v.values is None else list(v.values),
-                                    v.value) for name, v in block.variables.items()}
+                                    v.value, v.length) for name, v in block.variables.items()}
 
     def __call__(self, **inputs):
         for name, value in inputs.items():
@@ -311,6 +336,8 @@ class Instance:
                         _coerce(variable.kind, value)
                 else:
                     variable.value = _coerce(variable.kind, value)
+                    if variable.length is not None:
+                        variable.value = variable.value[:variable.length]
             elif kind == "if":
                 for condition, branch in statement[1]:
                     if self._eval(condition):
@@ -356,8 +383,17 @@ class Instance:
                 return float(argument) ** float(arguments[1])
             if name == "TRUNC":
                 return int(argument)
-            if name == "LREAL_TO_DINT":
+            if name in ("LREAL_TO_DINT", "LREAL_TO_LINT"):
                 return int(round(argument))
+            if name == "LINT_TO_DINT":
+                return int(argument)
+            if name == "LOG":  # the C library's log10, as Python's
+                return math.log10(argument) if argument > 0.0 else math.nan
+            if name == "CONCAT":
+                return "".join(arguments)
+            if name == "MID":  # MID(IN, L, P): L characters from position P (1-based)
+                text, length, position = arguments
+                return text[position - 1:position - 1 + length]
             raise NameError(name)
         if op == "neg":
             return -self._eval(node[1])
@@ -378,7 +414,10 @@ class Instance:
         if op == "/":
             if isinstance(a, float) or isinstance(b, float):
                 return _divide(float(a), float(b))
-            return int(a / b)
+            quotient = abs(a) // abs(b)  # exact, toward zero
+            return quotient if (a >= 0) == (b > 0) else -quotient
+        if op == "MOD":
+            return a - b * (abs(a) // abs(b) if (a >= 0) == (b > 0) else -(abs(a) // abs(b)))
         return {"=": a == b, "<>": a != b, "<": a < b, ">": a > b, "<=": a <= b,
                 ">=": a >= b}[op]
 
@@ -395,8 +434,12 @@ def _divide(a: float, b: float) -> float:
 def _coerce(kind: str, value):
     if kind == "LREAL":
         return float(value)
-    if kind == "DINT":
+    if kind in ("DINT", "LINT"):
         return int(value)
+    if kind == "STRING":
+        if not isinstance(value, str):
+            raise TypeError(f"a STRING cannot take {value!r}")
+        return value
     return bool(value)
 
 

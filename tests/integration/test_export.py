@@ -240,7 +240,7 @@ def test_the_structured_text_is_parsed_by_an_iec_61131_3_grammar(paper_spec, whi
     assert result.exception is None, result.exception
     names = [str(block.children[2]) for block in result.tree.children]
     assert names == ["FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback",
-                     "FB_Cascade"]
+                     "FB_Cascade", "FB_TrialLog"]
     # the constants are the exported ones, exactly
     starts = re.search(r"SegmentStart : ARRAY\[0\.\.\d+\] OF LREAL := \[([^\]]*)\]", text)
     assert [float(x) for x in starts.group(1).split(",")] == spec.segments[:, 0].tolist()
@@ -309,7 +309,7 @@ def test_the_twincat_pou_files_hold_the_st_blocks_and_parse(tmp_path, paper_spec
     files = generate_st(spec, "test")
     pous = sorted(name for name in files if name.endswith(".TcPOU"))
     assert pous == ["FB_AccelerationFeedback.TcPOU", "FB_Cascade.TcPOU",
-                    "FB_JerkLimitedMove.TcPOU", "FB_MovePlanner.TcPOU"]
+                    "FB_JerkLimitedMove.TcPOU", "FB_MovePlanner.TcPOU", "FB_TrialLog.TcPOU"]
     text = files["cmmsd_controller.st"]
     for name in pous:
         declaration, implementation = re.findall(r"<!\[CDATA\[(.*?)\]\]>", files[name], re.S)

@@ -6,6 +6,7 @@ are exactly the benign ones (issue 27, C)."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -90,7 +91,14 @@ def test_a_hostile_folder_gives_exactly_the_intended_st_blocks(sessions, tmp_pat
     result = blark.parse_source_code(texts["hostile"])
     assert result.exception is None, result.exception
     assert [str(block.children[2]) for block in result.tree.children] == [
-        "FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback", "FB_Cascade"]
+        "FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback", "FB_Cascade",
+        "FB_TrialLog"]
+    # the logger's identity line holds the session states' digests (hex only), which differ
+    identity = re.compile(r"(IdentityLine : STRING\(255\) := '# cmmsd log: export )"
+                          r"[0-9a-f]{16}, session state [0-9a-f]{64}(\$N';)")
+    for text in texts.values():
+        assert len(identity.findall(text)) == 1
+    texts = {kind: identity.sub(r"\1ID\2", text) for kind, text in texts.items()}
     assert [line for line in texts["hostile"].splitlines() if not line.startswith("(*")] == \
         [line for line in texts["benign"].splitlines() if not line.startswith("(*")]
     assert "{" not in texts["hostile"].split("FUNCTION_BLOCK")[0]  # no pragma in the header

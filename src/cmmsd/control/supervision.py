@@ -24,6 +24,16 @@ Every sample, whatever the controller:
 
 The status is a set of bits (``Trial.metrics["supervision"]``, the exported
 ``state.status``).
+
+5. **A change of parameters** (a new parameter block, another exported set) is taken
+   between two samples only at standstill: when the coming sample's reference is where
+   the last one was and does not accelerate (:func:`change_allowed`); while the
+   reference moves it is refused (:data:`CHANGE_REFUSED_MOVING`, the active parameters
+   stay) unless asked for. A cascade's change is bumpless: its integral is rescaled so
+   that the integral's force ``K_v / T_i * integral`` (the friction or load it holds) is
+   the same under the new gains (:func:`bumpless_integral`); at standstill the rest of
+   the command is the gains times errors of a few encoder counts. The simulator runs one
+   controller per trial; the exported code's change is tested against these functions.
 """
 
 from __future__ import annotations
@@ -43,6 +53,25 @@ STATUS_BITS = {"start_refused": START_REFUSED, "nonfinite_input": NONFINITE_INPU
                "fault_latched": FAULT_LATCHED, "saturated": SATURATED}
 
 MAX_HOLD_SAMPLES = 1_000_000
+
+CHANGE_OK = 0
+CHANGE_REFUSED_MOVING = 1  # the reference moves: the active parameters stay
+
+
+def change_allowed(previous_reference: float, reference_position: float,
+                   reference_acceleration: float, while_moving: bool = False) -> bool:
+    """Whether a parameter change may be taken before the coming sample: at standstill
+    (the reference where the previous sample's was, no acceleration), or when asked for
+    while moving."""
+    return bool(while_moving) or (reference_position == previous_reference
+                                  and reference_acceleration == 0.0)
+
+
+def bumpless_integral(integral: float, integral_gain: float, next_integral_gain: float) -> float:
+    """The cascade integral under ``next_integral_gain`` [N/m] that gives the force
+    ``integral_gain * integral`` of the active gains (the exported code's operations);
+    0 under a new integral gain of 0."""
+    return integral * (integral_gain / next_integral_gain) if next_integral_gain != 0 else 0.0
 
 
 def status_names(status: float | int) -> tuple[str, ...]:

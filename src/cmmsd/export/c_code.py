@@ -291,6 +291,24 @@ int cmmsd_cascade_params_load(const unsigned char *block, unsigned long length,
 /* The session digest a block carries (32 bytes of SHA-256, zeros: none) into digest. */
 void cmmsd_block_digest(const unsigned char *block, unsigned char digest[32]);
 
+/* A change of the active parameters (a loaded block, another exported set) before the
+ * coming sample, whose reference is given: taken at standstill (the reference where the
+ * previous sample's was and not accelerating), refused while the reference moves unless
+ * while_moving != 0 (*active stays). The cascade's change is bumpless: its integral is
+ * rescaled to keep the integral's force K_v / T_i * integral (the friction or load it
+ * holds) under the new gains (0 for a new integral gain of 0). Returns CMMSD_CHANGE_OK
+ * or CMMSD_CHANGE_REFUSED_MOVING. The ST blocks apply the same rule to their gain inputs
+ * (ChangeWhileMoving, ChangeRefused). */
+#define CMMSD_CHANGE_OK 0
+#define CMMSD_CHANGE_REFUSED_MOVING 1
+int cmmsd_af_params_change(const cmmsd_af_state *state, const cmmsd_reference *reference,
+                           int while_moving, const cmmsd_af_params *next,
+                           cmmsd_af_params *active);
+int cmmsd_cascade_params_change(cmmsd_cascade_state *state,
+                                const cmmsd_reference *reference, int while_moving,
+                                const cmmsd_cascade_params *next,
+                                cmmsd_cascade_params *active);
+
 /* The trial log, CSV in the columns cmmsd learn reads (cmmsd_log_schema.json), after
  * a line that identifies the controller that wrote it (cmmsd learn checks it against
  * the controller the session applies):
@@ -796,6 +814,41 @@ void cmmsd_block_digest(const unsigned char *block, unsigned char digest[32])
     for (i = 0; i < 32; ++i) {{
         digest[i] = block[48 + i];
     }}
+}}
+
+/* --- parameter changes (cmmsd.control.supervision.change_allowed) --- */
+
+static int cmmsd_change_allowed(cmmsd_real previous_reference,
+                                const cmmsd_reference *reference, int while_moving)
+{{
+    return while_moving != 0 || (reference->position == previous_reference
+                                 && reference->acceleration == 0);
+}}
+
+int cmmsd_af_params_change(const cmmsd_af_state *state, const cmmsd_reference *reference,
+                           int while_moving, const cmmsd_af_params *next,
+                           cmmsd_af_params *active)
+{{
+    if (!cmmsd_change_allowed(state->previous_reference, reference, while_moving)) {{
+        return CMMSD_CHANGE_REFUSED_MOVING;
+    }}
+    *active = *next;
+    return CMMSD_CHANGE_OK;
+}}
+
+int cmmsd_cascade_params_change(cmmsd_cascade_state *state,
+                                const cmmsd_reference *reference, int while_moving,
+                                const cmmsd_cascade_params *next,
+                                cmmsd_cascade_params *active)
+{{
+    if (!cmmsd_change_allowed(state->previous_reference, reference, while_moving)) {{
+        return CMMSD_CHANGE_REFUSED_MOVING;
+    }}
+    /* bumpless: the integral's force is kept (cmmsd.control.supervision.bumpless_integral) */
+    state->integral = next->integral_gain != 0
+        ? state->integral * (active->integral_gain / next->integral_gain) : 0;
+    *active = *next;
+    return CMMSD_CHANGE_OK;
 }}
 
 int cmmsd_af_params_load(const unsigned char *block, unsigned long length,

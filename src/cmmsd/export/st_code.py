@@ -353,6 +353,25 @@ END_FUNCTION_BLOCK
 """
 
 
+# a change of the gains in use (Take), as cmmsd_*_params_change and
+# cmmsd.control.supervision.change_allowed: on a rising edge of Reset (a move starts with
+# the requested gains); else, when they differ, at standstill of the reference or when
+# asked while moving (a cascade's integral rescaled first: bumpless); else refused
+def _change_rule(take: list[str], rescale: list[str] = ()) -> str:
+    """The statements of a change of the gains in use; ``take``: the assignments that
+    take the requested gains, ``rescale``: what precedes them for a change mid-move
+    (after the statement that sets ``Differs``)."""
+    def indented(lines, depth):
+        return "".join("    " * depth + line + "\n" for line in lines)
+
+    return ("ChangeRefused := FALSE;\nIF Reset AND NOT ResetPrevious THEN\n"
+            + indented(take, 1) + "ELSIF Differs THEN\n"
+            "    IF ChangeWhileMoving OR ((ReferencePosition = PreviousReference)\n"
+            "                             AND (ReferenceAcceleration = 0.0)) THEN\n"
+            + indented(rescale, 2) + indented(take, 2)
+            + "    ELSE\n        ChangeRefused := TRUE;\n    END_IF;\nEND_IF;\n")
+
+
 # the per-sample statements both controllers share, as the C code's step functions do:
 # a rising edge of Reset starts the controller (the start check), the backward
 # differences over the samples since the last valid one, then the supervision
@@ -431,9 +450,11 @@ def _declarations_after_gains(spec: ControllerExport, locals_) -> str:
     return (f"""    ForceLimit : LREAL := {st_real(spec.force_limit)};  (* [N] *)
     StartTolerance : LREAL := {st_real(spec.supervision.start_tolerance)};  (* [m] *)
     HoldSamples : DINT := {spec.supervision.hold_samples};
+    ChangeWhileMoving : BOOL := FALSE;  (* take a change of the gains while the reference moves *)
 END_VAR
 VAR_OUTPUT
     Force : LREAL;  (* the command to hold over [t_k, t_k+1) [N], always finite *)
+    ChangeRefused : BOOL;  (* a change of the gains waits: the reference moves *)
     Status : DINT;  (* 1 START_REFUSED, 2 NONFINITE_INPUT, 4 FAULT_LATCHED, 8 SATURATED *)
     Error : BOOL;  (* PLCopen: the block commands 0 N (start refused, fault latched) *)
     ErrorID : DINT;  (* the Status bits while Error *)
@@ -452,11 +473,19 @@ def _af_block(spec: ControllerExport) -> str:
     n = spec.n_masses
     accelerometer_input = "" if n == 1 else (
         f"    Accelerometers : ARRAY[2..{n}] OF LREAL;  (* masses 2..N at t_k [m/s^2] *)\n")
-    af_locals = AF_LOCALS + (() if n == 1 else (("i", "DINT"),))
+    af_locals = AF_LOCALS + (("M", f"ARRAY[1..{n}] OF LREAL"), ("K1", "LREAL"),
+                             ("K2", "LREAL"), ("Differs", "BOOL"), ("i", "DINT"))
     accelerometer_sum = "" if n == 1 else f"""FOR i := 2 TO {n} DO
-    Candidate := Candidate + Masses[i] * Accelerometers[i];
+    Candidate := Candidate + M[i] * Accelerometers[i];
 END_FOR;
 """
+    change = f"""(* the gains in use change at standstill only, as cmmsd_af_params_change *)
+Differs := (DerivativeGain <> K1) OR (ProportionalGain <> K2);
+FOR i := 1 TO {n} DO
+    Differs := Differs OR (Masses[i] <> M[i]);
+END_FOR;
+""" + _change_rule(["K1 := DerivativeGain;", "K2 := ProportionalGain;",
+                       f"FOR i := 1 TO {n} DO", "    M[i] := Masses[i];", "END_FOR;"])
     return f"""FUNCTION_BLOCK FB_AccelerationFeedback
 (* Acceleration feedback, eq. (2): Force = m_1 a^d + k_1 (v^d - v) + k_2 (x^d - x)
    + sum_(i>=2) m_i a_i, clipped to +-ForceLimit; v and v^d are the backward differences
@@ -470,9 +499,9 @@ VAR_INPUT
 {accelerometer_input}    Masses : ARRAY[1..{n}] OF LREAL := {_array(af.masses)};  (* [kg] *)
     DerivativeGain : LREAL := {st_real(af.derivative_gain)};  (* k_1 [N s/m] *)
     ProportionalGain : LREAL := {st_real(af.proportional_gain)};  (* k_2 [N/m] *)
-{_declarations_after_gains(spec, af_locals)}{_RESET.format(extra="")}Candidate := Masses[1] * ReferenceAcceleration
-    + DerivativeGain * (ReferenceVelocity - Velocity)
-    + ProportionalGain * (ReferencePosition - Encoder);
+{_declarations_after_gains(spec, af_locals)}{change}{_RESET.format(extra="")}Candidate := M[1] * ReferenceAcceleration
+    + K1 * (ReferenceVelocity - Velocity)
+    + K2 * (ReferencePosition - Encoder);
 {accelerometer_sum}{_SUPERVISE}{_COMMIT.format(extra="")}"""
 
 
@@ -510,7 +539,7 @@ VAR_INPUT
     AccelerationFeedforward : LREAL := {st_real(p[4])};  (* m_ff [kg] *)
     FilterCoefficient : LREAL := {st_real(alpha)};  (* alpha = 1 - exp(-Ts / T_f) *)
     ParameterSet : DINT := 0;  (* 0: the gain inputs above; 1..{len(spec.cascades)}: an exported set *)
-{_declarations_after_gains(spec, CASCADE_LOCALS + _SET_LOCALS)}{_parameter_sets(spec)}{_RESET.format(extra=_CASCADE_RESET)}FilteredNext := FilteredVelocity + Alpha * (Velocity - FilteredVelocity);
+{_declarations_after_gains(spec, CASCADE_LOCALS + _SET_LOCALS + _REQUEST_LOCALS)}{_parameter_sets(spec)}{_cascade_change()}{_RESET.format(extra=_CASCADE_RESET)}FilteredNext := FilteredVelocity + Alpha * (Velocity - FilteredVelocity);
 VelocityError := Kp * (ReferencePosition - Encoder)
     + Cv * ReferenceVelocity - FilteredNext;
 IntegralNext := Integral + VelocityError * Period;
@@ -520,7 +549,9 @@ Candidate := Kv * VelocityError + Ki * IntegralNext
 
 
 _SET_LOCALS = (("Kp", "LREAL"), ("Kv", "LREAL"), ("Ki", "LREAL"), ("Cv", "LREAL"),
-               ("Mff", "LREAL"), ("Alpha", "LREAL"))
+               ("Mff", "LREAL"), ("Alpha", "LREAL"))  # the gains in use
+_REQUEST_LOCALS = tuple(("Req" + name, kind) for name, kind in _SET_LOCALS) + (
+    ("Differs", "BOOL"),)  # the gains asked for
 _SET_FIELDS = ("PositionGain", "VelocityGain", "IntegralGain", "VelocityFeedforward",
                "AccelerationFeedforward", "FilterCoefficient")
 
@@ -528,8 +559,8 @@ _SET_FIELDS = ("PositionGain", "VelocityGain", "IntegralGain", "VelocityFeedforw
 def _parameter_sets(spec: ControllerExport) -> str:
     """Every exported baseline's gains as a constant set (ParameterSet 1..n, in the
     order of the header's list), and the statements that choose the gains."""
-    choose = "".join(f"{local} := {name};\n" for (local, _), name in zip(_SET_LOCALS,
-                                                                        _SET_FIELDS))
+    choose = "".join(f"Req{local} := {name};\n" for (local, _), name in zip(_SET_LOCALS,
+                                                                           _SET_FIELDS))
     n = len(spec.cascades)
     if n == 0:
         return choose
@@ -544,9 +575,20 @@ def _parameter_sets(spec: ControllerExport) -> str:
     names = ", ".join(f"{i + 1} {c.name}" for i, c in enumerate(spec.cascades))
     return (f"VAR CONSTANT  (* the exported sets: {names} *)\n{arrays}END_VAR\n" + choose
             + f"IF ParameterSet >= 1 AND ParameterSet <= {n} THEN\n"
-            + "".join(f"    {local} := Set{name}[ParameterSet];\n"
+            + "".join(f"    Req{local} := Set{name}[ParameterSet];\n"
                       for (local, _), name in zip(_SET_LOCALS, _SET_FIELDS))
             + "END_IF;\n")
+
+
+def _cascade_change() -> str:
+    """The cascade's change of gains (as cmmsd_cascade_params_change): bumpless, the
+    integral rescaled to keep its force (0 when the new integral gain is 0)."""
+    differs = " OR ".join(f"(Req{local} <> {local})" for local, _ in _SET_LOCALS)
+    return (f"(* the gains in use change at standstill only *)\nDiffers := {differs};\n"
+            + _change_rule([f"{local} := Req{local};" for local, _ in _SET_LOCALS], [
+                "IF ReqKi <> 0.0 THEN",
+                "    Integral := Integral * (Ki / ReqKi);  (* bumpless: its force kept *)",
+                "ELSE", "    Integral := 0.0;", "END_IF;"]))
 
 
 _CASCADE_RESET = """    FilteredVelocity := 0.0;
@@ -560,15 +602,163 @@ _CASCADE_COMMIT = """    IF Command <> Candidate AND (IntegralNext - Integral) *
 """
 
 
+def _log_block(spec: ControllerExport) -> str:
+    """FB_TrialLog: the C logger's lines (cmmsd_log_header, cmmsd_log_row), character
+    for character: the same 17 significant digits by the same operations (the C code's
+    cmmsd_put_number), so that `cmmsd learn` reads a PLC's log as a drive's."""
+    from .c_code import _identity_line, _log_columns, log_row_capacity
+
+    n = spec.n_masses
+    columns = 4 + n - 1
+    accelerometer_input = "" if n == 1 else (
+        f"    Accelerometers : ARRAY[2..{n}] OF LREAL;  (* masses 2..N at t_k [m/s^2] *)\n")
+    accelerometer_values = "".join(f"Values[{4 + i - 1}] := Accelerometers[{i}];\n"
+                                   for i in range(2, n + 1))
+    capacity = log_row_capacity(n)
+    return f"""FUNCTION_BLOCK FB_TrialLog
+(* The trial log in the columns cmmsd learn reads (cmmsd_log_schema.json), the lines of
+   the C code's cmmsd_log_header and cmmsd_log_row character for character: write
+   IdentityLine and ColumnLine once before a trial's rows, then each call's Row (each
+   line ends with its line feed; the file writing is the PLC's, e.g. FB_FilePuts). The row
+   of sample k: t_k = k Ts, the encoder, the motor force the drive reports for t_k, the
+   reference position, the accelerometers; 17 significant digits, 'nan' for a value
+   that is not a number. *)
+VAR_INPUT
+    Sample : DINT;  (* k, the trial's own count (not the move's, which stops at its end) *)
+    Encoder : LREAL;  (* [m] *)
+    Force : LREAL;  (* [N] *)
+    ReferencePosition : LREAL;  (* [m] *)
+{accelerometer_input}END_VAR
+VAR_OUTPUT
+    IdentityLine : STRING(255) := '{_identity_line(spec)}$N';
+    ColumnLine : STRING(255) := '{_log_columns(n)}$N';
+    Row : STRING({capacity});
+END_VAR
+VAR CONSTANT
+    Period : LREAL := {st_real(spec.period)};
+    DigitChars : STRING(10) := '0123456789';
+END_VAR
+VAR
+    Values : ARRAY[1..{columns}] OF LREAL;
+    Column : DINT;
+    Value : LREAL;
+    Magnitude : LREAL;
+    Scaled : LREAL;
+    Mantissa : LINT;
+    Exponent : DINT;
+    Adjust : DINT;
+    Pass : DINT;
+    Power : DINT;
+    Digits : ARRAY[0..16] OF DINT;
+    Last : DINT;
+    Decade : DINT;
+    i : DINT;
+END_VAR
+Values[1] := DINT_TO_LREAL(Sample) * Period;
+Values[2] := Encoder;
+Values[3] := Force;
+Values[4] := ReferencePosition;
+{accelerometer_values}Row := '';
+FOR Column := 1 TO {columns} DO
+    Value := Values[Column];
+    IF Column > 1 THEN
+        Row := CONCAT(Row, ',');
+    END_IF;
+    IF NOT (Value = Value) THEN
+        Row := CONCAT(Row, 'nan');
+    ELSE
+        IF Value < 0.0 THEN
+            Row := CONCAT(Row, '-');
+            Magnitude := -Value;
+        ELSE
+            Magnitude := Value;
+        END_IF;
+        IF Magnitude = 0.0 THEN
+            Row := CONCAT(Row, '0');
+        ELSIF Magnitude - Magnitude <> 0.0 THEN
+            Row := CONCAT(Row, 'inf');
+        ELSE
+            (* floor(log10), then the 17 digits: Magnitude 10^(16 - Exponent) in
+               [1e16, 1e17), corrected once, as cmmsd_put_number *)
+            Exponent := TRUNC(LOG(Magnitude));
+            IF DINT_TO_LREAL(Exponent) > LOG(Magnitude) THEN
+                Exponent := Exponent - 1;
+            END_IF;
+            Adjust := 0;
+            FOR Pass := 1 TO 2 DO
+                IF Pass = 1 OR Adjust <> 0 THEN
+                    Exponent := Exponent + Adjust;
+                    Power := 16 - Exponent;
+                    IF Power > 300 THEN
+                        Scaled := Magnitude * 1.0E300 * EXPT(10.0, DINT_TO_LREAL(Power - 300));
+                    ELSIF Power < -300 THEN
+                        Scaled := Magnitude / 1.0E300 / EXPT(10.0, DINT_TO_LREAL(-Power - 300));
+                    ELSIF Power >= 0 THEN
+                        Scaled := Magnitude * EXPT(10.0, DINT_TO_LREAL(Power));
+                    ELSE
+                        Scaled := Magnitude / EXPT(10.0, DINT_TO_LREAL(-Power));
+                    END_IF;
+                    Adjust := 0;
+                    IF Pass = 1 THEN
+                        IF Scaled >= 1.0E17 THEN
+                            Adjust := 1;
+                        ELSIF Scaled < 1.0E16 THEN
+                            Adjust := -1;
+                        END_IF;
+                    END_IF;
+                END_IF;
+            END_FOR;
+            Mantissa := LREAL_TO_LINT(Scaled);  (* an integer already: above 2^53 *)
+            IF Mantissa >= 100000000000000000 THEN
+                Mantissa := Mantissa / 10;
+                Exponent := Exponent + 1;
+            END_IF;
+            FOR i := 0 TO 16 DO
+                Digits[16 - i] := LINT_TO_DINT(Mantissa MOD 10);
+                Mantissa := Mantissa / 10;
+            END_FOR;
+            Last := 16;
+            WHILE Last > 0 AND Digits[Last] = 0 DO
+                Last := Last - 1;
+            END_WHILE;
+            Row := CONCAT(Row, MID(DigitChars, 1, Digits[0] + 1));
+            IF Last > 0 THEN
+                Row := CONCAT(Row, '.');
+                FOR i := 1 TO Last DO
+                    Row := CONCAT(Row, MID(DigitChars, 1, Digits[i] + 1));
+                END_FOR;
+            END_IF;
+            Row := CONCAT(Row, 'e');
+            Decade := Exponent;
+            IF Decade < 0 THEN
+                Row := CONCAT(Row, '-');
+                Decade := -Decade;
+            ELSE
+                Row := CONCAT(Row, '+');
+            END_IF;
+            IF Decade >= 100 THEN
+                Row := CONCAT(Row, MID(DigitChars, 1, Decade / 100 + 1));
+            END_IF;
+            Row := CONCAT(Row, MID(DigitChars, 1, (Decade / 10) MOD 10 + 1));
+            Row := CONCAT(Row, MID(DigitChars, 1, Decade MOD 10 + 1));
+        END_IF;
+    END_IF;
+END_FOR;
+Row := CONCAT(Row, '$N');
+END_FUNCTION_BLOCK
+"""
+
+
 def generate_st(spec: ControllerExport, version: str) -> dict[str, str]:
     """The Structured Text file, by name."""
     text = st_prefixed("\n".join((_header(spec, version), _move_block(spec),
                                   _planner_block(spec), _af_block(spec),
-                                  _cascade_block(spec))), spec.prefix)
+                                  _cascade_block(spec), _log_block(spec))), spec.prefix)
     return {FILE: text, **tcpou_files(text, spec.identity)}
 
 
-BLOCKS = ("FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback", "FB_Cascade")
+BLOCKS = ("FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback", "FB_Cascade",
+          "FB_TrialLog")
 
 
 def block_names(prefix: str) -> tuple[str, ...]:
