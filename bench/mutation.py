@@ -134,6 +134,10 @@ MUTANTS = (
            '"    Integral := Integral * (Ki / ReqKi);  (* bumpless: its force kept *)",',
            '"    Integral := Integral;",',
            ("tests/integration/test_parameter_change.py",)),
+    Mutant("the exported friction feed-forward drops its offset", "export/c_code.py",
+           "                                         : (cmmsd_real)0)\n        + params->offset_feedforward;",
+           "                                         : (cmmsd_real)0);",
+           ("tests/integration/test_friction_feedforward.py",)),
     Mutant("the export's session settings keep the 100 Hz low-pass", "export/documents.py",
            "SESSION_CUTOFF = 25.0", "SESSION_CUTOFF = 100.0",
            ("tests/integration/test_export_sessions.py::"

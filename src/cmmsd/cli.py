@@ -467,6 +467,30 @@ def _selftest_file(spec, plant, version: str) -> dict[str, str]:
     return {SOURCE: generate_selftest(spec, vectors, version)}
 
 
+def _with_friction_feedforward(spec, parameters: dict, settings):
+    """``spec`` with the session's learned friction fed forward (``--friction-ff``)."""
+    import dataclasses
+
+    from .control.friction_feedforward import FrictionFeedforward
+    from .errors import ControlError
+    from .export.spec import ExportError
+
+    if not settings.friction:
+        raise ExportError("--friction-ff", "given", "needs a session that learns friction "
+                          "terms (this one was created with --no-friction)")
+    learned = parameters.get("parameters") or {}
+    try:
+        ff = FrictionFeedforward.from_learned(learned)
+    except ControlError as error:
+        raise ExportError("--friction-ff", "the session's learned friction", str(error)) \
+            from None
+    line = (f"b = {ff.viscous!r} N s/m, c = {ff.coulomb!r} N, f_0 = {ff.offset!r} N: the "
+            "session's estimate (its checksummed state), fed forward from the move's "
+            "velocity in the acceleration feedback (not in the baselines)")
+    return dataclasses.replace(spec, friction_feedforward=ff,
+                               provenance=spec.provenance + (("friction feed-forward", line),))
+
+
 def _export(args: argparse.Namespace) -> int:
     """cmmsd export: generated code of the learned controller, from a session folder or
     a scenario file."""
@@ -513,6 +537,8 @@ def _export(args: argparse.Namespace) -> int:
             start=args.start or 0.0, force_limit=args.force_limit,
             drive=drive, precision=args.precision, cascades=not args.no_cascades,
             version=__version__, shaping=shaping, anchor=anchor, unchecked=args.unchecked)
+        if args.friction_ff:
+            spec = _with_friction_feedforward(spec, parameters, settings)
     else:
         from .io.catalog import load_scenario
 
@@ -526,6 +552,10 @@ def _export(args: argparse.Namespace) -> int:
                               "axis)")
         refused = [name for name, value in (("--force-limit", args.force_limit),
                                             ("--drive", args.drive)) if value is not None]
+        if args.friction_ff:
+            raise ExportError("--friction-ff", "given", "applies to a session, which learns "
+                              "the friction; a scenario's export is its first guess, with "
+                              "nothing learned yet")
         if refused:
             raise ExportError(", ".join(refused), "given", "apply to a session; a scenario "
                               "exports its own drive")
@@ -570,7 +600,7 @@ def _export(args: argparse.Namespace) -> int:
     document = export_document(spec, args.target, __version__)
     document["parameter_blocks"] = {
         name: {"bytes": len(data), "crc32": f"{zlib.crc32(data[:-4]):08x}",
-               "layout": "cmmsd.export.parameter_block, version 1"}
+               "layout": "cmmsd.export.parameter_block, version 2"}
         for name, data in blocks.items()}
     document["params_only"] = bool(args.params_only)
     files["export.json"] = json.dumps(document, indent=1) + "\n"
@@ -1196,6 +1226,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "a shaper on the bang-bang move, or its jerk ramp")
     export.add_argument("--no-cascades", action="store_true",
                         help="export acceleration feedback only (no baseline tuning)")
+    export.add_argument("--friction-ff", action="store_true",
+                        help="feed the session's learned friction (viscous, Coulomb, offset) "
+                             "forward from the move's velocity in the acceleration feedback "
+                             "(a session with friction terms)")
     export.add_argument("--unchecked", action="store_true",
                         help="export a session's controller whose stability the session "
                              "could not check (no stiffnesses and dampings; stated in the "

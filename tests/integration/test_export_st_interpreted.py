@@ -170,3 +170,22 @@ def test_every_baseline_is_a_selectable_parameter_set(spec, blocks, controller):
                         supervision=spec.supervision)
     got, _, _, _ = run_st(spec, blocks, controller, by_set=True)
     assert np.array_equal(got.force, expected.force), controller
+
+
+@pytest.mark.parametrize("block", ["FB_AccelerationFeedback", "FB_Cascade"])
+def test_a_task_cycle_other_than_the_period_is_refused(blocks, block):
+    """TaskCycle, checked at the rising edge of Reset: another cycle than the exported
+    Ts refuses the move (Error, 0 N, ErrorID 17 = CYCLE_MISMATCH + START_REFUSED); the
+    exported one, within 1e-6, or 0 (not checked) runs it."""
+    for cycle, refused in ((2e-3, True), (1e-3 * (1 + 5e-7), False), (0.0, False),
+                           (float("nan"), True)):
+        servo = Instance(blocks[block])
+        servo(Reset=True, ReferencePosition=0.0, ReferenceAcceleration=4.0, Encoder=0.0,
+              TaskCycle=cycle)
+        assert servo.Error == refused and servo.ErrorID == (17 if refused else 0), cycle
+        if refused:
+            assert servo.Force == 0.0
+        for _ in range(3):  # refused, it stays so; accepted, it runs
+            servo(Reset=True, ReferencePosition=1e-4, ReferenceAcceleration=4.0,
+                  Encoder=0.0, TaskCycle=cycle)
+        assert (servo.Force == 0.0) == refused, cycle

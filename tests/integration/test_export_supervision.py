@@ -309,14 +309,15 @@ def test_three_prefixed_st_exports_parse_as_one_project(spec):
              for prefix in ("axis_x_", "axis_x_back_", "axis_y_")]
     project = "\n".join(texts)
     # one prefixed text through the grammar (the others differ from it only in the
-    # prefix of four names, checked below; blark takes about 15 s per text)
+    # prefix of the block names, checked below; blark takes about 15 s per text)
     assert blark.parse_source_code(texts[1]).exception is None
     plain = [re.sub(rf"\bFB_{prefix}", "FB_", text)
              for text, prefix in zip(texts, ("axis_x_", "axis_x_back_", "axis_y_"))]
     assert plain[0] == plain[1] == plain[2] == generate_st(spec, "t")["cmmsd_controller.st"]
     names = re.findall(r"^FUNCTION_BLOCK (\w+)", project, re.M)
-    assert len(names) == 12 and len(set(names)) == 12
-    assert names[:4] == list(block_names("axis_x_"))
+    n_blocks = len(block_names("axis_x_"))
+    assert len(names) == 3 * n_blocks and len(set(names)) == 3 * n_blocks
+    assert names[:n_blocks] == list(block_names("axis_x_"))
 
 
 def test_the_export_refuses_a_bad_prefix(spec):

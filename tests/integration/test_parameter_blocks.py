@@ -50,10 +50,10 @@ def decode(block: bytes, kind=KIND_ACCELERATION_FEEDBACK, n=2, period=1e-3):
 
 def test_a_block_reads_back_what_was_written(spec):
     block = af_block(spec, DIGEST)
-    assert len(block) == block_size(KIND_ACCELERATION_FEEDBACK, 2) == 84 + 8 * 4
+    assert len(block) == block_size(KIND_ACCELERATION_FEEDBACK, 2) == 84 + 8 * 7
     read = decode(block)
     af = spec.acceleration_feedback
-    assert read.values == (af.derivative_gain, af.proportional_gain, *af.masses)
+    assert read.values == (af.derivative_gain, af.proportional_gain, *af.masses, 0.0, 0.0, 0.0)
     assert read.digest == bytes.fromhex(DIGEST) and read.period == spec.period
     assert read.force_limit == spec.force_limit
     assert read.start_tolerance == spec.supervision.start_tolerance
@@ -84,7 +84,7 @@ CASES = [("short", 1), ("kind", 5), ("masses", 6), ("period", 7), ("negative mas
 
 def bad_block(spec, case: str) -> bytes:
     af = spec.acceleration_feedback
-    values = [af.derivative_gain, af.proportional_gain, *af.masses]
+    values = [af.derivative_gain, af.proportional_gain, *af.masses, 0.0, 0.0, 0.0]
     options = dict(period=spec.period, force_limit=800.0, start_tolerance=1e-4,
                    hold_samples=5)
     kind, n = KIND_ACCELERATION_FEEDBACK, 2
@@ -99,7 +99,7 @@ def bad_block(spec, case: str) -> bytes:
     if case == "period":
         return encode_block(kind, n, values, **{**options, "period": 5e-4})
     if case == "negative mass":
-        return encode_block(kind, n, values[:3] + [-1.0], **options)
+        return encode_block(kind, n, values[:3] + [-1.0] + values[4:], **options)
     if case == "nan gain":
         return encode_block(kind, n, [float("nan")] + values[1:], **options)
     return encode_block(kind, n, values, **{**options, "force_limit": 0.0})

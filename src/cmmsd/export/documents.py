@@ -58,6 +58,12 @@ def export_document(spec: ControllerExport, target: str, version: str) -> dict:
         "acceleration_feedback": {"masses": list(af.masses),
                                   "derivative_gain": af.derivative_gain,
                                   "proportional_gain": af.proportional_gain},
+        "friction_feedforward": None if spec.friction_feedforward is None else {
+            "viscous": spec.friction_feedforward.viscous,
+            "coulomb": spec.friction_feedforward.coulomb,
+            "offset": spec.friction_feedforward.offset,
+            "law": "b v^d(t_k) + c sign(v^d(t_k)) + f_0, added to the acceleration "
+                   "feedback's command before the clip"},
         "cascades": [{"name": c.name, "description": c.description,
                       "position_gain": c.controller.position_gain,
                       "velocity_gain": c.controller.velocity_gain,
@@ -84,8 +90,10 @@ def target_readme(spec: ControllerExport, target: str, version: str,
     notes = "".join(f"> **Note.** {note}\n\n" for note in spec.notes)
     if target == "c":
         files = (f"- `{HEADER}`, `{SOURCE}`: the move, the controllers, the logger (C99; "
-                 "no allocation, no globals but constant tables, no recursion, `math.h` "
-                 "only, for the logger's number formatting).\n")
+                 "no allocation, no globals but constant tables, no recursion; `math.h` "
+                 "for the logger's number formatting and `stddef.h` for `NULL` only; no "
+                 "MISRA C:2012 required-rule finding of cppcheck's addon, the advisory "
+                 "ones listed in cmmsd's docs/export.md).\n")
         calling = f"""```c
 #include "{HEADER}"
 
@@ -136,29 +144,36 @@ buffer of `CMMSD_LOG_ROW_CAPACITY` bytes; the text is the file's content: write 
 storage as your platform does).
 """
     else:
-        files = (f"- `{ST_FILE}`: `FB_JerkLimitedMove`, `FB_AccelerationFeedback`, "
-                 "`FB_Cascade` (IEC 61131-3 Structured Text, LREAL).\n")
+        files = (f"- `{ST_FILE}`: `FB_JerkLimitedMove`, `FB_MovePlanner`, "
+                 "`FB_AccelerationFeedback`, `FB_Cascade`, `FB_TrialLog` (IEC 61131-3 "
+                 "Structured Text, LREAL), and each as a TwinCAT 3 `.TcPOU` file.\n")
         calling = f"""```
 PROGRAM Axis
 VAR
     Move : FB_JerkLimitedMove;
     Servo : FB_AccelerationFeedback;
     StartMove : BOOL;  (* TRUE from the cycle the move begins *)
+    TaskCycleS : LREAL;  (* the task's cycle time [s], as the runtime reports it *)
 END_VAR
 (* a task of cycle time Ts = {spec.period!r} s *)
 Move(Start := StartMove);  (* its own sample count, saturating at the end: Done *)
 Servo(Reset := StartMove, ReferencePosition := Move.Position,
-      ReferenceAcceleration := Move.Acceleration, Encoder := EncoderM{
+      ReferenceAcceleration := Move.Acceleration, MoveVelocity := Move.Velocity,
+      TaskCycle := TaskCycleS,  (* the task's cycle time [s] from the runtime: checked *)
+      Encoder := EncoderM{
       ", Accelerometers := AccelerometersM" if n > 1 else ""});
-ForceCommandN := Servo.Force;  (* finite; Servo.Status: 1 start refused, 4 fault *)
+ForceCommandN := Servo.Force;  (* finite; Servo.Status: 1 start refused, 4 fault, 16 cycle *)
 END_PROGRAM
 ```
 
 `Start` and `Reset` act on their rising edges: held TRUE they do nothing more.
 
 The gains are `VAR_INPUT`s with the learned values as defaults: a new export changes the
-defaults; a running program may also set them. `FB_Cascade` is the baseline, with the
-same inputs but the accelerometers.
+defaults; a running program may also set them, and the block takes them at standstill
+(`ChangeRefused` while the reference moves; `ChangeWhileMoving := TRUE` takes them at
+once; the cascade's change is bumpless). `FB_Cascade` is the baseline, with the same
+inputs but the accelerometers and the friction feed-forward, and `ParameterSet` 1..n to
+choose an exported baseline.
 
 **Log a trial** with `FB_TrialLog`: write its `IdentityLine` and `ColumnLine` once,
 then its `Row` every cycle (each ends with its line feed; the file writing is the PLC's,

@@ -9,11 +9,12 @@ number of masses, the sampling period (exactly the code's; the task's cycle with
 1e-6 of it, in C), and every value's range. A failing check returns an error code and leaves the caller's parameters as
 they were.
 
-Layout (version 1), little-endian, IEEE 754 doubles::
+Layout (version 2: version 1's AF block without the friction terms is refused by
+version), little-endian, IEEE 754 doubles::
 
     offset  size  field
     0       8     magic "CMMSDPB1"
-    8       4     u32 layout version (1)
+    8       4     u32 layout version (2)
     12      4     u32 kind (1: acceleration feedback, 2: cascade)
     16      4     u32 number of masses N (the chain the code was exported for)
     20      4     u32 hold_samples (the supervision's)
@@ -21,7 +22,8 @@ Layout (version 1), little-endian, IEEE 754 doubles::
     32      8     f64 force limit [N] (> 0; inf allowed)
     40      8     f64 start tolerance [m] (> 0; inf allowed)
     48      32    the session's state digest (SHA-256; zeros: none)
-    80      8 n   f64 values: AF: k_1, k_2, m_1 .. m_N (n = N + 2);
+    80      8 n   f64 values: AF: k_1, k_2, m_1 .. m_N, then the friction
+                  feed-forward's b [N s/m], c [N], f_0 [N] (0 without; n = N + 5);
                   cascade: k_p, K_v, K_v / T_i, c_v, m_ff, alpha (n = 6)
     80+8n   4     u32 CRC-32 (IEEE 802.3, as zlib.crc32) of every byte before it
 
@@ -40,7 +42,7 @@ from dataclasses import dataclass
 from ..errors import ParameterError
 
 MAGIC = b"CMMSDPB1"
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
 KIND_ACCELERATION_FEEDBACK = 1
 KIND_CASCADE = 2
 HEADER = struct.Struct("<8sIIIIddd32s")  # through the digest: 80 bytes
@@ -75,7 +77,7 @@ class ParameterBlock:
 
 
 def block_size(kind: int, n_masses: int) -> int:
-    n = n_masses + 2 if kind == KIND_ACCELERATION_FEEDBACK else CASCADE_VALUES
+    n = n_masses + 5 if kind == KIND_ACCELERATION_FEEDBACK else CASCADE_VALUES
     return HEADER.size + 8 * n + 4
 
 
@@ -93,7 +95,7 @@ def encode_block(kind: int, n_masses: int, values, *, period: float, force_limit
                  start_tolerance: float, hold_samples: int, digest: str | None = None) -> bytes:
     """The bytes of one block; ``digest``: the session state's SHA-256 (hex)."""
     values = tuple(float(v) for v in values)
-    expected = n_masses + 2 if kind == KIND_ACCELERATION_FEEDBACK else CASCADE_VALUES
+    expected = (block_size(kind, n_masses) - HEADER.size - 4) // 8
     if len(values) != expected:
         raise ParameterBlockError("values", len(values), f"must be {expected} numbers", 8)
     body = HEADER.pack(MAGIC, LAYOUT_VERSION, kind, n_masses, hold_samples, period,
@@ -106,7 +108,8 @@ def af_block(spec, digest: str | None = None) -> bytes:
     """The acceleration feedback block of a :class:`~cmmsd.export.spec.ControllerExport`."""
     af = spec.acceleration_feedback
     return encode_block(KIND_ACCELERATION_FEEDBACK, spec.n_masses,
-                        (af.derivative_gain, af.proportional_gain, *af.masses),
+                        (af.derivative_gain, af.proportional_gain, *af.masses,
+                         *spec.friction_terms),
                         period=spec.period, force_limit=spec.force_limit,
                         start_tolerance=spec.supervision.start_tolerance,
                         hold_samples=spec.supervision.hold_samples, digest=digest)
@@ -159,7 +162,8 @@ def decode_block(data: bytes, *, kind: int, n_masses: int, period: float) -> Par
 
 def _values_in_range(kind: int, values) -> bool:
     if kind == KIND_ACCELERATION_FEEDBACK:
-        return all(v > 0.0 for v in values)  # k_1, k_2 and every mass
+        return all(v > 0.0 for v in values[:-3])  # k_1, k_2 and every mass; the friction
+        # terms are finite (checked above), of any sign
     kp, kv, ki, cv, mff, alpha = values
     return kp > 0.0 and kv > 0.0 and ki >= 0.0 and cv in (0.0, 1.0) and mff >= 0.0 \
         and 0.0 < alpha <= 1.0

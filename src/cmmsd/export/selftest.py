@@ -55,8 +55,12 @@ class Vector:
     float_bound: float
 
 
-def float_bound(law, trial, command: np.ndarray, period: float, v_max: float) -> float:
-    """The float error model of the module's text, for one recorded trial [N]."""
+def float_bound(law, trial, command: np.ndarray, period: float, v_max: float,
+                friction_feedforward=None) -> float:
+    """The float error model of the module's text, for one recorded trial [N]; with the
+    acceleration feedback's ``friction_feedforward`` (b, c, f_0): its terms' rounding,
+    b times the reference velocity's, and 2 |c| where the velocity's sign near zero can
+    differ between float and double."""
     eps = EPS_FLOAT
     n = command.shape[0]
     finite = np.isfinite(trial.encoder[:n])
@@ -73,8 +77,15 @@ def float_bound(law, trial, command: np.ndarray, period: float, v_max: float) ->
         accelerometer_terms = sum(
             m * float(np.max(np.abs(trial.accelerometers[:n, i]))) for i, m in
             enumerate(law.masses[1:]))
-        return (2.0 * law.proportional_gain * dx + 4.0 * law.derivative_gain * dx / period
-                + 6.0 * eps * (u_max + law.masses[0] * a_ref + accelerometer_terms))
+        bound = (2.0 * law.proportional_gain * dx + 4.0 * law.derivative_gain * dx / period
+                 + 6.0 * eps * (u_max + law.masses[0] * a_ref + accelerometer_terms))
+        if friction_feedforward is not None:
+            b, c, f0 = (abs(friction_feedforward.viscous), abs(friction_feedforward.coulomb),
+                        abs(friction_feedforward.offset))
+            v_ref = float(np.max(np.abs(trial.reference_velocity[:n])))
+            dv = eps * (4.0 * v_ref + 2.0 * a_ref * n * period)
+            bound += 6.0 * eps * (b * v_ref + c + f0) + b * dv + 2.0 * c
+        return bound
     p = law.kernel_parameters()
     kp, kv, ki, mff = p[0], p[1], p[2], p[4]
     alpha = law.filter_coefficient(period)
@@ -121,6 +132,7 @@ def reference_vectors(spec: ControllerExport, chain, *, friction, sensors, actua
     lost; ``move_samples + 500`` samples unless ``n_samples``."""
     import dataclasses
 
+    from ..control.friction_feedforward import reference_velocities
     from ..sim import simulate
 
     # the code clips at the export's limit: the recorded trial does too
@@ -134,17 +146,23 @@ def reference_vectors(spec: ControllerExport, chain, *, friction, sensors, actua
     laws += [(c.name, c.controller) for c in spec.cascades]
     delay = 1 if actuator.computation_delay else 0
     vectors = []
+    ff = spec.friction_feedforward
     for name, law in laws:
+        # the acceleration feedback's learned friction feed-forward, as the code adds it
+        feedforward = ff.force(reference_velocities(spec.segments, n, spec.period)) \
+            if name == "af" and ff is not None else None
         trial = simulate(chain, law, spec.move, n, period=spec.period, friction=friction,
                          sensors=sensors, actuator=actuator, rng=np.random.default_rng(seed),
-                         supervision=spec.supervision, encoder_dropout=dropout)
+                         supervision=spec.supervision, encoder_dropout=dropout,
+                         feedforward=feedforward)
         # with a computation delay the command of sample k is applied at k + 1
         command = np.ascontiguousarray(trial.force[delay:])
         m = command.shape[0]
         base = spec.move.move if hasattr(spec.move, "move") else spec.move
         vectors.append(Vector(name, np.ascontiguousarray(trial.encoder[:m]),
                               np.ascontiguousarray(trial.accelerometers[:m]), command,
-                              float_bound(law, trial, command, spec.period, base.v_max)))
+                              float_bound(law, trial, command, spec.period, base.v_max,
+                                          ff if name == "af" else None)))
     return vectors
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..control import AccelerationFeedback, CascadeController, Supervision
+from ..control.friction_feedforward import FrictionFeedforward
 from ..control.baselines import BASELINE_DESCRIPTIONS, BASELINES, MarginRule, baseline, \
     tune_for_margins
 from ..errors import ControlError, ParameterError
@@ -90,6 +91,9 @@ class ControllerExport:
         session_digest: the SHA-256 of the session state the controller comes from
             (hex; "" for a scenario): the logger writes it into every log it writes,
             so that ``cmmsd learn`` can tell which controller a log came from.
+        friction_feedforward: the learned friction the acceleration feedback feeds
+            forward from the move's velocity (:mod:`cmmsd.control.friction_feedforward`),
+            or None (the code's terms are 0).
     """
 
     period: float
@@ -106,6 +110,7 @@ class ControllerExport:
     supervision: Supervision = field(default_factory=Supervision.for_drive)
     prefix: str = "cmmsd_"
     session_digest: str = ""
+    friction_feedforward: FrictionFeedforward | None = None
     segments: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -137,6 +142,10 @@ class ControllerExport:
             raise ExportError("precision", self.precision, f"must be one of {PRECISIONS}")
         if not isinstance(self.supervision, Supervision):
             raise ExportError("supervision", self.supervision, "must be a Supervision")
+        if self.friction_feedforward is not None and not isinstance(
+                self.friction_feedforward, FrictionFeedforward):
+            raise ExportError("friction_feedforward", self.friction_feedforward,
+                              "must be a FrictionFeedforward or None")
         if not isinstance(self.session_digest, str) or not re.fullmatch(
                 r"(|[0-9a-f]{64})", self.session_digest):
             raise ExportError("session_digest", self.session_digest,
@@ -145,6 +154,12 @@ class ControllerExport:
             raise ExportError("prefix", self.prefix, "must be lower-case letters and digits "
                               "in up to 4 words joined and ended by '_', beginning with a "
                               "letter (axis_x_)")
+
+    @property
+    def friction_terms(self) -> tuple[float, float, float]:
+        """(b [N s/m], c [N], f_0 [N]) of the friction feed-forward; zeros without."""
+        ff = self.friction_feedforward
+        return (0.0, 0.0, 0.0) if ff is None else (ff.viscous, ff.coulomb, ff.offset)
 
     @property
     def identity(self) -> str:

@@ -385,6 +385,9 @@ _RESET = """IF Reset AND NOT ResetPrevious THEN
 {extra}    IF NOT (ABS(Encoder - ReferencePosition) <= StartTolerance) THEN
         Status := 1;  (* START_REFUSED *)
     END_IF;
+    IF NOT (TaskCycle = 0.0 OR ABS(TaskCycle - Period) <= 1.0E-6 * Period) THEN
+        Status := Status OR 17;  (* CYCLE_MISMATCH: refused, 0 N *)
+    END_IF;
 END_IF;
 ResetPrevious := Reset;
 Elapsed := Period * (1.0 + DINT_TO_LREAL(Missed));
@@ -451,11 +454,12 @@ def _declarations_after_gains(spec: ControllerExport, locals_) -> str:
     StartTolerance : LREAL := {st_real(spec.supervision.start_tolerance)};  (* [m] *)
     HoldSamples : DINT := {spec.supervision.hold_samples};
     ChangeWhileMoving : BOOL := FALSE;  (* take a change of the gains while the reference moves *)
+    TaskCycle : LREAL := 0.0;  (* the task's cycle time [s], checked at Reset against Period (within 1e-6); 0: not checked *)
 END_VAR
 VAR_OUTPUT
     Force : LREAL;  (* the command to hold over [t_k, t_k+1) [N], always finite *)
     ChangeRefused : BOOL;  (* a change of the gains waits: the reference moves *)
-    Status : DINT;  (* 1 START_REFUSED, 2 NONFINITE_INPUT, 4 FAULT_LATCHED, 8 SATURATED *)
+    Status : DINT;  (* 1 START_REFUSED, 2 NONFINITE_INPUT, 4 FAULT_LATCHED, 8 SATURATED, 16 CYCLE_MISMATCH (with 1) *)
     Error : BOOL;  (* PLCopen: the block commands 0 N (start refused, fault latched) *)
     ErrorID : DINT;  (* the Status bits while Error *)
 END_VAR
@@ -474,35 +478,55 @@ def _af_block(spec: ControllerExport) -> str:
     accelerometer_input = "" if n == 1 else (
         f"    Accelerometers : ARRAY[2..{n}] OF LREAL;  (* masses 2..N at t_k [m/s^2] *)\n")
     af_locals = AF_LOCALS + (("M", f"ARRAY[1..{n}] OF LREAL"), ("K1", "LREAL"),
-                             ("K2", "LREAL"), ("Differs", "BOOL"), ("i", "DINT"))
+                             ("K2", "LREAL"), ("Bff", "LREAL"), ("Cff", "LREAL"),
+                             ("Fff", "LREAL"), ("Direction", "LREAL"), ("Differs", "BOOL"),
+                             ("i", "DINT"))
+    viscous, coulomb, offset = spec.friction_terms
     accelerometer_sum = "" if n == 1 else f"""FOR i := 2 TO {n} DO
     Candidate := Candidate + M[i] * Accelerometers[i];
 END_FOR;
 """
     change = f"""(* the gains in use change at standstill only, as cmmsd_af_params_change *)
-Differs := (DerivativeGain <> K1) OR (ProportionalGain <> K2);
+Differs := (DerivativeGain <> K1) OR (ProportionalGain <> K2) OR (ViscousFeedforward <> Bff)
+    OR (CoulombFeedforward <> Cff) OR (OffsetFeedforward <> Fff);
 FOR i := 1 TO {n} DO
     Differs := Differs OR (Masses[i] <> M[i]);
 END_FOR;
 """ + _change_rule(["K1 := DerivativeGain;", "K2 := ProportionalGain;",
+                       "Bff := ViscousFeedforward;", "Cff := CoulombFeedforward;",
+                       "Fff := OffsetFeedforward;",
                        f"FOR i := 1 TO {n} DO", "    M[i] := Masses[i];", "END_FOR;"])
     return f"""FUNCTION_BLOCK FB_AccelerationFeedback
 (* Acceleration feedback, eq. (2): Force = m_1 a^d + k_1 (v^d - v) + k_2 (x^d - x)
-   + sum_(i>=2) m_i a_i, clipped to +-ForceLimit; v and v^d are the backward differences
-   of the encoder and of the reference. A rising edge of Reset starts it (the
+   + sum_(i>=2) m_i a_i + b w + c sign(w) + f_0 (the learned friction fed forward from
+   the move's velocity w = MoveVelocity; 0 without), clipped to +-ForceLimit; v and v^d
+   are the backward differences of the encoder and of the reference. A rising edge of Reset starts it (the
    differences start from that cycle's readings; the start check). *)
 VAR_INPUT
     Reset : BOOL;  (* a rising edge on the first cycle of a move *)
     ReferencePosition : LREAL;  (* x_1^d at t_k [m] *)
     ReferenceAcceleration : LREAL;  (* a_1^d at t_k [m/s^2] *)
+    MoveVelocity : LREAL;  (* v^d(t_k), the move's velocity [m/s]: the friction feed-forward's *)
     Encoder : LREAL;  (* motor position at t_k [m] *)
 {accelerometer_input}    Masses : ARRAY[1..{n}] OF LREAL := {_array(af.masses)};  (* [kg] *)
     DerivativeGain : LREAL := {st_real(af.derivative_gain)};  (* k_1 [N s/m] *)
     ProportionalGain : LREAL := {st_real(af.proportional_gain)};  (* k_2 [N/m] *)
+    ViscousFeedforward : LREAL := {st_real(viscous)};  (* b [N s/m] *)
+    CoulombFeedforward : LREAL := {st_real(coulomb)};  (* c [N] *)
+    OffsetFeedforward : LREAL := {st_real(offset)};  (* f_0 [N] *)
 {_declarations_after_gains(spec, af_locals)}{change}{_RESET.format(extra="")}Candidate := M[1] * ReferenceAcceleration
     + K1 * (ReferenceVelocity - Velocity)
     + K2 * (ReferencePosition - Encoder);
-{accelerometer_sum}{_SUPERVISE}{_COMMIT.format(extra="")}"""
+{accelerometer_sum}(* the friction feed-forward, b w + c sign(w) + f_0, as the C code adds it *)
+IF MoveVelocity > 0.0 THEN
+    Direction := 1.0;
+ELSIF MoveVelocity < 0.0 THEN
+    Direction := -1.0;
+ELSE
+    Direction := 0.0;
+END_IF;
+Candidate := Candidate + (Bff * MoveVelocity + Cff * Direction + Fff);
+{_SUPERVISE}{_COMMIT.format(extra="")}"""
 
 
 def _cascade_block(spec: ControllerExport) -> str:

@@ -119,6 +119,11 @@ def read_session_for_export(folder: str | os.PathLike[str]):
             0.0 < period < 1.0):
         raise ExportError("session: history[-1].period", period, "must be a sampling period "
                           "in (0, 1) s")
+    # the learned parameters (the friction terms of --friction-ff) from the checksummed
+    # state, whatever parameters.json says
+    state = session.estimator.state
+    parameters = {**parameters, "parameters": dict(zip(state.names,
+                                                       map(float, state.mean)))}
     return parameters, session.settings, float(period), session.anchor
 
 
