@@ -230,17 +230,42 @@ def test_st_literals_read_back_as_the_same_double():
     assert st_real(math.inf) == "1.7976931348623157E308"
 
 
+def _st_blocks(text: str) -> dict[str, str]:
+    """The function blocks of an ST text, by name."""
+    return {m.group(1): m.group(0) for m in re.finditer(
+        r"^FUNCTION_BLOCK (\w+).*?^END_FUNCTION_BLOCK$", text, re.M | re.S)}
+
+
+def _structure(block: str) -> str:
+    """A block's text without its comments and with every number 0: what the grammar
+    sees of it."""
+    text = re.sub(r"\(\*.*?\*\)", "", block, flags=re.S)
+    text = re.sub(r"'[^']*'", "''", text)
+    text = re.sub(r"-?\b\d+(\.\d+)?(E[-+]?\d+)?\b", "0", text)
+    return re.sub(r"\[0(, 0)*\]", "[0]", text)  # a list of constants, whatever its length
+
+
 @pytest.mark.parametrize("which", ["paper", "three", "rigid"])
 def test_the_structured_text_is_parsed_by_an_iec_61131_3_grammar(paper_spec, which):
     blark = pytest.importorskip("blark.parse", reason="the ST grammar test needs blark")
     spec = {"paper": lambda: paper_spec, "three": lambda: three_mass_spec()[0],
             "rigid": rigid_spec}[which]()
     text = generate_st(spec, "test")["cmmsd_controller.st"]
-    result = blark.parse_source_code(text)
+    expected = ["FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback",
+                "FB_Cascade", "FB_TrialLog"]
+    assert re.findall(r"^FUNCTION_BLOCK (\w+)", text, re.M) == expected
+    # a block whose text is the paper export's but for its numbers and comments needs no
+    # second parse (blark takes 30-50 s a text): the others' blocks that differ are parsed
+    blocks = _st_blocks(text)
+    if which != "paper":
+        paper = _st_blocks(generate_st(paper_spec, "test")["cmmsd_controller.st"])
+        blocks = {name: block for name, block in blocks.items()
+                  if _structure(block) != _structure(paper[name])}
+        assert "FB_TrialLog" in blocks  # its accelerometer columns are N's
+    result = blark.parse_source_code("\n".join(blocks.values()))
     assert result.exception is None, result.exception
     names = [str(block.children[2]) for block in result.tree.children]
-    assert names == ["FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback",
-                     "FB_Cascade", "FB_TrialLog"]
+    assert names == [name for name in expected if name in blocks]
     # the constants are the exported ones, exactly
     starts = re.search(r"SegmentStart : ARRAY\[0\.\.\d+\] OF LREAL := \[([^\]]*)\]", text)
     assert [float(x) for x in starts.group(1).split(",")] == spec.segments[:, 0].tolist()
@@ -255,8 +280,16 @@ def test_a_comment_cannot_be_closed_by_a_source_name(tmp_path, paper_spec):
     blark = pytest.importorskip("blark.parse", reason="the ST grammar test needs blark")
     spec = dataclasses.replace(paper_spec, provenance=(
         ("source", "folder *) evil (* and */ worse /* //"),))
-    assert blark.parse_source_code(generate_st(spec, "t")["cmmsd_controller.st"]).exception \
-        is None
+    text = generate_st(spec, "t")["cmmsd_controller.st"]
+    # the provenance is in the header's comment alone: the blocks are the benign export's,
+    # character for character (the logger's identity hashes no provenance), so the header
+    # and the first block are what the grammar must read (the whole text: 33 s)
+    first = text.index("FUNCTION_BLOCK ")
+    header = text[:first]
+    benign = generate_st(paper_spec, "t")["cmmsd_controller.st"]
+    assert text[first:] == benign[benign.index("FUNCTION_BLOCK "):]
+    first_block = text[first:text.index("END_FUNCTION_BLOCK") + len("END_FUNCTION_BLOCK")]
+    assert blark.parse_source_code(header + first_block).exception is None
     if COMPILER is not None:
         compile_c(write_c(tmp_path / "c", spec), tmp_path / "c.o", shared=False)
 

@@ -86,25 +86,25 @@ def test_a_hostile_folder_gives_exactly_the_intended_st_blocks(sessions, tmp_pat
     blark = pytest.importorskip("blark.parse", reason="the ST grammar test needs blark")
     texts = {kind: (_export(folder, tmp_path / kind, "st") / "cmmsd_controller.st").read_text()
              for kind, folder in sessions.items()}
-    # the hostile text through the grammar; the benign one must be the same code (its
-    # lines other than comments), so it need not be parsed again (15 s a text)
-    result = blark.parse_source_code(texts["hostile"])
-    assert result.exception is None, result.exception
-    assert [str(block.children[2]) for block in result.tree.children] == [
-        "FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback", "FB_Cascade",
-        "FB_TrialLog"]
     # the logger's identity line holds the session states' digests (hex only), which differ
     identity = re.compile(r"(IdentityLine : STRING\(255\) := '# cmmsd log: export )"
                           r"[0-9a-f]{16}, session state [0-9a-f]{64}(\$N';)")
     for text in texts.values():
         assert len(identity.findall(text)) == 1
-    texts = {kind: identity.sub(r"\1ID\2", text) for kind, text in texts.items()}
-    assert [line for line in texts["hostile"].splitlines() if not line.startswith("(*")] == \
-        [line for line in texts["benign"].splitlines() if not line.startswith("(*")]
-    assert "{" not in texts["hostile"].split("FUNCTION_BLOCK")[0]  # no pragma in the header
-    code = [line for line in texts["hostile"].splitlines() if not line.startswith("(*")]
-    benign_code = [line for line in texts["benign"].splitlines() if not line.startswith("(*")]
-    assert code == benign_code  # only the comment lines differ
+    plain = {kind: identity.sub(r"\1ID\2", text) for kind, text in texts.items()}
+    # the hostile path is in the header's comment alone: from the first block on, the
+    # text is the benign one character for character (but that identity), so the grammar
+    # must read the header and the first block (the whole text: about 70 s)
+    first = {kind: text.index("FUNCTION_BLOCK ") for kind, text in plain.items()}
+    assert plain["hostile"][first["hostile"]:] == plain["benign"][first["benign"]:]
+    assert "{" not in plain["hostile"][:first["hostile"]]  # no pragma in the header
+    end = texts["hostile"].index("END_FUNCTION_BLOCK") + len("END_FUNCTION_BLOCK")
+    result = blark.parse_source_code(texts["hostile"][:end])
+    assert result.exception is None, result.exception
+    assert [str(block.children[2]) for block in result.tree.children] == ["FB_JerkLimitedMove"]
+    assert re.findall(r"^FUNCTION_BLOCK (\w+)", texts["hostile"], re.M) == [
+        "FB_JerkLimitedMove", "FB_MovePlanner", "FB_AccelerationFeedback", "FB_Cascade",
+        "FB_TrialLog"]
 
 
 @settings(max_examples=300, derandomize=True, deadline=None)

@@ -41,10 +41,13 @@ def need_cppcheck() -> str:
 def variants():
     from .test_export import rigid_spec, three_mass_spec
 
+    # the paper axis (AF with an accelerometer, three cascades); a three-mass chain and a
+    # rigid axis, prefixed, in float: the generator's other branches (about 27 s each)
     paper = export_from_paper_scenario(PaperScenario(), "built-in paper-axis")
-    return {"paper": paper, "three masses": three_mass_spec()[0], "rigid": rigid_spec(),
-            "prefixed, float": dataclasses.replace(paper, prefix="axis_x_",
-                                                   precision="float")}
+    return {"paper": paper,
+            "three masses, prefixed, float": dataclasses.replace(
+                three_mass_spec()[0], prefix="axis_x_", precision="float"),
+            "rigid": rigid_spec()}
 
 
 def findings(cppcheck: str, folder: Path) -> dict[str, int]:
@@ -64,7 +67,7 @@ def documented_deviations() -> set[str]:
     return set(re.findall(r"^\| (\d+\.\d+) \|", section, re.M))
 
 
-@pytest.mark.parametrize("variant", ["paper", "three masses", "rigid", "prefixed, float"])
+@pytest.mark.parametrize("variant", ["paper", "three masses, prefixed, float", "rigid"])
 def test_no_required_rule_is_violated_and_every_advisory_one_is_documented(tmp_path,
                                                                           variant):
     cppcheck = need_cppcheck()

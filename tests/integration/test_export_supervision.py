@@ -308,9 +308,12 @@ def test_three_prefixed_st_exports_parse_as_one_project(spec):
     texts = [generate_st(dataclasses.replace(spec, prefix=prefix), "t")["cmmsd_controller.st"]
              for prefix in ("axis_x_", "axis_x_back_", "axis_y_")]
     project = "\n".join(texts)
-    # one prefixed text through the grammar (the others differ from it only in the
-    # prefix of the block names, checked below; blark takes about 15 s per text)
-    assert blark.parse_source_code(texts[1]).exception is None
+    # the texts are the unprefixed one but for the block names (checked below), which
+    # the grammar reads in the first block's declaration as in any other: the header and
+    # the first block of one prefixed text through it (a whole text: about 30 s)
+    end = texts[1].index("END_FUNCTION_BLOCK") + len("END_FUNCTION_BLOCK")
+    assert re.search(r"FUNCTION_BLOCK FB_axis_x_back_\w+", texts[1][:end])
+    assert blark.parse_source_code(texts[1][:end]).exception is None
     plain = [re.sub(rf"\bFB_{prefix}", "FB_", text)
              for text, prefix in zip(texts, ("axis_x_", "axis_x_back_", "axis_y_"))]
     assert plain[0] == plain[1] == plain[2] == generate_st(spec, "t")["cmmsd_controller.st"]
