@@ -138,6 +138,10 @@ MUTANTS = (
            "                                         : (cmmsd_real)0)\n        + params->offset_feedforward;",
            "                                         : (cmmsd_real)0);",
            ("tests/integration/test_friction_feedforward.py",)),
+    Mutant("a file's axis is any x/y/z token of its name", "io/vibration.py",
+           "    klipper = KLIPPER_NAME.findall(stem)",
+           "    klipper = re.findall(r\"(?:^|[_\\-.])(x|y|z)(?=[_\\-.]|$)\", stem)[:1]",
+           ("tests/unit/test_vibration_reader.py",)),
     Mutant("the export's session settings keep the 100 Hz low-pass", "export/documents.py",
            "SESSION_CUTOFF = 25.0", "SESSION_CUTOFF = 100.0",
            ("tests/integration/test_export_sessions.py::"

@@ -124,6 +124,22 @@ def test_klipper_psd_tables_are_averaged_and_calibrated(tmp_path):
     assert summary["settings"]["ei_definition"] == "klipper"
     assert summary["klipper"]["shaper_type"] in ("zv", "mzv", "zvd", "ei", "2hump_ei",
                                                  "3hump_ei")
+    config = (tmp_path / "out" / "klipper.cfg").read_text()
+    assert f"shaper_type_x: {summary['klipper']['shaper_type']}" in config
+    # the same tables measured on z (Klipper's name; a user's "_Y_" before it does not
+    # decide): no key written for an axis Klipper cannot shape
+    z_paths = []
+    for i, path in enumerate(paths):
+        table = np.loadtxt(path, delimiter=",", skiprows=1)[:, :5]
+        table[:, 3], table[:, 1] = table[:, 1], 0.0  # the power on z, none on x
+        z_paths.append(tmp_path / f"belts_Y_calibration_data_z_{i}.csv")
+        np.savetxt(z_paths[-1], table, delimiter=",", header="freq,psd_x,psd_y,psd_z,psd_xyz",
+                   comments="")
+    result = cmmsd("calibrate", *z_paths, "--out", tmp_path / "z", "--ei-definition",
+                   "klipper")
+    assert result.returncode == 0, result.stderr
+    config = (tmp_path / "z" / "klipper.cfg").read_text()
+    assert "z axis" in config and "shaper_type" not in config
 
 
 @needs_shared_data

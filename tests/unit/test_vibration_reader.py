@@ -1,6 +1,8 @@
 """The one vibration reader: every layout it recognises, written here by the tests
 themselves (Klipper's raw and PSD CSV included), and the errors of bad files."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.io
@@ -211,3 +213,35 @@ def test_period_from_time_accepts_jitter_below_a_quarter_period():
     jitter = np.random.default_rng(4).uniform(-0.2, 0.2, t.size) * 1e-3
     assert period_from_time(__import__("pathlib").Path("x"), t + jitter) == pytest.approx(
         1e-3, rel=1e-3)
+
+
+@pytest.mark.parametrize("name, axis", [
+    ("resonances_x_20230101_1200", "x"), ("raw_data_y_a", "y"),
+    ("calibration_data_z_20240101", "z"),
+    # the user's words before Klipper's name do not decide (issue 23, item 8)
+    ("Tighter_Z_Belts_resonances_x_20230101", "x"), ("Tighter_Z_Belts_resonances_y_2", "y"),
+    ("printer-a.x.psd", "x"), ("x_axis", "x"),
+    ("z_belt_x_test", None), ("resonances", None), ("box_sweep", None),
+    ("resonances_x_then_resonances_y", None)])
+def test_the_axis_comes_from_klipper_s_name_never_from_a_loose_token(name, axis):
+    from cmmsd.io.vibration import axis_from_name
+
+    assert axis_from_name(Path(f"{name}.csv")) == axis
+
+
+def test_x_and_y_files_of_one_printer_read_their_own_axes(tmp_path):
+    """Klipper PSD tables named by the user with a Z in front: each file its own axis."""
+    rows = "freq,psd_x,psd_y,psd_z,psd_xyz\n" + "".join(
+        f"{f},{1.0 + f},{2.0 + f},{3.0 + f},{6.0 + 3 * f}\n" for f in range(5, 200, 5))
+    read = {}
+    for axis in ("x", "y"):
+        path = tmp_path / f"Tighter_Z_Belts_resonances_{axis}_20230101.csv"
+        path.write_text(rows)
+        read[axis] = read_vibration(path)
+    assert read["x"].axis == "x" and read["y"].axis == "y"
+    assert read["x"].spectrum.power[0] != read["y"].spectrum.power[0]
+    ambiguous = tmp_path / "z_belt_x_test.csv"
+    ambiguous.write_text(rows)
+    with pytest.raises(VibrationFormatError, match="--axis"):
+        read_vibration(ambiguous)
+    assert read_vibration(ambiguous, axis="x").axis == "x"

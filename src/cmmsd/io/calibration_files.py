@@ -71,9 +71,14 @@ def calibration_summary(calibration: Calibration, sources: list[str], notes: lis
 def klipper_section(calibration: Calibration, axis: str | None) -> str:
     """Klipper's ``[input_shaper]`` section for the axis (x when not known)."""
     choice = klipper_choice(calibration)
-    axis = axis if axis in ("x", "y") else "x"
     rec = calibration.recommended
     lines = ["# written by cmmsd calibrate", "[input_shaper]"]
+    if axis == "z":  # Klipper shapes the x and y axes only: no key may claim another axis
+        return "\n".join(lines + [
+            "# the files measured the z axis, which Klipper's [input_shaper] does not shape:",
+            "# nothing to load here (the recommendation is in calibration.json and "
+            "shaper.toml)"]) + "\n"
+    axis = axis if axis in ("x", "y") else "x"
     if choice is None:
         return "\n".join(lines + ["# no Klipper shaper family was tried"]) + "\n"
     if choice is not rec:

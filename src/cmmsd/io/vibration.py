@@ -158,16 +158,31 @@ def period_from_time(path: Path, time: np.ndarray, period: float | None = None,
     return step
 
 
-def _axis_from_name(path: Path) -> str | None:
-    match = re.search(r"(?:^|[_\-.])(x|y|z)(?:[_\-.]|$)", path.stem.lower())
-    return match.group(1) if match else None
+# the names Klipper gives its files: <kind>_<axis>_<suffix>.csv (TEST_RESONANCES,
+# ACCELEROMETER_MEASURE, SHAPER_CALIBRATE); a user's own words may precede them
+# ("Tighter_Z_Belts_resonances_x_...")
+KLIPPER_NAME = re.compile(r"(?:^|[_\-.])(?:resonances|raw_data|calibration_data)_(x|y|z)"
+                          r"(?:[_\-.]|$)")
+
+
+def axis_from_name(path: Path) -> str | None:
+    """The axis a file's name gives: the token after Klipper's own prefix (``resonances_``,
+    ``raw_data_``, ``calibration_data_``) wherever it stands; else the one x/y/z token of
+    the name; None where there is none, or several that disagree (then --axis decides)."""
+    stem = path.stem.lower()
+    klipper = KLIPPER_NAME.findall(stem)
+    if klipper:
+        return klipper[-1] if len(set(klipper)) == 1 else None
+    tokens = set(re.findall(r"(?:^|[_\-.])(x|y|z)(?=[_\-.]|$)", stem))
+    return tokens.pop() if len(tokens) == 1 else None
 
 
 def _pick_axis(path: Path, axis: str | None, header: list[str], prefix: str) -> str:
-    chosen = axis or _axis_from_name(path)
+    chosen = axis or axis_from_name(path)
     if chosen is None:
         raise _fail(path, "no axis", f"the file holds {', '.join(h for h in header if h.startswith(prefix))}"
-                    ": give --axis x, y or z (the file's name does not say)")
+                    ": give --axis x, y or z (the file's name names no axis, or several: "
+                    "Klipper names its files resonances_<axis>_..., raw_data_<axis>_...)")
     if chosen not in AXES or f"{prefix}{chosen}" not in header:
         raise _fail(path, f"--axis {chosen}", f"must be one of the file's columns "
                     f"{[h[len(prefix):] for h in header if h.startswith(prefix)]}")
