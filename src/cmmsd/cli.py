@@ -1026,7 +1026,9 @@ VIBRATION_FORMATS = (
 def _vibration_options(parser) -> None:
     parser.add_argument("logs", nargs="+", help="accelerometer records or PSD tables")
     parser.add_argument("--axis", choices=["x", "y", "z", "xyz"], default=None,
-                        help="axis of Klipper's files (default: from Klipper's file name, resonances_<axis>_, raw_data_<axis>_ or calibration_data_<axis>_, or the name's one x/y/z token; refused where the name names several)")
+                        help="axis of Klipper's files (default: from Klipper's file name, "
+                             "resonances_<axis>_, raw_data_<axis>_ or calibration_data_<axis>_,"
+                             " or the name's one x/y/z token; refused where it names several)")
     parser.add_argument("--period", type=float, default=None,
                         help="sampling period [s] of a file without a time column")
     parser.add_argument("--column", default=None,
