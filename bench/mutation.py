@@ -142,6 +142,10 @@ MUTANTS = (
            "    klipper = KLIPPER_NAME.findall(stem)",
            "    klipper = re.findall(r\"(?:^|[_\\-.])(x|y|z)(?=[_\\-.]|$)\", stem)[:1]",
            ("tests/unit/test_vibration_reader.py",)),
+    Mutant("SHAPER_CALIBRATE's table is read as a raw PSD", "io/vibration.py",
+           "        if any(SHAPER_COLUMN.fullmatch(h) for h in header[5:]):",
+           "        if False:",
+           ("tests/unit/test_vibration_reader.py",)),
     Mutant("the export's session settings keep the 100 Hz low-pass", "export/documents.py",
            "SESSION_CUTOFF = 25.0", "SESSION_CUTOFF = 100.0",
            ("tests/integration/test_export_sessions.py::"

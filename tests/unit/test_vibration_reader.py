@@ -34,9 +34,19 @@ def write_klipper_raw(path, t, x, y=None, z=None, jitter=0.0, seed=0):
     return path
 
 
-def write_klipper_psd(path, frequencies, psd_x, psd_y=None, extra_columns=True):
+def write_klipper_psd(path, frequencies, psd_x, psd_y=None, extra_columns=True,
+                      normalisation="older"):
+    """A Klipper PSD table; with ``extra_columns`` SHAPER_CALIBRATE's, whose power Klipper
+    normalises by the frequency (its older or its newer way) before writing it."""
     psd_y = np.zeros_like(psd_x) if psd_y is None else psd_y
     psd_z = np.zeros_like(psd_x)
+    if extra_columns:
+        f = np.asarray(frequencies, dtype=float)
+        if normalisation == "older":
+            gain = np.where(f < 5.0, 0.0, 1.0 / (f + 0.1))
+        else:
+            gain = np.tanh(0.1 * f) / (f + 0.1)
+        psd_x, psd_y = psd_x * gain, psd_y * gain
     header = "freq,psd_x,psd_y,psd_z,psd_xyz" + (",mzv(53.8),ei(64.2)" if extra_columns else "")
     with open(path, "w") as handle:
         handle.write(header + "\n")
@@ -85,7 +95,8 @@ def test_klipper_raw_csv_without_an_axis_in_its_name_asks_for_one(tmp_path):
 def test_klipper_psd_csv_is_read_as_a_spectrum(tmp_path):
     t, x = ringing()
     f, p = scipy.signal.welch(x, fs=RATE, nperseg=2048)
-    path = write_klipper_psd(tmp_path / "calibration_data_x_20261218.csv", f, p)
+    path = write_klipper_psd(tmp_path / "resonances_x_20261218.csv", f, p,
+                             extra_columns=False)
     record = read_vibration(path)
     assert record.layout == "klipper-psd" and record.signal is None
     spectrum = record.spectrum
@@ -94,6 +105,21 @@ def test_klipper_psd_csv_is_read_as_a_spectrum(tmp_path):
     np.testing.assert_allclose(spectrum.power, p[1:] * 1e-6, rtol=1e-5)  # (mm/s^2)^2/Hz
     total = read_vibration(path, axis="xyz")
     np.testing.assert_allclose(total.spectrum.power, p[1:] * 1e-6, rtol=1e-5)
+
+
+@pytest.mark.parametrize("normalisation", ["older", "newer"])
+def test_shaper_calibrate_s_output_is_read_as_the_psd_it_normalised(tmp_path, normalisation):
+    """calibration_data_*.csv (shaper columns after psd_xyz): Klipper divided its power by
+    the frequency; read back as the PSD it came from, not as a PSD (issue 23, item 9)."""
+    t, x = ringing()
+    f, p = scipy.signal.welch(x, fs=RATE, nperseg=2048)
+    path = write_klipper_psd(tmp_path / f"calibration_data_x_{normalisation}.csv", f, p,
+                             normalisation=normalisation)
+    record = read_vibration(path)
+    kept = f >= 5.0 if normalisation == "older" else f > 0
+    np.testing.assert_allclose(record.spectrum.frequencies, f[kept], rtol=1e-6)
+    np.testing.assert_allclose(record.spectrum.power, p[kept] * 1e-6, rtol=1e-4)
+    assert any("SHAPER_CALIBRATE" in note and normalisation in note for note in record.notes)
 
 
 def test_a_cmmsd_csv_export_gives_the_accelerometer_over_the_force(tmp_path):

@@ -18,6 +18,9 @@ layout             how it is recognised                        acceleration unit
                    variable and ``period``
 =================  ==========================================  =========================
 
+A ``klipper-psd`` table with shaper columns after ``psd_xyz`` (``mzv(53.8)``, ...) is
+SHAPER_CALIBRATE's output, whose power Klipper divided by the frequency: that
+normalisation is undone (and the notes say which of Klipper's two versions it was).
 ``scale`` overrides the assumed unit (the factor to m/s^2). A time column gives the
 period: the timestamps must lie on a uniform grid (no sample further than a quarter of a
 period from it; Klipper's timestamps jitter by less) and agree with ``period`` if given.
@@ -177,6 +180,29 @@ def axis_from_name(path: Path) -> str | None:
     return tokens.pop() if len(tokens) == 1 else None
 
 
+# a column of a shaper's response that Klipper's SHAPER_CALIBRATE appends ("mzv(53.8)")
+SHAPER_COLUMN = re.compile(r"[a-z0-9_]+\(\d+(\.\d+)?\)")
+KLIPPER_MIN_FREQ = 5.0  # [Hz] below which Klipper's calibration treats the PSD as noise
+
+
+def _undo_shaper_calibrate(frequencies, power, keep):
+    """The PSD before SHAPER_CALIBRATE's normalisation (its saved table is divided by the
+    frequency, for the shaper's score). Two versions of Klipper normalise differently:
+    the older divides by f + 0.1 Hz and zeroes the bins below 5 Hz; the newer multiplies
+    by tanh(0.1 f) / (f + 0.1) and zeroes nothing. Zeroed bins below 5 Hz tell which;
+    those bins are left out (no power survived there)."""
+    low = keep & (frequencies < KLIPPER_MIN_FREQ)
+    if np.any(low) and np.all(power[low] == 0.0):
+        return (power * (frequencies + 0.1), keep & (frequencies >= KLIPPER_MIN_FREQ),
+                "its power x (f + 0.1 Hz) to undo the older normalisation (bins below 5 Hz "
+                "zeroed: left out)")
+    gain = np.tanh(0.5 / KLIPPER_MIN_FREQ * frequencies) / (frequencies + 0.1)
+    usable = keep & (gain > 0.0)
+    restored = np.where(usable, power / np.where(usable, gain, 1.0), 0.0)
+    return (restored, usable, "its power / (tanh(0.1 f) / (f + 0.1 Hz)) to undo the newer "
+            "normalisation")
+
+
 def _pick_axis(path: Path, axis: str | None, header: list[str], prefix: str) -> str:
     chosen = axis or axis_from_name(path)
     if chosen is None:
@@ -267,6 +293,10 @@ def read_vibration(path: str | os.PathLike[str], *, axis: str | None = None,
         frequencies = values[:, 0]
         power = values[:, header.index(f"psd_{chosen}")] * factor ** 2
         keep = frequencies > 0
+        if any(SHAPER_COLUMN.fullmatch(h) for h in header[5:]):
+            power, keep, how = _undo_shaper_calibrate(frequencies, power, keep)
+            notes.append(f"Klipper SHAPER_CALIBRATE output (shaper columns "
+                         f"{', '.join(header[5:])}): {how}")
         try:
             spectrum = MeasuredSpectrum(frequencies[keep], power[keep], "psd",
                                         source=str(path))
