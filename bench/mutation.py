@@ -146,6 +146,12 @@ MUTANTS = (
            "        if any(SHAPER_COLUMN.fullmatch(h) for h in header[5:]):",
            "        if False:",
            ("tests/unit/test_vibration_reader.py",)),
+    Mutant("klipper.cfg takes the Klipper shaper with the least vibration", "io/calibration_files.py",
+           "    return select((c for c in calibration.candidates if c.name in KLIPPER_FAMILIES),\n"
+           "                  calibration.settings.vibration_margin)",
+           "    return min((c for c in calibration.candidates if c.name in KLIPPER_FAMILIES),\n"
+           "               key=lambda c: c.remaining_vibration)",
+           ("tests/unit/test_klipper_snippet.py",)),
     Mutant("the export's session settings keep the 100 Hz low-pass", "export/documents.py",
            "SESSION_CUTOFF = 25.0", "SESSION_CUTOFF = 100.0",
            ("tests/integration/test_export_sessions.py::"

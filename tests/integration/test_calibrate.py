@@ -100,6 +100,24 @@ def test_a_printer_like_axis_gets_a_shaper_that_an_independent_simulation_confir
         assert (out / name).stat().st_size > 0
     klipper = (out / "klipper.cfg").read_text()
     assert "[input_shaper]" in klipper and "shaper_freq_x:" in klipper
+    # the Klipper snippet: the recommendation, or the recommendation's rule among
+    # Klipper's families (issue 23, item 3), said so with both costs; max_accel advice
+    families = [c for c in summary["candidates"]
+                if c["name"] in ("zv", "mzv", "zvd", "ei", "2hump_ei", "3hump_ei")]
+    least = min(c["remaining_vibration"] for c in families)
+    margin = summary["settings"]["vibration_margin"]
+    expected = summary["recommended"] if summary["recommended"] in families else min(
+        (c for c in families if c["remaining_vibration"] <= least + margin),
+        key=lambda c: (c["reference_move_time_s"], c["smoothing_m"]))
+    assert f"shaper_type_x: {expected['name']}" in klipper
+    assert summary["klipper"]["shaper_type"] == expected["name"]
+    assert summary["klipper"]["is_the_recommendation"] == (expected is summary["recommended"])
+    if expected is not summary["recommended"]:
+        assert "NOT the recommendation" in klipper and "#   written:" in klipper
+    accel = 1.2e-4 / (expected["smoothing_m"] / summary["settings"]["reference_move"][
+        "acceleration_m_s2"])
+    assert f"at most {1e3 * accel:.0f} mm/s^2" in klipper
+    assert summary["klipper"]["max_accel_mm_s2"] == pytest.approx(1e3 * accel, rel=1e-12)
     assert f'kind = "{recommended}"' in (out / "shaper.toml").read_text()
     # every candidate's cost is stated against the physical limit
     for c in summary["candidates"]:

@@ -258,6 +258,18 @@ def _scaled(unit: Shaper, frequency: float, name: str) -> Shaper:
     return Shaper(unit.amplitudes, tuple(t / frequency for t in unit.times), name)
 
 
+def select(candidates, vibration_margin: float):
+    """The recommendation's rule, over any set of candidates: of those whose remaining
+    vibration is within ``vibration_margin`` of the set's least, the one with the
+    shortest reference move (ties: the least smoothing). None for an empty set."""
+    candidates = list(candidates)
+    if not candidates:
+        return None
+    least = min(c.remaining_vibration for c in candidates)
+    close = [c for c in candidates if c.remaining_vibration <= least + vibration_margin]
+    return min(close, key=lambda c: (c.reference_move_time, c.smoothing))
+
+
 def _smoothing(shaper: Shaper | None, ramp: float, acceleration: float) -> float:
     if shaper is None:
         return acceleration * ramp * ramp / 24.0
@@ -340,7 +352,7 @@ def calibrate(spectrum: MeasuredSpectrum, fit: ModeFit,
             shaper=shaper))
     least = min(c.remaining_vibration for c in candidates)
     close = [c for c in candidates if c.remaining_vibration <= least + settings.vibration_margin]
-    chosen = min(close, key=lambda c: (c.reference_move_time, c.smoothing))
+    chosen = select(candidates, settings.vibration_margin)
     best_vibration = min(candidates, key=lambda c: c.remaining_vibration)
     reason = (f"{chosen.name} at {chosen.frequency:.4g} Hz leaves {100 * chosen.remaining_vibration:.2f} % "
               f"of the vibration at the worst damping of {low:.3g}-{high:.3g}; "

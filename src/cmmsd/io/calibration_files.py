@@ -19,6 +19,8 @@ Fractions are fractions (0.05 is 5 %), times in s, frequencies in Hz, SI through
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 
 from ..calibration import KLIPPER_FAMILIES, Calibration
@@ -28,14 +30,43 @@ from .results import json_text, software_versions
 SCHEMA = "cmmsd-calibration/1"
 
 
+# Klipper's SHAPER_CALIBRATE advises max_accel for at most this smoothing [m]
+KLIPPER_MAX_SMOOTHING = 1.2e-4
+
+
 def klipper_choice(calibration: Calibration):
     """The candidate Klipper can run: the recommendation if it is one of Klipper's
-    families, else the Klipper family with the least remaining vibration."""
+    families, else the one the recommendation's own rule picks among Klipper's families
+    (:func:`cmmsd.calibration.recommend.select`: the same vibration margin, then the
+    shortest reference move), not the one with the least vibration whatever it costs."""
+    from ..calibration.recommend import select
+
     rec = calibration.recommended
     if rec.name in KLIPPER_FAMILIES:
         return rec
-    usable = [c for c in calibration.candidates if c.name in KLIPPER_FAMILIES]
-    return min(usable, key=lambda c: c.remaining_vibration) if usable else None
+    return select((c for c in calibration.candidates if c.name in KLIPPER_FAMILIES),
+                  calibration.settings.vibration_margin)
+
+
+def max_acceleration(candidate, calibration: Calibration,
+                     smoothing: float = KLIPPER_MAX_SMOOTHING) -> float:
+    """The largest acceleration [m/s^2] at which ``candidate`` smooths the path by at most
+    ``smoothing`` [m], by cmmsd's measure (the lag beyond the delay, a Var(t) / 2: linear
+    in the acceleration)."""
+    per_unit = candidate.smoothing / calibration.settings.reference.acceleration
+    return smoothing / per_unit if per_unit > 0 else float("inf")
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _cost(candidate, calibration: Calibration) -> str:
+    return (f"{candidate.name} at {candidate.frequency:.1f} Hz: "
+            f"{100 * candidate.remaining_vibration:.2f} % remaining vibration, "
+            f"{1e3 * candidate.smoothing:.3g} mm smoothing at "
+            f"{calibration.settings.reference.acceleration:g} m/s^2, "
+            f"{1e3 * candidate.time_lost:.3g} ms lost on the reference move")
 
 
 def calibration_summary(calibration: Calibration, sources: list[str], notes: list[str]) -> dict:
@@ -64,7 +95,12 @@ def calibration_summary(calibration: Calibration, sources: list[str], notes: lis
         "reason": calibration.reason,
         "klipper": None if klipper is None else {
             "shaper_type": klipper.name, "shaper_freq": round(klipper.frequency, 1),
-            "damping_ratio": round(calibration.design_damping, 4)},
+            "damping_ratio": round(calibration.design_damping, 4),
+            "is_the_recommendation": klipper is calibration.recommended,
+            "rule": "the recommendation if Klipper has its family, else the recommendation's "
+                    "rule among Klipper's families",
+            "max_accel_mm_s2": _finite(1e3 * max_acceleration(klipper, calibration)),
+            "max_accel_smoothing_mm": 1e3 * KLIPPER_MAX_SMOOTHING},
     }
 
 
@@ -82,13 +118,22 @@ def klipper_section(calibration: Calibration, axis: str | None) -> str:
     if choice is None:
         return "\n".join(lines + ["# no Klipper shaper family was tried"]) + "\n"
     if choice is not rec:
-        lines.append(f"# cmmsd recommends {rec.name} at {rec.frequency:.1f} Hz, which Klipper "
-                     f"does not have; its best family here is {choice.name}")
+        lines += [f"# NOT the recommendation: cmmsd recommends {rec.name}, which Klipper does "
+                  "not have; by the same rule among Klipper's families this is "
+                  f"{choice.name}. They differ by:",
+                  f"#   recommended: {_cost(rec, calibration)}",
+                  f"#   written:     {_cost(choice, calibration)}"]
     if calibration.settings.ei_definition != "klipper" and "ei" in choice.name:
         lines.append("# cmmsd's EI was tuned with its humps re-solved to the tolerance; "
                      "Klipper's EI keeps them lower (use --ei-definition klipper to compare)")
     lines += [f"shaper_type_{axis}: {choice.name}", f"shaper_freq_{axis}: {choice.frequency:.1f}",
               f"damping_ratio_{axis}: {calibration.design_damping:.3f}"]
+    accel = max_acceleration(choice, calibration)
+    if math.isfinite(accel):
+        lines += [f"# [printer] max_accel advice for the {axis} axis: at most "
+                  f"{1e3 * accel:.0f} mm/s^2 keeps this shaper's smoothing under "
+                  f"{1e3 * KLIPPER_MAX_SMOOTHING:g} mm (cmmsd's measure, a Var(t) / 2; "
+                  "Klipper's own adds the square corner velocity and differs)"]
     return "\n".join(lines) + "\n"
 
 

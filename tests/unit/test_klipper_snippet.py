@@ -1,0 +1,57 @@
+"""klipper.cfg when the recommendation is not a Klipper shaper (issue 23, item 3): the
+recommendation's own rule among Klipper's families, never the least vibration whatever
+it costs, both costs stated, and max_accel advice."""
+
+from __future__ import annotations
+
+import re
+from types import SimpleNamespace
+
+import pytest
+
+from cmmsd.calibration.recommend import Candidate, CalibrationSettings
+from cmmsd.io.calibration_files import klipper_choice, klipper_section
+
+
+def candidate(name, vibration, move_time, smoothing, frequency=50.0):
+    return Candidate(name=name, frequency=frequency, design_damping=0.1,
+                     remaining_vibration=vibration, remaining_at_design=vibration,
+                     duration=0.02, smoothing=smoothing,
+                     max_acceleration_for_smoothing=1e-4 / (smoothing / 5.0),
+                     reference_move_time=move_time, time_lost=move_time - 0.2)
+
+
+def calibration(candidates, recommended):
+    return SimpleNamespace(candidates=tuple(candidates), recommended=recommended,
+                           settings=CalibrationSettings(), design_damping=0.1)
+
+
+def test_a_jerk_recommendation_writes_the_rule_s_klipper_choice_with_both_costs():
+    jerk = candidate("jerk", 0.010, 0.230, 4e-4, frequency=20.0)
+    ei3 = candidate("3hump_ei", 0.011, 0.300, 3e-4)  # the least vibration of Klipper's
+    mzv = candidate("mzv", 0.014, 0.240, 5e-5)       # within the 0.5-point margin, faster
+    zv = candidate("zv", 0.080, 0.210, 2e-5)         # fastest, but far outside the margin
+    cal = calibration([jerk, ei3, mzv, zv], jerk)
+    assert klipper_choice(cal) is mzv  # not 3hump_ei (least vibration), not zv (fastest)
+    text = klipper_section(cal, "y")
+    assert "shaper_type_y: mzv" in text and "shaper_freq_y: 50.0" in text
+    assert "NOT the recommendation" in text
+    assert re.search(r"recommended: jerk at 20\.0 Hz: 1\.00 % .* 0\.4 mm smoothing", text)
+    assert re.search(r"written: +mzv at 50\.0 Hz: 1\.40 % .* 0\.05 mm smoothing", text)
+    # max_accel: 0.12 mm of smoothing at the reference's 5 m/s^2 scaled: 5 * 0.12 / 0.05
+    assert "at most 12000 mm/s^2" in text
+
+
+def test_a_klipper_recommendation_is_written_as_it_is():
+    mzv = candidate("mzv", 0.014, 0.240, 5e-5)
+    cal = calibration([mzv, candidate("ei", 0.012, 0.26, 8e-5)], mzv)
+    text = klipper_section(cal, "x")
+    assert klipper_choice(cal) is mzv and "NOT the recommendation" not in text
+    assert "shaper_type_x: mzv" in text
+
+
+@pytest.mark.parametrize("axis", ["z"])
+def test_no_key_is_written_for_an_axis_klipper_cannot_shape(axis):
+    mzv = candidate("mzv", 0.014, 0.240, 5e-5)
+    text = klipper_section(calibration([mzv], mzv), axis)
+    assert "shaper_type" not in text and "z axis" in text
