@@ -152,6 +152,11 @@ MUTANTS = (
            "    return min((c for c in calibration.candidates if c.name in KLIPPER_FAMILIES),\n"
            "               key=lambda c: c.remaining_vibration)",
            ("tests/unit/test_klipper_snippet.py",)),
+    Mutant("an unresolved damping designs from 0 to its bound", "calibration/recommend.py",
+           "            lows.append(DEFAULT_DAMPING_RANGE[0])\n"
+           "            highs.append(DEFAULT_DAMPING_RANGE[1])",
+           "            lows.append(0.0)\n            highs.append(mode.damping_bound)",
+           ("tests/unit/test_klipper_snippet.py",)),
     Mutant("the export's session settings keep the 100 Hz low-pass", "export/documents.py",
            "SESSION_CUTOFF = 25.0", "SESSION_CUTOFF = 100.0",
            ("tests/integration/test_export_sessions.py::"

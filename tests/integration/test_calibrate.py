@@ -175,7 +175,9 @@ def test_the_daisy_arm_gives_its_two_modes_with_default_options(tmp_path):
     # 1024 samples cannot resolve these dampings: said, not guessed
     for mode in summary["modes"]:
         assert mode["damping"] is None and mode["damping_reason"]
-    assert summary["damping_range_source"].startswith(("identified", "default"))
+    # unresolved dampings design over the stated default range, not 0 to their bounds
+    assert summary["damping_range_source"].startswith("default 0.01-0.15")
+    assert summary["damping_range"] == [0.01, 0.15]
 
 
 @needs_shared_data

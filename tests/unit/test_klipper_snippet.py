@@ -55,3 +55,23 @@ def test_no_key_is_written_for_an_axis_klipper_cannot_shape(axis):
     mzv = candidate("mzv", 0.014, 0.240, 5e-5)
     text = klipper_section(calibration([mzv], mzv), axis)
     assert "shaper_type" not in text and "z axis" in text
+
+
+def test_an_unresolved_damping_designs_over_the_default_range_not_its_bound():
+    """Issue 23, build item 2: a mode whose damping the data cannot resolve gets the
+    stated default range, never 0 to the resolution's bound (0.216 here)."""
+    from cmmsd.calibration.recommend import DEFAULT_DAMPING_RANGE, _damping_range
+
+    resolved = SimpleNamespace(damping=0.05, damping_std=0.005, damping_bound=None)
+    unresolved = SimpleNamespace(damping=None, damping_std=None, damping_bound=0.216)
+    settings = CalibrationSettings()
+    (low, high), source = _damping_range(SimpleNamespace(modes=[resolved, unresolved]),
+                                         settings)
+    assert (low, high) == (0.01, 0.15) and "not the resolution's bound" in source
+    (low, high), _ = _damping_range(SimpleNamespace(modes=[resolved]), settings)
+    assert (low, high) == pytest.approx((0.04, 0.06))
+    assert _damping_range(SimpleNamespace(modes=[unresolved]), settings)[0] == \
+        DEFAULT_DAMPING_RANGE
+    given = CalibrationSettings(damping_range=(0.075, 0.15))
+    assert _damping_range(SimpleNamespace(modes=[unresolved]), given) == (
+        (0.075, 0.15), "given")

@@ -193,18 +193,23 @@ class Calibration:
 def _damping_range(fit: ModeFit, settings: CalibrationSettings) -> tuple[tuple[float, float], str]:
     if settings.damping_range is not None:
         return tuple(map(float, settings.damping_range)), "given"
+    # an unresolved damping says the data cannot tell it, not that it may lie anywhere up
+    # to the resolution's bound (issue 23): such a mode gets the stated default range
     lows, highs = [], []
     for mode in fit.modes:
         if mode.damping is not None:
             lows.append(max(0.0, mode.damping - 2 * mode.damping_std))
             highs.append(mode.damping + 2 * mode.damping_std)
         else:
-            lows.append(0.0)
-            highs.append(mode.damping_bound)
-    if not fit.modes or all(m.damping is None for m in fit.modes) and max(highs) > MAX_DAMPING:
-        return DEFAULT_DAMPING_RANGE, "default (no mode's damping is resolved)"
+            lows.append(DEFAULT_DAMPING_RANGE[0])
+            highs.append(DEFAULT_DAMPING_RANGE[1])
+    default = f"default {DEFAULT_DAMPING_RANGE[0]:g}-{DEFAULT_DAMPING_RANGE[1]:g}"
+    if not fit.modes or all(m.damping is None for m in fit.modes):
+        return DEFAULT_DAMPING_RANGE, (f"{default} (no mode's damping is resolved; a "
+                                       "resolution's bound is not a range the data gives)")
     low, high = min(lows), min(max(highs), MAX_DAMPING)
-    source = "identified modes (resolved: +-2 std; unresolved: 0 to the bound)"
+    source = (f"identified modes (resolved: +-2 std; unresolved: the {default}, not the "
+              "resolution's bound)")
     return (float(low), float(max(high, low))), source
 
 
