@@ -14,30 +14,21 @@ from cmmsd import AccelerationFeedback, simulate
 from cmmsd.control.supervision import (CHANGE_OK, CHANGE_REFUSED_MOVING, bumpless_integral,
                                        change_allowed)
 from cmmsd.experiments import PaperScenario
-from cmmsd.export import export_from_paper_scenario
-from cmmsd.export.sil import CompiledController, find_compiler
 from cmmsd.export.st_code import generate_st
 from cmmsd.sim.stepper import PlantStepper
 
 from ..st_interpreter import Instance, load
-from .test_export import needs_compiler, write_c
+from .test_export import needs_compiler
+from .test_parameter_blocks import compiled, spec  # noqa: F401 (the same export, compiled)
 
 S = PaperScenario()
 SETTLE = 800  # samples after the move's end: the standstill the change waits for
 
 
-@pytest.fixture(scope="module")
-def spec():
-    return export_from_paper_scenario(S, "built-in paper-axis")
-
-
-@pytest.fixture(scope="module")
-def compiled(tmp_path_factory, spec):
-    if find_compiler() is None:
-        pytest.skip("no C compiler")
-    pytest.importorskip("cffi")
-    return CompiledController.build(write_c(tmp_path_factory.mktemp("change"), spec),
-                                    "double")
+def first_cascade(compiled, spec):
+    """The exported constants of the first baseline (a cffi struct)."""
+    return compiled.ffi.addressof(compiled.lib, "CMMSD_CASCADE_" + spec.cascades[0].name
+                                  .replace("-", "_").upper())[0]
 
 
 def test_the_rule():
@@ -59,8 +50,7 @@ def _cascade_trial(compiled, spec, request, while_moving=0, bumpless=True, ask_f
                          friction=S.friction, sensors=S.sensors, actuator=S.drive,
                          rng=np.random.default_rng(3))
     active = ffi.new("cmmsd_cascade_params *")
-    active[0] = ffi.addressof(lib, "CMMSD_CASCADE_" + spec.cascades[0].name.replace(
-        "-", "_").upper())[0]
+    active[0] = first_cascade(compiled, spec)
     state = ffi.new("cmmsd_cascade_state *")
     reference = ffi.new("cmmsd_reference *")
     clock = ffi.new("cmmsd_move_clock *")
@@ -100,8 +90,7 @@ def test_a_change_waits_for_standstill_and_keeps_the_integral_force(compiled, sp
     with the integral's force kept: the command steps by a fraction of what a plain swap
     of the gains gives."""
     ffi, lib = compiled.ffi, compiled.lib
-    original = ffi.addressof(lib, "CMMSD_CASCADE_" + spec.cascades[0].name.replace(
-        "-", "_").upper())[0]
+    original = first_cascade(compiled, spec)
     request = ffi.new("cmmsd_cascade_params *", original)
     request.integral_gain = original.integral_gain * 0.5
     request.velocity_gain = original.velocity_gain * 0.8
@@ -131,8 +120,7 @@ def test_a_change_waits_for_standstill_and_keeps_the_integral_force(compiled, sp
 @needs_compiler
 def test_a_change_asked_while_moving_is_taken_at_once(compiled, spec):
     ffi, lib = compiled.ffi, compiled.lib
-    original = ffi.addressof(lib, "CMMSD_CASCADE_" + spec.cascades[0].name.replace(
-        "-", "_").upper())[0]
+    original = first_cascade(compiled, spec)
     request = ffi.new("cmmsd_cascade_params *", original)
     request.integral_gain = original.integral_gain * 0.5
     _, codes, _, changed, _, _ = _cascade_trial(compiled, spec, request, while_moving=1)
@@ -195,8 +183,7 @@ def test_the_st_cascade_changes_its_gains_as_the_c_code(compiled, spec):
                  VelocityFeedforward=p[3], AccelerationFeedforward=p[4],
                  FilterCoefficient=c.filter_coefficient(spec.period))
     request = dict(gains, IntegralGain=p[2] * 0.5, VelocityGain=p[1] * 0.8)
-    original = ffi.addressof(lib, "CMMSD_CASCADE_" + spec.cascades[0].name.replace(
-        "-", "_").upper())[0]
+    original = first_cascade(compiled, spec)
     asked = ffi.new("cmmsd_cascade_params *", original)
     asked.integral_gain, asked.velocity_gain = request["IntegralGain"], request["VelocityGain"]
     c_forces, codes, _, changed, _, _ = _cascade_trial(compiled, spec, asked, ask_from=200)

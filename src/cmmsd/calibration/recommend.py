@@ -57,6 +57,7 @@ KLIPPER_FAMILIES = ("zv", "mzv", "zvd", "ei", "2hump_ei", "3hump_ei")
 JERK = "jerk"
 DEFAULT_DAMPING_RANGE = (0.01, 0.15)  # when no mode's damping is resolved
 MAX_DAMPING = 0.3
+SMOOTHING_FOR_MAX_ACCELERATION = 1e-4  # [m]: a candidate's max_acceleration_for_smoothing
 FLOOR_QUANTILE = 0.1
 
 
@@ -352,7 +353,8 @@ def calibrate(spectrum: MeasuredSpectrum, fit: ModeFit,
             remaining_vibration=float(fine_values.min()),
             remaining_at_design=remaining_vibration(design, f, weights, [design_damping]),
             duration=float(duration), smoothing=float(smoothing),
-            max_acceleration_for_smoothing=float(1e-4 / per_unit) if per_unit > 0 else math.inf,
+            max_acceleration_for_smoothing=float(SMOOTHING_FOR_MAX_ACCELERATION / per_unit)
+            if per_unit > 0 else math.inf,
             reference_move_time=float(move_time), time_lost=float(move_time - limit),
             shaper=shaper))
     least = min(c.remaining_vibration for c in candidates)

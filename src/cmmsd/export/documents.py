@@ -18,7 +18,7 @@ SETTINGS_FILE = "cmmsd_session.toml"
 # axis's learned gains). Regressor and force then share that noise, and with the session
 # default of 100 Hz five trials through files biased m2 upward by +0.8 to +2.3 % (six
 # seeds; +1.2 % without any sensor noise, -0.02 % with a 1 nm encoder). At 25 Hz, above
-# the flexible mode, the same five trials stayed within 0.4 %.
+# the flexible mode, with this file's other settings, m2 ended -0.31 to -0.72 %.
 SESSION_CUTOFF = 25.0
 
 
@@ -193,8 +193,9 @@ checks the export they came from.
                "default of 100 Hz) biases m_2 upward, more with every trial of a learned "
                "controller (+0.8 to +2.3 % after five trials through files on the Section "
                "V axis, six seeds; +1.2 % with no sensor noise at all, -0.02 % with a 1 nm "
-               f"encoder). At {SESSION_CUTOFF:g} Hz, above the axis's flexible mode, the "
-               "same five trials stayed within 0.4 % of the axis's masses.\n")
+               f"encoder). At {SESSION_CUTOFF:g} Hz, above the axis's flexible mode, with "
+               "this file's other settings, the same five trials left m_2 between -0.31 "
+               "and -0.72 % of the axis's, m_1 within 0.17 %.\n")
     else:
         create, why = f"`--schema {SCHEMA_FILE}`", ""
     settings_line = (f"- `{SETTINGS_FILE}`: the settings of a session that learns from "

@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 from ..calibration import KLIPPER_FAMILIES, Calibration
+from ..calibration.recommend import SMOOTHING_FOR_MAX_ACCELERATION, select
 from .atomic import write_text
 from .results import json_text, software_versions
 
@@ -39,8 +40,6 @@ def klipper_choice(calibration: Calibration):
     families, else the one the recommendation's own rule picks among Klipper's families
     (:func:`cmmsd.calibration.recommend.select`: the same vibration margin, then the
     shortest reference move), not the one with the least vibration whatever it costs."""
-    from ..calibration.recommend import select
-
     rec = calibration.recommended
     if rec.name in KLIPPER_FAMILIES:
         return rec
@@ -48,13 +47,12 @@ def klipper_choice(calibration: Calibration):
                   calibration.settings.vibration_margin)
 
 
-def max_acceleration(candidate, calibration: Calibration,
-                     smoothing: float = KLIPPER_MAX_SMOOTHING) -> float:
+def max_acceleration(candidate, smoothing: float = KLIPPER_MAX_SMOOTHING) -> float:
     """The largest acceleration [m/s^2] at which ``candidate`` smooths the path by at most
     ``smoothing`` [m], by cmmsd's measure (the lag beyond the delay, a Var(t) / 2: linear
-    in the acceleration)."""
-    per_unit = candidate.smoothing / calibration.settings.reference.acceleration
-    return smoothing / per_unit if per_unit > 0 else float("inf")
+    in the acceleration, so the candidate's own figure for 0.1 mm scales)."""
+    return candidate.max_acceleration_for_smoothing * (smoothing
+                                                       / SMOOTHING_FOR_MAX_ACCELERATION)
 
 
 def _finite(value: float) -> float | None:
@@ -99,7 +97,7 @@ def calibration_summary(calibration: Calibration, sources: list[str], notes: lis
             "is_the_recommendation": klipper is calibration.recommended,
             "rule": "the recommendation if Klipper has its family, else the recommendation's "
                     "rule among Klipper's families",
-            "max_accel_mm_s2": _finite(1e3 * max_acceleration(klipper, calibration)),
+            "max_accel_mm_s2": _finite(1e3 * max_acceleration(klipper)),
             "max_accel_smoothing_mm": 1e3 * KLIPPER_MAX_SMOOTHING},
     }
 
@@ -128,7 +126,7 @@ def klipper_section(calibration: Calibration, axis: str | None) -> str:
                      "Klipper's EI keeps them lower (use --ei-definition klipper to compare)")
     lines += [f"shaper_type_{axis}: {choice.name}", f"shaper_freq_{axis}: {choice.frequency:.1f}",
               f"damping_ratio_{axis}: {calibration.design_damping:.3f}"]
-    accel = max_acceleration(choice, calibration)
+    accel = max_acceleration(choice)
     if math.isfinite(accel):
         lines += [f"# [printer] max_accel advice for the {axis} axis: at most "
                   f"{1e3 * accel:.0f} mm/s^2 keeps this shaper's smoothing under "
