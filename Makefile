@@ -32,6 +32,7 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/learning_point.py
 	$(BIN)/python bench/anchor.py
 	$(BIN)/python bench/long_chains.py
+	$(BIN)/python bench/calibration_objectives.py
 
 fuzz: $(VENV)/.installed-test
 	$(BIN)/python bench/fuzz.py

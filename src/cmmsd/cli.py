@@ -10,6 +10,7 @@ holding something else unless ``--force`` (``cmmsd.io.outputs``).
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 from pathlib import Path
@@ -303,20 +304,43 @@ def _calibrate(args: argparse.Namespace) -> int:
     from .calibration import CalibrationSettings, ReferenceMove, calibrate, robustness
     from .io.calibration_files import write_calibration
     from .io.outputs import output_folder
-    from .plotting import save_calibration_figure, save_robustness_figure
+    from .plotting import save_calibration_figure, save_pareto_figure, save_robustness_figure
 
-    if not 0.0 <= args.vibration_margin < 100.0:
-        from .calibration import CalibrationError
+    from .analysis.modes import average_spectra
+    from .calibration import CalibrationError
 
-        raise CalibrationError("--vibration-margin", args.vibration_margin,
-                               "must be in [0, 100) percentage points")
+    if not (math.isfinite(args.vibration_tolerance) and 0.0 < args.vibration_tolerance < 100.0):
+        raise CalibrationError("--vibration-tolerance", args.vibration_tolerance,
+                               "must be a percentage in (0, 100)")
+    if args.max_smoothing is not None and not (math.isfinite(args.max_smoothing)
+                                               and 0.0 < args.max_smoothing < 1000.0):
+        raise CalibrationError("--max-smoothing", args.max_smoothing,
+                               "must be Klipper's smoothing in mm, in (0, 1000)")
+    fit, spec, records, notes = _read_and_identify(args)
+    klipper_files = all(r.layout.startswith("klipper") for r in records)
+    profile = args.profile or ("printer" if klipper_files else "machine")
+    objective = args.objective or ("klipper" if profile == "printer" else "machine")
+    notes.append(f"profile {profile}" + ("" if args.profile else
+                 " (Klipper's files)" if klipper_files else " (not Klipper's files)")
+                 + f"; objective {objective}" + ("" if args.objective else
+                                                 " (the profile's; --objective changes it)"))
     settings = CalibrationSettings(
         damping_range=None if args.damping_range is None else tuple(args.damping_range),
-        tolerance=args.tolerance, ei_definition=args.ei_definition,
-        vibration_margin=args.vibration_margin / 100.0,
+        tolerance=args.tolerance, ei_definition=args.ei_definition, objective=objective,
+        vibration_tolerance=args.vibration_tolerance / 100.0,
+        measure=args.measure or ("klipper" if profile == "printer" else "cmmsd"),
+        max_smoothing=None if args.max_smoothing is None else args.max_smoothing * 1e-3,
         reference=ReferenceMove(args.distance, args.acceleration))
-    fit, spec, records, notes = _read_and_identify(args)
-    result = calibrate(spec, fit, settings)
+    summed = [r.klipper_spectrum for r in records]
+    klipper_spectrum = None
+    if all(s is not None for s in summed):
+        klipper_spectrum = average_spectra(summed)
+        notes.append("Klipper's measure and scan read the tables' psd_xyz (the sum of the "
+                     "three axes, as Klipper does)")
+    else:
+        notes.append("Klipper's measure and scan read the axis's own spectrum (Klipper "
+                     "sums the accelerometer's three axes; cmmsd reads one)")
+    result = calibrate(spec, fit, settings, klipper_spectrum)
     errors = np.linspace(-0.3, 0.3, 61)
     curves = robustness(result, errors)
     axis = args.axis or next((r.axis for r in records if r.axis), None)
@@ -326,6 +350,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         paths["figure"] = save_calibration_figure(result, out.file("calibration.png"))
         paths["robustness"] = save_robustness_figure(result, errors, curves,
                                                      out.file("robustness.png"))
+        paths["pareto"] = save_pareto_figure(result, out.file("pareto.png"))
     if args.json:
         from .io.calibration_files import calibration_summary
 
@@ -347,13 +372,15 @@ def _calibrate(args: argparse.Namespace) -> int:
     console.print(modes)
     table = Table(title=f"Candidates (vibration at the worst damping of "
                         f"{result.damping_range[0]:.3g}-{result.damping_range[1]:.3g})")
-    for column in ("candidate", "frequency [Hz]", "vibration left [%]", "duration [ms]",
-                   "smoothing [um]", "lost vs limit [ms]"):
+    for column in ("candidate", "frequency [Hz]", "vibration left [%]",
+                   "Klipper's vibration [%]", "duration [ms]", "smoothing [um]",
+                   "Klipper's smoothing [mm]", "lost vs limit [ms]"):
         table.add_column(_label(column), justify="right")
     for c in sorted(result.candidates, key=lambda c: c.remaining_vibration):
-        table.add_row(c.name + (" *" if c is result.recommended else ""), f"{c.frequency:.4g}",
-                      f"{100 * c.remaining_vibration:.2f}", f"{1e3 * c.duration:.2f}",
-                      f"{1e6 * c.smoothing:.1f}", f"{1e3 * c.time_lost:.2f}")
+        table.add_row(c.label + (" *" if c is result.recommended else ""), f"{c.frequency:.4g}",
+                      f"{100 * c.remaining_vibration:.2f}", f"{100 * c.klipper_vibration:.2f}",
+                      f"{1e3 * c.duration:.2f}", f"{1e6 * c.smoothing:.1f}",
+                      f"{1e3 * c.klipper_smoothing:.3f}", f"{1e3 * c.time_lost:.2f}")
     console.print(table)
     console.print(f"recommended: {result.reason}", markup=False)
     for path in paths.values():
@@ -1158,17 +1185,34 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate_parser.add_argument("--damping-range", type=float, nargs=2, default=None,
                                   metavar=("LOW", "HIGH"),
                                   help="damping ratios to take the vibration at its worst "
-                                       "over (default: from the identified modes, or "
-                                       "0.01-0.15 when none is resolved)")
+                                       "over (default: from the identified modes; an "
+                                       "unresolved one takes Klipper's test dampings "
+                                       "0.075-0.15)")
     calibrate_parser.add_argument("--tolerance", type=float, default=0.05,
                                   help="vibration tolerance of the EI shapers (default 0.05)")
     calibrate_parser.add_argument("--ei-definition", choices=["cmmsd", "klipper"],
                                   default="cmmsd",
                                   help="cmmsd: EI humps re-solved to the tolerance with "
                                        "damping; klipper: Klipper's (humps lower)")
-    calibrate_parser.add_argument("--vibration-margin", type=float, default=0.5,
-                                  help="candidates within this many percentage points of the "
-                                       "least vibration compete on time (default 0.5)")
+    calibrate_parser.add_argument("--profile", choices=["printer", "machine"], default=None,
+                                  help="printer: Klipper's objective and units beside SI; "
+                                       "machine: time lost against the limit (default: "
+                                       "printer for Klipper's files, else machine)")
+    calibrate_parser.add_argument("--objective", choices=["machine", "smoothing", "klipper"],
+                                  default=None,
+                                  help="machine: the shortest move within the vibration "
+                                       "tolerance; smoothing: the least smoothing within it; "
+                                       "klipper: Klipper's own selection (default: the "
+                                       "profile's)")
+    calibrate_parser.add_argument("--vibration-tolerance", type=float, default=5.0,
+                                  help="remaining vibration allowed [%%] for the machine and "
+                                       "smoothing objectives (default 5)")
+    calibrate_parser.add_argument("--measure", choices=["cmmsd", "klipper"], default=None,
+                                  help="the vibration measure of that tolerance (default: "
+                                       "the printer profile Klipper's, the machine profile "
+                                       "cmmsd's; both are reported)")
+    calibrate_parser.add_argument("--max-smoothing", type=float, default=None,
+                                  help="Klipper's max_smoothing [mm] for its scan")
     calibrate_parser.add_argument("--distance", type=float, default=0.05,
                                   help="reference move distance [m] (default 0.05)")
     calibrate_parser.add_argument("--acceleration", type=float, default=5.0,

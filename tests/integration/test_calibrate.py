@@ -75,54 +75,87 @@ def simulated_remaining_vibration(candidate: dict) -> float:
     return ringing(_shaped_bang_bang(times, amplitudes, t), end) / unshaped
 
 
+KLIPPER_FAMILIES = ("zv", "mzv", "zvd", "ei", "2hump_ei", "3hump_ei")
+
+
+def _machine_rule(candidates, tolerance):
+    """The machine objective re-stated from the JSON alone: on the Pareto front of
+    (cmmsd's vibration, smoothing), within the tolerance, the shortest move."""
+    front = [c for c in candidates if not any(
+        o is not c and o["remaining_vibration"] <= c["remaining_vibration"]
+        and o["smoothing_m"] <= c["smoothing_m"]
+        and (o["remaining_vibration"] < c["remaining_vibration"]
+             or o["smoothing_m"] < c["smoothing_m"]) for o in candidates)]
+    feasible = [c for c in front if c["remaining_vibration"] <= tolerance]
+    return min(feasible, key=lambda c: (c["reference_move_time_s"], c["smoothing_m"]))
+
+
 def test_a_printer_like_axis_gets_a_shaper_that_an_independent_simulation_confirms(
         printer_files, tmp_path):
     out = tmp_path / "cal"
-    result = cmmsd("calibrate", *printer_files, "--out", out, "--json")
+    result = cmmsd("calibrate", *printer_files, "--out", out, "--json",
+                   "--objective", "machine", "--measure", "cmmsd")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
-    assert summary["schema"] == "cmmsd-calibration/1"
+    assert summary["schema"] == "cmmsd-calibration/2"
     assert summary["spectrum"]["model"] == "transmissibility"  # Klipper files: motion-driven
     assert any("mm/s^2" in note for note in summary["notes"])
     assert any("3 files averaged" in note for note in summary["notes"])
+    assert any(note.startswith("profile printer (Klipper's files); objective machine")
+               for note in summary["notes"])
     found = sorted(m["frequency_hz"] for m in summary["modes"])
     np.testing.assert_allclose(found, PRINTER["frequencies"], rtol=0.02)
-    simulated = {c["name"]: simulated_remaining_vibration(c) for c in summary["candidates"]}
-    best = min(simulated.values())
-    recommended = summary["recommended"]["name"]
-    assert simulated[recommended] <= best + 0.01, (recommended, simulated)
+    assert summary["objective"]["name"] == "machine"
+    tolerance = summary["settings"]["vibration_tolerance"]
+    rec = summary["recommended"]
+    # the choice is the stated rule's, re-derived from the JSON
+    assert rec["label"] == _machine_rule(summary["candidates"], tolerance)["label"]
+    assert rec["label"] in summary["pareto_front"]
+    # and the independent simulation of the true plant confirms its promise
+    simulated = {c["label"]: simulated_remaining_vibration(c) for c in summary["candidates"]}
+    assert simulated[rec["label"]] <= tolerance, (rec["label"], simulated)
+    assert summary["runner_up"] is not None and summary["runner_up_reason"]
+    assert summary["runner_up"]["label"] in summary["reason"]
     # the trade-off table and the files
     report = (out / "report.md").read_text()
     assert "| candidate | frequency [Hz] | remaining vibration [%]" in report
+    assert "Klipper's vibration [%]" in report and "## Objective" in report
     assert "**recommended**" in report and "physical limit" in report
-    for name in ("calibration.json", "calibration.png", "robustness.png", "klipper.cfg",
-                 "shaper.toml"):
+    for name in ("calibration.json", "calibration.png", "robustness.png", "pareto.png",
+                 "klipper.cfg", "shaper.toml"):
         assert (out / name).stat().st_size > 0
     klipper = (out / "klipper.cfg").read_text()
     assert "[input_shaper]" in klipper and "shaper_freq_x:" in klipper
-    # the Klipper snippet: the recommendation, or the recommendation's rule among
-    # Klipper's families (issue 23, item 3), said so with both costs; max_accel advice
-    families = [c for c in summary["candidates"]
-                if c["name"] in ("zv", "mzv", "zvd", "ei", "2hump_ei", "3hump_ei")]
-    least = min(c["remaining_vibration"] for c in families)
-    margin = summary["settings"]["vibration_margin"]
-    expected = summary["recommended"] if summary["recommended"] in families else min(
-        (c for c in families if c["remaining_vibration"] <= least + margin),
-        key=lambda c: (c["reference_move_time_s"], c["smoothing_m"]))
+    # the Klipper snippet: the recommendation, or the same objective among the candidates
+    # Klipper can express (issue 23, item 3), said so with both costs; max_accel advice
+    expressible = [c for c in summary["candidates"] if c["name"] in KLIPPER_FAMILIES]
+    expected = rec if rec["name"] in KLIPPER_FAMILIES else _machine_rule(expressible,
+                                                                         tolerance)
     assert f"shaper_type_x: {expected['name']}" in klipper
     assert summary["klipper"]["shaper_type"] == expected["name"]
-    assert summary["klipper"]["is_the_recommendation"] == (expected is summary["recommended"])
-    if expected is not summary["recommended"]:
+    assert summary["klipper"]["is_the_recommendation"] == (expected["label"] == rec["label"])
+    if expected["label"] != rec["label"]:
         assert "NOT the recommendation" in klipper and "#   written:" in klipper
-    accel = 1.2e-4 / (expected["smoothing_m"] / summary["settings"]["reference_move"][
-        "acceleration_m_s2"])
+    accel = expected["klipper_max_accel_m_s2"]
     assert f"at most {1e3 * accel:.0f} mm/s^2" in klipper
     assert summary["klipper"]["max_accel_mm_s2"] == pytest.approx(1e3 * accel, rel=1e-12)
-    assert f'kind = "{recommended}"' in (out / "shaper.toml").read_text()
-    # every candidate's cost is stated against the physical limit
+    assert f'kind = "{rec["name"]}"' in (out / "shaper.toml").read_text()
+    # every candidate's cost is stated against the physical limit, in both measures
     for c in summary["candidates"]:
         assert c["reference_move_time_s"] == pytest.approx(
             summary["physical_limit_s"] + c["time_lost_s"], rel=1e-12)
+        assert 0 <= c["klipper_remaining_vibration"] <= 1 and c["klipper_smoothing_m"] > 0
+    # the printer profile's own default: Klipper's selection, the cfg its choice
+    result = cmmsd("calibrate", *printer_files, "--out", tmp_path / "k", "--json")
+    own = json.loads(result.stdout)
+    assert own["objective"]["name"] == "klipper"
+    assert own["recommended"]["tuned_by"] == "klipper"
+    assert own["recommended"]["label"] == own["klipper_own_choice"]["label"]
+    assert own["klipper"]["is_the_recommendation"] is True
+    config = (tmp_path / "k" / "klipper.cfg").read_text()
+    assert f"shaper_type_x: {own['recommended']['name']}" in config
+    assert f"shaper_freq_x: {own['recommended']['frequency_hz']:.1f}" in config
+    assert "damping_ratio_x: 0.100" in config
 
 
 def test_klipper_psd_tables_are_averaged_and_calibrated(tmp_path):
@@ -176,8 +209,8 @@ def test_the_daisy_arm_gives_its_two_modes_with_default_options(tmp_path):
     for mode in summary["modes"]:
         assert mode["damping"] is None and mode["damping_reason"]
     # unresolved dampings design over the stated default range, not 0 to their bounds
-    assert summary["damping_range_source"].startswith("default 0.01-0.15")
-    assert summary["damping_range"] == [0.01, 0.15]
+    assert summary["damping_range_source"].startswith("default 0.075-0.15")
+    assert summary["damping_range"] == [0.075, 0.15]
 
 
 @needs_shared_data

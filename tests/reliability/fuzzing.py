@@ -387,7 +387,9 @@ def cli_corpus() -> list[list[str]]:
             "--scale": HOSTILE_NUMBERS, "--fmin": HOSTILE_NUMBERS, "--fmax": HOSTILE_NUMBERS,
             "--modes": HOSTILE_NUMBERS, "--model": HOSTILE_CHOICES,
             "--tolerance": HOSTILE_NUMBERS, "--ei-definition": HOSTILE_CHOICES,
-            "--vibration-margin": HOSTILE_NUMBERS, "--distance": HOSTILE_NUMBERS,
+            "--vibration-tolerance": HOSTILE_NUMBERS, "--max-smoothing": HOSTILE_NUMBERS,
+            "--profile": HOSTILE_CHOICES, "--objective": HOSTILE_CHOICES,
+            "--measure": HOSTILE_CHOICES, "--distance": HOSTILE_NUMBERS,
             "--acceleration": HOSTILE_NUMBERS, "--out": HOSTILE_OUTPUTS},
         ("export", "paper-axis", "--target", "c", "--out", "{tmp}/ex"): {
             "@1": HOSTILE_INPUTS, "--target": HOSTILE_CHOICES, "--out": HOSTILE_OUTPUTS,

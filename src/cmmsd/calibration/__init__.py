@@ -3,8 +3,10 @@ calibrate``)."""
 
 from .recommend import (DEFAULT_DAMPING_RANGE, FAMILIES, JERK, KLIPPER_FAMILIES, Calibration,
                         CalibrationError, CalibrationSettings, Candidate, ReferenceMove,
-                        calibrate, remaining_vibration, robustness)
+                        MEASURES, OBJECTIVES, calibrate, choose, pareto_front,
+                        remaining_vibration, robustness)
 
 __all__ = ["DEFAULT_DAMPING_RANGE", "FAMILIES", "JERK", "KLIPPER_FAMILIES", "Calibration",
            "CalibrationError", "CalibrationSettings", "Candidate", "ReferenceMove", "calibrate",
-           "remaining_vibration", "robustness"]
+           "remaining_vibration", "robustness", "OBJECTIVES", "MEASURES", "choose",
+           "pareto_front"]

@@ -66,6 +66,8 @@ class VibrationRecord:
         spectrum: the spectrum of a spectrum table (None for a time record).
         axis: the axis read (Klipper's files), or None.
         notes: what was assumed (units, column conventions), to be reported.
+        klipper_spectrum: a Klipper PSD table's ``psd_xyz`` (the sum Klipper's own
+            selection scores), restored like the axis's column; None otherwise.
     """
 
     source: str
@@ -76,6 +78,7 @@ class VibrationRecord:
     spectrum: MeasuredSpectrum | None = None
     axis: str | None = None
     notes: tuple[str, ...] = field(default=())
+    klipper_spectrum: MeasuredSpectrum | None = None
 
     @property
     def motion_driven(self) -> bool:
@@ -292,18 +295,23 @@ def read_vibration(path: str | os.PathLike[str], *, axis: str | None = None,
                      else f"Klipper PSD table: axis {chosen}; power x{factor ** 2:g} (--scale)")
         frequencies = values[:, 0]
         power = values[:, header.index(f"psd_{chosen}")] * factor ** 2
+        total = values[:, header.index("psd_xyz")] * factor ** 2
         keep = frequencies > 0
+        total_keep = keep
         if any(SHAPER_COLUMN.fullmatch(h) for h in header[5:]):
+            total, total_keep, _ = _undo_shaper_calibrate(frequencies, total, keep)
             power, keep, how = _undo_shaper_calibrate(frequencies, power, keep)
             notes.append(f"Klipper SHAPER_CALIBRATE output (shaper columns "
                          f"{', '.join(header[5:])}): {how}")
         try:
             spectrum = MeasuredSpectrum(frequencies[keep], power[keep], "psd",
                                         source=str(path))
+            summed = MeasuredSpectrum(frequencies[total_keep], total[total_keep], "psd",
+                                      source=f"{path} (psd_xyz)")
         except ResonanceError as error:
             raise _fail(path, error.value, error.allowed) from None
         return VibrationRecord(str(path), "klipper-psd", None, None, None, spectrum, chosen,
-                               tuple(notes))
+                               tuple(notes), summed)
     if header and {"t", "encoder", "force"} <= set(header):
         accelerometers = sorted((h for h in header if h.startswith("accelerometer_")),
                                 key=lambda h: int(h.split("_")[1]))

@@ -502,7 +502,8 @@ def save_calibration_figure(calibration, target) -> Path:
         v = residual_vibration(design, grid[:, None], dampings[None, :]).max(axis=1)
         bold = c is calibration.recommended
         twin.plot(grid, v, lw=2.2 if bold else 0.9, color=f"C{i % 10}",
-                  label=f"{c.name} {c.frequency:.3g} Hz: {100 * c.remaining_vibration:.1f} %")
+                  ls="--" if c.tuned_by == "klipper" else "-",
+                  label=f"{c.label} {c.frequency:.3g} Hz: {100 * c.remaining_vibration:.1f} %")
     twin.set_ylabel("vibration left per acceleration step [-]")
     twin.set_ylim(0, 1.05)
     handles = ax.get_legend_handles_labels()
@@ -521,12 +522,62 @@ def save_robustness_figure(calibration, errors, curves, target) -> Path:
     fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     for i, c in enumerate(calibration.candidates):
         bold = c is calibration.recommended
-        ax.plot(100 * np.asarray(errors), 100 * curves[c.name], lw=2.2 if bold else 1,
-                color=f"C{i % 10}", label=c.name)
+        ax.plot(100 * np.asarray(errors), 100 * curves[c.label], lw=2.2 if bold else 1,
+                color=f"C{i % 10}", ls="--" if c.tuned_by == "klipper" else "-",
+                label=c.label)
     ax.set_xlabel("frequency error of the axis against the design [%]")
     ax.set_ylabel("remaining vibration [%]")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncols=2)
     ax.set_title("Robustness: vibration left when the modes move")
+    return _save(fig, Path(target))
+
+
+def save_pareto_figure(calibration, target) -> Path:
+    """The trade-off the objective decided on: each candidate's remaining vibration
+    against its smoothing (in the objective's measures), the Pareto front joined, the
+    tolerance drawn, the choice and the runner-up marked."""
+    settings = calibration.settings
+    klipper = settings.objective == "klipper"
+    measure = "klipper" if klipper else settings.measure
+
+    def smoothing(c):
+        return c.klipper_smoothing if klipper else c.smoothing
+
+    fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
+    on_front = set(calibration.pareto)
+    for c in calibration.candidates:
+        x, y = 1e3 * smoothing(c), 100 * c.vibration(measure)
+        marker = "s" if c.tuned_by == "klipper" else ("^" if c.shaper is None else "o")
+        ax.scatter([x], [y], marker=marker, s=36, color="C0" if c.label in on_front else "0.6",
+                   zorder=3)
+        ax.annotate(c.label, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    front = sorted((c for c in calibration.candidates if c.label in on_front),
+                   key=smoothing)
+    ax.plot([1e3 * smoothing(c) for c in front], [100 * c.vibration(measure) for c in front],
+            color="C0", lw=1, label="Pareto front")
+    rec = calibration.recommended
+    ax.scatter([1e3 * smoothing(rec)], [100 * rec.vibration(measure)], s=160,
+               facecolors="none", edgecolors="C3", lw=2, zorder=4,
+               label=f"chosen: {rec.label}")
+    if calibration.runner_up is not None:
+        r = calibration.runner_up
+        ax.scatter([1e3 * smoothing(r)], [100 * r.vibration(measure)], s=160,
+                   facecolors="none", edgecolors="C1", lw=1.5, ls="--", zorder=4,
+                   label=f"runner-up: {r.label}")
+    if not klipper:
+        ax.axhline(100 * settings.vibration_tolerance, color="C3", lw=0.8, ls=":",
+                   label=f"tolerance {100 * settings.vibration_tolerance:g} %")
+    ax.set_xscale("log")
+    ax.set_xlabel("smoothing [mm] " + ("(Klipper's, at 5000 mm/s$^2$)" if klipper else
+                                       f"(a Var(t)/2 at {settings.reference.acceleration:g} "
+                                       "m/s$^2$)"))
+    ax.set_ylabel(f"remaining vibration [%] ({measure}'s measure)")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"Objective {settings.objective}: vibration against smoothing "
+                 "(circles cmmsd-tuned, squares Klipper-tuned, triangle the jerk ramp)",
+                 fontsize=9)
     return _save(fig, Path(target))

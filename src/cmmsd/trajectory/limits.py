@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from ..boundary import checked, checked_fields
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -84,6 +85,16 @@ def minimum_time_move(distance: float, acceleration: float, omega: float,
     z = float(damping)
     if not 0.0 <= z < 1.0:
         raise PlanningError("damping", damping, "must be in [0, 1)")
+    s1, s2, s3, end = _minimum_time_switches(d, a, w, z)
+    peak = a * s1  # the velocity at the first switch is the largest
+    return MinimumTimeMove(distance=float(distance), acceleration=a, switch_times=(s1, s2, s3),
+                           duration=end, peak_velocity=peak)
+
+
+@functools.lru_cache(maxsize=256)
+def _minimum_time_switches(d: float, a: float, w: float, z: float):
+    """The switches and the end of the shortest move (pure, so cached: a calibration asks
+    for the same mode once per objective and per report)."""
     bang = 2.0 * math.sqrt(d / a)  # the rigid bang-bang: a lower bound of the answer
     best = None
     # multi-start over the final time (from the rigid bang-bang up to three periods more)
@@ -101,11 +112,8 @@ def minimum_time_move(distance: float, acceleration: float, omega: float,
             if ok and (best is None or end < best[3]):
                 best = solution
     if best is None:
-        raise PlanningError("omega", omega, "no three-switch minimum-time move found")
-    s1, s2, s3, end = (float(x) for x in best)
-    peak = a * s1  # the velocity at the first switch is the largest
-    return MinimumTimeMove(distance=float(distance), acceleration=a, switch_times=(s1, s2, s3),
-                           duration=end, peak_velocity=peak)
+        raise PlanningError("omega", w, "no three-switch minimum-time move found")
+    return tuple(float(x) for x in best)
 
 
 @checked(PlanningError)
