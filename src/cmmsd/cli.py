@@ -215,8 +215,6 @@ def _shaper(args: argparse.Namespace) -> int:
 def _read_and_identify(args: argparse.Namespace):
     """The files of ``args.logs`` read by the one vibration reader, their spectra averaged
     and the modes fitted: (fit, spectrum, records, notes)."""
-    from .analysis.modes import average_spectra, identify_modes
-    from .analysis.resonance import identify_records
     from .io.logs import LogSchema, builtin_schema
     from .io.vibration import read_vibrations
 
@@ -227,6 +225,14 @@ def _read_and_identify(args: argparse.Namespace):
     records = read_vibrations(args.logs, axis=args.axis, period=args.period,
                               column=args.column, input_column=args.input_column,
                               use_input=not args.no_input, schema=schema, scale=args.scale)
+    return _identify(args, records)
+
+
+def _identify(args: argparse.Namespace, records):
+    """The records' spectra averaged and the modes fitted: (fit, spectrum, records, notes)."""
+    from .analysis.modes import average_spectra, identify_modes
+    from .analysis.resonance import identify_records
+
     kind = args.model or ("transmissibility" if all(r.motion_driven for r in records)
                           else "accelerance")
     notes = [note for r in records for note in r.notes]
@@ -299,16 +305,17 @@ def _resonance(args: argparse.Namespace) -> int:
 
 def _calibrate(args: argparse.Namespace) -> int:
     import numpy as np
-    from rich.table import Table
 
-    from .calibration import CalibrationSettings, ReferenceMove, calibrate, robustness
-    from .io.calibration_files import write_calibration
+    from .calibration import CalibrationError, robustness
+    from .io.calibration_files import write_calibration, write_klipper_config
     from .io.outputs import output_folder
     from .plotting import save_calibration_figure, save_pareto_figure, save_robustness_figure
 
-    from .analysis.modes import average_spectra
-    from .calibration import CalibrationError
-
+    if args.verify is not None:
+        return _verify_shaping(args)
+    if not args.logs:
+        raise CalibrationError("logs", [], "give at least one file (or --verify BEFORE AFTER "
+                               "--shaper FILE to check a shaper)")
     if not (math.isfinite(args.vibration_tolerance) and 0.0 < args.vibration_tolerance < 100.0):
         raise CalibrationError("--vibration-tolerance", args.vibration_tolerance,
                                "must be a percentage in (0, 100)")
@@ -316,7 +323,164 @@ def _calibrate(args: argparse.Namespace) -> int:
                                                and 0.0 < args.max_smoothing < 1000.0):
         raise CalibrationError("--max-smoothing", args.max_smoothing,
                                "must be Klipper's smoothing in mm, in (0, 1000)")
-    fit, spec, records, notes = _read_and_identify(args)
+    groups = _axis_groups(args)
+    several = len(groups) > 1
+    per_axis, results = {}, []
+    for axis, group in groups.items():
+        result, fit, notes = _calibrate_axis(args, group)
+        if several:
+            notes.append(f"axis {axis}: one of {len(groups)} axes calibrated together "
+                         f"({', '.join(groups)}); klipper.cfg holds them all")
+        per_axis[axis] = result
+        results.append((axis, group, result, fit, notes))
+    with output_folder(args.out, "calibration", force=args.force,
+                       command=args.command_line) as out:
+        written = {}
+        for axis, group, result, fit, notes in results:
+            suffix = f"_{axis}" if several else ""
+            errors = np.linspace(-0.3, 0.3, 61)
+            curves = robustness(result, errors)
+            paths = write_calibration(out, result, [r.source for r in group], notes, axis,
+                                      suffix=suffix, klipper=not several)
+            paths["figure"] = save_calibration_figure(result, out.file(f"calibration{suffix}.png"))
+            paths["robustness"] = save_robustness_figure(result, errors, curves,
+                                                         out.file(f"robustness{suffix}.png"))
+            paths["pareto"] = save_pareto_figure(result, out.file(f"pareto{suffix}.png"))
+            written[axis] = paths
+        if several:
+            klipper_path = write_klipper_config(out, per_axis)
+            for paths in written.values():
+                paths["klipper"] = klipper_path
+    if args.json:
+        from .io.calibration_files import calibration_summary
+
+        summaries = {}
+        for axis, group, result, fit, notes in results:
+            summary = calibration_summary(result, [r.source for r in group], notes)
+            summary["files"] = {k: str(v) for k, v in written[axis].items()}
+            summaries[axis] = summary
+        _print_json({"axes": summaries} if several else next(iter(summaries.values())))
+        return 0
+    console, _ = _consoles(args)
+    for axis, group, result, fit, notes in results:
+        if several:
+            console.rule(f"axis {axis}")
+        _print_calibration(console, result, fit, notes, written[axis])
+    return 0
+
+
+def _verify_shaping(args: argparse.Namespace) -> int:
+    """``cmmsd calibrate --verify BEFORE AFTER --shaper FILE`` (cmmsd.calibration.verify)."""
+    from .analysis.resonance import spectrum
+    from .calibration import CalibrationError
+    from .calibration.verify import shaping_power_gain, verify_shaping, after_on_before_grid
+    from .io.atomic import write_text
+    from .io.export_files import read_shaping
+    from .io.outputs import output_folder
+    from .io.results import json_text
+    from .io.vibration import read_vibration
+    from .plotting import save_verification_figure
+
+    if args.logs:
+        raise CalibrationError("logs", args.logs, "give no files besides --verify BEFORE AFTER")
+    if args.shaper is None:
+        raise CalibrationError("--shaper", None, "--verify needs the shaping checked: the "
+                               "shaper.toml cmmsd calibrate wrote")
+    shaping = read_shaping(args.shaper)
+    options = dict(axis=args.axis, period=args.period, column=args.column,
+                   input_column=args.input_column, use_input=not args.no_input,
+                   scale=args.scale)
+    before_path, after_path = args.verify
+    before_record, after_record = (read_vibration(before_path, **options),
+                                   read_vibration(after_path, **options))
+    fit, before, _, notes = _identify(args, [before_record])
+    if after_record.spectrum is not None:
+        after = after_record.spectrum
+    else:
+        if after_record.period is None or before.period is None or \
+                abs(after_record.period - before.period) > 1e-6 * before.period:
+            raise CalibrationError("AFTER", after_path, "must be sampled like BEFORE "
+                                   f"({before_path}) for their spectra to be compared")
+        after = spectrum(after_record.signal, after_record.period, after_record.excitation,
+                         before.segment_length)
+    if (after.kind != before.kind):
+        raise CalibrationError("AFTER", after_path, f"is a {after.kind} where BEFORE is a "
+                               f"{before.kind}: compare like with like")
+    result = verify_shaping(before, after, fit, shaping.shaper, shaping.ramp_time,
+                            args.verify_tolerance, label=(shaping.shaper.name
+                                                          if shaping.shaper is not None
+                                                          else f"jerk ramp {shaping.ramp_time:.6g} s")
+                            + f" from {args.shaper}")
+    gain = shaping_power_gain(before.frequencies, shaping.shaper, shaping.ramp_time)
+    summary = {"schema": "cmmsd-shaper-check/1", "before": before_record.source,
+               "after": after_record.source, "notes": notes, **result.to_dict(),
+               "modes_of_before": [m.to_dict() for m in fit.modes]}
+    out_folder = "shaper-check" if args.out == "calibration" else args.out
+    lines = ["# Shaper check", "", f"Before (shaping off): {before_record.source}; after "
+             f"(shaping on): {after_record.source}; shaping: {result.shaping}.", "",
+             "Predicted: the before-test's power times |H(f)|^2 of the shaping, in each "
+             "mode's half-power band; measured: the after-test's band power over the "
+             "before-test's, less the after-test's noise floor (cmmsd.calibration.verify). "
+             f"Agreement within {result.tolerance_db:g} dB is 'held'.", "",
+             "| mode [Hz] | band [Hz] | measured [dB] | predicted [dB] | verdict |",
+             "|---|---|---|---|---|"]
+    for m in result.modes:
+        lines.append(f"| {m.frequency:.4g} | {m.band[0]:.4g}-{m.band[1]:.4g} | "
+                     f"{'<= ' if m.at_floor else ''}{m.measured_db:+.1f} | "
+                     f"{m.predicted_db:+.1f} | {m.verdict} |")
+    lines += ["", "The prediction " + ("held at every mode." if result.held else
+              "did NOT hold: the shaper did not act where it was designed to (the mode "
+              "moved, its damping differs, or the after-test was not shaped)."), ""]
+    with output_folder(out_folder, "shaper-check", force=args.force,
+                       command=args.command_line) as out:
+        paths = {"json": out.file("verification.json"), "report": out.file("report.md")}
+        write_text(paths["json"], json_text(summary))
+        write_text(paths["report"], "\n".join(lines))
+        paths["figure"] = save_verification_figure(before, after_on_before_grid(before, after), gain,
+                                                   result, out.file("verification.png"))
+    if args.json:
+        summary["files"] = {k: str(v) for k, v in paths.items()}
+        _print_json(summary)
+        return 0
+    console, _ = _consoles(args)
+    for note in notes:
+        console.print(f"note: {note}", markup=False)
+    for line in lines[2:]:
+        console.print(line, markup=False)
+    for path in paths.values():
+        console.print(f"wrote {path}", markup=False)
+    return 0
+
+
+def _axis_groups(args: argparse.Namespace) -> dict:
+    """The files read and grouped by the axis they measured (one group when ``--axis``
+    is given or all name one axis): never an average of two axes."""
+    from .io.logs import LogSchema, builtin_schema
+    from .io.vibration import VibrationFormatError, read_vibrations
+
+    schema = None
+    if args.schema:
+        schema = (LogSchema.from_file(args.schema) if Path(args.schema).suffix == ".json"
+                  else builtin_schema(args.schema))
+    records = read_vibrations(args.logs, axis=args.axis, period=args.period,
+                              column=args.column, input_column=args.input_column,
+                              use_input=not args.no_input, schema=schema, scale=args.scale)
+    axes = {r.axis for r in records}
+    if args.axis or len(axes) == 1:
+        return {args.axis or next(iter(axes)): records}
+    if None in axes:
+        raise VibrationFormatError("logs", [r.source for r in records],
+                                   "some files name their axis and some do not: give --axis "
+                                   "for one axis, or calibrate them separately")
+    return {axis: [r for r in records if r.axis == axis] for axis in sorted(axes)}
+
+
+def _calibrate_axis(args: argparse.Namespace, records):
+    """One axis's records identified and calibrated: (calibration, fit, notes)."""
+    from .analysis.modes import average_spectra
+    from .calibration import CalibrationSettings, ReferenceMove, calibrate
+
+    fit, spec, records, notes = _identify(args, records)
     klipper_files = all(r.layout.startswith("klipper") for r in records)
     profile = args.profile or ("printer" if klipper_files else "machine")
     objective = args.objective or ("klipper" if profile == "printer" else "machine")
@@ -340,25 +504,12 @@ def _calibrate(args: argparse.Namespace) -> int:
     else:
         notes.append("Klipper's measure and scan read the axis's own spectrum (Klipper "
                      "sums the accelerometer's three axes; cmmsd reads one)")
-    result = calibrate(spec, fit, settings, klipper_spectrum)
-    errors = np.linspace(-0.3, 0.3, 61)
-    curves = robustness(result, errors)
-    axis = args.axis or next((r.axis for r in records if r.axis), None)
-    with output_folder(args.out, "calibration", force=args.force,
-                       command=args.command_line) as out:
-        paths = write_calibration(out, result, [r.source for r in records], notes, axis)
-        paths["figure"] = save_calibration_figure(result, out.file("calibration.png"))
-        paths["robustness"] = save_robustness_figure(result, errors, curves,
-                                                     out.file("robustness.png"))
-        paths["pareto"] = save_pareto_figure(result, out.file("pareto.png"))
-    if args.json:
-        from .io.calibration_files import calibration_summary
+    return calibrate(spec, fit, settings, klipper_spectrum), fit, notes
 
-        summary = calibration_summary(result, [r.source for r in records], notes)
-        summary["files"] = {k: str(v) for k, v in paths.items()}
-        _print_json(summary)
-        return 0
-    console, _ = _consoles(args)
+
+def _print_calibration(console, result, fit, notes, paths) -> None:
+    from rich.table import Table
+
     for note in notes:
         console.print(f"note: {note}", markup=False)
     modes = Table(title="Modes")
@@ -385,7 +536,6 @@ def _calibrate(args: argparse.Namespace) -> int:
     console.print(f"recommended: {result.reason}", markup=False)
     for path in paths.values():
         console.print(f"wrote {path}", markup=False)
-    return 0
 
 
 # cmmsd learn's options and the session settings they give (None: not given)
@@ -1050,8 +1200,9 @@ VIBRATION_FORMATS = (
     "--scale overrides the assumed unit.")
 
 
-def _vibration_options(parser) -> None:
-    parser.add_argument("logs", nargs="+", help="accelerometer records or PSD tables")
+def _vibration_options(parser, logs_required: bool = True) -> None:
+    parser.add_argument("logs", nargs="+" if logs_required else "*",
+                        help="accelerometer records or PSD tables")
     parser.add_argument("--axis", choices=["x", "y", "z", "xyz"], default=None,
                         help="axis of Klipper's files (default: from Klipper's file name, "
                              "resonances_<axis>_, raw_data_<axis>_ or calibration_data_<axis>_,"
@@ -1181,7 +1332,20 @@ def build_parser() -> argparse.ArgumentParser:
         "time lost against the physical limit on a reference move, and recommend one. "
         "Writes calibration.json, report.md, calibration.png, robustness.png, klipper.cfg "
         "and shaper.toml.", VIBRATION_FORMATS)
-    _vibration_options(calibrate_parser)
+    _vibration_options(calibrate_parser, logs_required=False)
+    calibrate_parser.add_argument("--verify", nargs=2, default=None, metavar=("BEFORE", "AFTER"),
+                                  help="check a shaper instead of calibrating: a test with "
+                                       "the shaping off and one with it on (read like the "
+                                       "files above), the shaping from --shaper; says per "
+                                       "mode how much vibration it removed against the "
+                                       "prediction (writes verification.json, report.md, "
+                                       "verification.png; default folder shaper-check)")
+    calibrate_parser.add_argument("--shaper", default=None,
+                                  help="with --verify: the shaping checked (a shaper.toml of "
+                                       "cmmsd calibrate)")
+    calibrate_parser.add_argument("--verify-tolerance", type=float, default=3.0,
+                                  help="with --verify: measured and predicted agree within "
+                                       "this many dB (default 3)")
     calibrate_parser.add_argument("--damping-range", type=float, nargs=2, default=None,
                                   metavar=("LOW", "HIGH"),
                                   help="damping ratios to take the vibration at its worst "

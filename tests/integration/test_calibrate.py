@@ -193,6 +193,91 @@ def test_klipper_psd_tables_are_averaged_and_calibrated(tmp_path):
     assert "z axis" in config and "shaper_type" not in config
 
 
+def test_x_and_y_of_one_printer_go_into_one_config_under_their_own_keys(tmp_path):
+    """Issue 23, items 4 and 8: never an average of two axes; each axis calibrated as
+    alone, its files suffixed, one klipper.cfg with both axes' keys and the printer's
+    max_accel the smaller of theirs."""
+    modes = {"x": ([43.0, 64.0], [0.06, 0.09]), "y": ([37.0], [0.05])}
+    paths = {}
+    for axis, (frequencies, dampings) in modes.items():
+        n = int(20 * RATE)
+        y, _ = modal_record(frequencies, dampings, [0.6, 0.4][:len(frequencies)], 1 / RATE,
+                            n, 20, noise=0.05, kind="transmissibility")
+        f, p = scipy.signal.welch(y * 1e3, fs=RATE, nperseg=2048)
+        # a user's "_Z_" earlier in the name does not decide: Klipper's token does
+        path = tmp_path / f"Tighter_Z_Belts_resonances_{axis}_1.csv"
+        psd_x, psd_y = (p, 1e-3 * np.ones_like(p)) if axis == "x" else (1e-3 * np.ones_like(p), p)
+        paths[axis] = write_klipper_psd(path, f, psd_x, psd_y, extra_columns=False)
+    band = ("--fmax", "200")  # Klipper's band; above it this record's noise fits a mode
+    both = cmmsd("calibrate", paths["x"], paths["y"], "--out", tmp_path / "xy", "--json", *band)
+    assert both.returncode == 0, both.stderr
+    summaries = json.loads(both.stdout)["axes"]
+    assert sorted(summaries) == ["x", "y"]
+    config = (tmp_path / "xy" / "klipper.cfg").read_text()
+    advice = []
+    for axis, (frequencies, _) in modes.items():
+        alone = cmmsd("calibrate", paths[axis], "--out", tmp_path / axis, "--json", *band)
+        assert alone.returncode == 0, alone.stderr
+        single = json.loads(alone.stdout)
+        together = summaries[axis]
+        np.testing.assert_allclose(sorted(m["frequency_hz"] for m in together["modes"]),
+                                   frequencies, rtol=0.03)
+        assert together["recommended"] == single["recommended"]
+        klipper = together["klipper"]
+        assert f"shaper_type_{axis}: {klipper['shaper_type']}\n" in config
+        assert f"shaper_freq_{axis}: {klipper['shaper_freq']:.1f}\n" in config
+        assert f"shaper_type_{axis}" in (tmp_path / axis / "klipper.cfg").read_text()
+        assert (tmp_path / "xy" / f"calibration_{axis}.json").is_file()
+        assert (tmp_path / "xy" / f"report_{axis}.md").is_file()
+        advice.append(klipper["max_accel_mm_s2"])
+    assert f"printer: at most {min(advice):.0f} mm/s^2" in config
+    # a file that does not name its axis cannot be put with those that do
+    unnamed = tmp_path / "psd_unnamed.csv"
+    unnamed.write_text(paths["x"].read_text())
+    mixed = cmmsd("calibrate", paths["x"], paths["y"], unnamed, "--out", tmp_path / "mixed",
+                  *band)
+    assert mixed.returncode != 0 and "--axis" in mixed.stderr
+
+
+def test_verify_checks_the_recommended_shaper_against_tests_with_it_on_and_off(tmp_path):
+    """Issue 23, item 6, end to end: calibrate a before-test, apply the shaper.toml it
+    wrote to the after-test's command (a time-domain simulation,
+    tests/reference/test_shaper_verification.py), and check it; an after-test that was
+    not shaped reads as not held."""
+    from cmmsd.io.export_files import read_shaping
+
+    from ..reference import test_shaper_verification as oracle
+
+    command = np.random.default_rng(3).normal(size=int(60 * oracle.RATE))
+
+    def table(name, signal):
+        f, p = scipy.signal.welch(oracle._response(signal) * 1e3, fs=oracle.RATE,
+                                  nperseg=4096)
+        keep = f <= 400.0
+        return write_klipper_psd(tmp_path / name, f[keep], p[keep], extra_columns=False)
+
+    before = table("resonances_x_before.csv", command)
+    result = cmmsd("calibrate", before, "--out", tmp_path / "cal", "--json")
+    assert result.returncode == 0, result.stderr
+    shaper = read_shaping(tmp_path / "cal" / "shaper.toml").shaper
+    after = table("resonances_x_after.csv", oracle._shaped(command, oracle._on_samples(shaper)))
+    unshaped = table("resonances_x_again.csv", command + 0.0)
+    check = cmmsd("calibrate", "--verify", before, after, "--shaper",
+                  tmp_path / "cal" / "shaper.toml", "--out", tmp_path / "check", "--json")
+    assert check.returncode == 0, check.stderr
+    summary = json.loads(check.stdout)
+    assert summary["prediction_held"], summary["modes"]
+    assert min(m["measured_reduction_db"] for m in summary["modes"]) < -6.0
+    for name in ("verification.json", "report.md", "verification.png"):
+        assert (tmp_path / "check" / name).is_file()
+    again = cmmsd("calibrate", "--verify", before, unshaped, "--shaper",
+                  tmp_path / "cal" / "shaper.toml", "--out", tmp_path / "again", "--json")
+    assert again.returncode == 0, again.stderr
+    assert not json.loads(again.stdout)["prediction_held"]
+    missing = cmmsd("calibrate", "--verify", before, after, "--out", tmp_path / "none")
+    assert missing.returncode != 0 and "--shaper" in missing.stderr
+
+
 @needs_shared_data
 def test_the_daisy_arm_gives_its_two_modes_with_default_options(tmp_path):
     # the file holds no time: the period is the one fact it lacks (0.01 s, the README's)

@@ -391,6 +391,10 @@ def cli_corpus() -> list[list[str]]:
             "--profile": HOSTILE_CHOICES, "--objective": HOSTILE_CHOICES,
             "--measure": HOSTILE_CHOICES, "--distance": HOSTILE_NUMBERS,
             "--acceleration": HOSTILE_NUMBERS, "--out": HOSTILE_OUTPUTS},
+        ("calibrate", "--verify", vibration, vibration, "--shaper", "{tmp}/shaper.toml",
+         "--out", "{tmp}/chk"): {
+            "@2": HOSTILE_INPUTS, "@3": HOSTILE_INPUTS, "--shaper": HOSTILE_INPUTS,
+            "--verify-tolerance": HOSTILE_NUMBERS, "--out": HOSTILE_OUTPUTS},
         ("export", "paper-axis", "--target", "c", "--out", "{tmp}/ex"): {
             "@1": HOSTILE_INPUTS, "--target": HOSTILE_CHOICES, "--out": HOSTILE_OUTPUTS,
             "--precision": HOSTILE_CHOICES, "--distance": HOSTILE_NUMBERS,
@@ -519,6 +523,8 @@ def cli_folder(folder: Path) -> Path:
                      rng=np.random.default_rng(1))
     write_log_csv(folder / "log.csv", trial)
     (folder / "schema.json").write_text(json.dumps(log_schema_document(2, 1e-3)))
+    (folder / "shaper.toml").write_text('[shaping]\nkind = "zv"\nfrequency_hz = 40.0\n'
+                                        'damping = 0.05\n')
     from cmmsd.cli import main
 
     with open(os.devnull, "w") as quiet:

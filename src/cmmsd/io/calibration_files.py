@@ -151,18 +151,36 @@ def calibration_summary(calibration: Calibration, sources: list[str], notes: lis
 
 def klipper_section(calibration: Calibration, axis: str | None) -> str:
     """Klipper's ``[input_shaper]`` section for the axis (x when not known)."""
-    choice = klipper_choice(calibration)
-    rec = calibration.recommended
+    return klipper_config({axis: calibration})
+
+
+def klipper_config(per_axis: dict) -> str:
+    """One ``[input_shaper]`` section for the axes calibrated (``{axis: Calibration}``,
+    axis None read as x): each x or y axis under its own keys, a z axis named and left
+    out (Klipper shapes x and y only), and with two axes the printer's ``max_accel``
+    advice, the smaller of theirs (one ``max_accel`` serves every axis)."""
     lines = ["# written by cmmsd calibrate", "[input_shaper]"]
-    if axis == "z":  # Klipper shapes the x and y axes only: no key may claim another axis
-        return "\n".join(lines + [
-            "# the files measured the z axis, which Klipper's [input_shaper] does not shape:",
-            "# nothing to load here (the recommendation is in calibration.json and "
-            "shaper.toml)"]) + "\n"
-    axis = axis if axis in ("x", "y") else "x"
-    if choice is None:
-        return "\n".join(lines + ["# no Klipper shaper family was tried"]) + "\n"
-    return "\n".join(lines + klipper_lines(calibration, choice, axis)) + "\n"
+    advice = []
+    for axis, calibration in per_axis.items():
+        if axis == "z":  # Klipper shapes the x and y axes only: no key may claim another axis
+            lines += ["# the files measured the z axis, which Klipper's [input_shaper] does "
+                      "not shape:", "# nothing to load here (the recommendation is in "
+                      "calibration.json and shaper.toml)"]
+            continue
+        axis = axis if axis in ("x", "y") else "x"
+        choice = klipper_choice(calibration)
+        if choice is None:
+            lines.append(f"# {axis}: no Klipper shaper family was tried")
+            continue
+        lines += klipper_lines(calibration, choice, axis)
+        accel = max_acceleration(choice)
+        if math.isfinite(accel):
+            advice.append((accel, axis))
+    if len(advice) > 1:
+        accel, axis = min(advice)
+        lines.append(f"# [printer] max_accel advice for the printer: at most {1e3 * accel:.0f} "
+                     f"mm/s^2, the {axis} axis's (the smaller; one max_accel serves both)")
+    return "\n".join(lines) + "\n"
 
 
 def klipper_lines(calibration: Calibration, choice, axis: str) -> list[str]:
@@ -217,7 +235,7 @@ def shaper_fragment(calibration: Calibration) -> str:
     return "\n".join(lines) + "\n"
 
 
-def report_text(calibration: Calibration, summary: dict) -> str:
+def report_text(calibration: Calibration, summary: dict, suffix: str = "") -> str:
     fit, rec = calibration.fit, calibration.recommended
     low, high = calibration.damping_range
     lines = ["# Calibration", "", f"Sources: {', '.join(summary['sources'])}", ""]
@@ -283,21 +301,37 @@ def report_text(calibration: Calibration, summary: dict) -> str:
     lines += ["", "## Recommendation", "", calibration.reason + ".", ""]
     if own is not None and own is not rec:
         lines += [f"Klipper's own selection on this spectrum: {_cost(own, calibration)}.", ""]
-    lines += ["Files: `calibration.json`, `calibration.png` (spectrum and each candidate's "
-              "vibration reduction), `pareto.png` (vibration against smoothing, the front, "
-              "the choice and the runner-up), `robustness.png` (vibration left against a "
-              "frequency error), `klipper.cfg`, `shaper.toml`.", ""]
+    x = suffix
+    lines += [f"Files: `calibration{x}.json`, `calibration{x}.png` (spectrum and each "
+              f"candidate's vibration reduction), `pareto{x}.png` (vibration against "
+              "smoothing, the front, the choice and the runner-up), "
+              f"`robustness{x}.png` (vibration left against a frequency error), "
+              f"`klipper.cfg`{' (every axis calibrated together)' if x else ''}, "
+              f"`shaper{x}.toml`.", ""]
     return "\n".join(lines)
 
 
 def write_calibration(out, calibration: Calibration, sources: list[str], notes: list[str],
-                      axis: str | None) -> dict[str, Path]:
-    """Write the four text outputs into the output folder ``out``; returns their paths."""
+                      axis: str | None, suffix: str = "",
+                      klipper: bool = True) -> dict[str, Path]:
+    """Write the text outputs into the output folder ``out``; returns their paths.
+    ``suffix`` names one axis's files among several (``calibration_x.json``); without
+    ``klipper`` the caller writes one ``klipper.cfg`` for every axis."""
     summary = calibration_summary(calibration, sources, notes)
-    paths = {"json": out.file("calibration.json"), "report": out.file("report.md"),
-             "klipper": out.file("klipper.cfg"), "fragment": out.file("shaper.toml")}
+    paths = {"json": out.file(f"calibration{suffix}.json"),
+             "report": out.file(f"report{suffix}.md"),
+             "fragment": out.file(f"shaper{suffix}.toml")}
     write_text(paths["json"], json_text(summary))
-    write_text(paths["report"], report_text(calibration, summary))
-    write_text(paths["klipper"], klipper_section(calibration, axis))
+    write_text(paths["report"], report_text(calibration, summary, suffix))
     write_text(paths["fragment"], shaper_fragment(calibration))
+    if klipper:
+        paths["klipper"] = out.file("klipper.cfg")
+        write_text(paths["klipper"], klipper_section(calibration, axis))
     return paths
+
+
+def write_klipper_config(out, per_axis: dict) -> Path:
+    """One ``klipper.cfg`` for the axes calibrated together (:func:`klipper_config`)."""
+    path = out.file("klipper.cfg")
+    write_text(path, klipper_config(per_axis))
+    return path

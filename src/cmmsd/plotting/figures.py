@@ -542,8 +542,8 @@ def save_pareto_figure(calibration, target) -> Path:
     klipper = settings.objective == "klipper"
     measure = "klipper" if klipper else settings.measure
 
-    def smoothing(c):
-        return c.klipper_smoothing if klipper else c.smoothing
+    def smoothing(c):  # the decision's own measure (calibration.recommend.choose)
+        return c.smoothing_by(measure)
 
     fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
     on_front = set(calibration.pareto)
@@ -570,7 +570,7 @@ def save_pareto_figure(calibration, target) -> Path:
         ax.axhline(100 * settings.vibration_tolerance, color="C3", lw=0.8, ls=":",
                    label=f"tolerance {100 * settings.vibration_tolerance:g} %")
     ax.set_xscale("log")
-    ax.set_xlabel("smoothing [mm] " + ("(Klipper's, at 5000 mm/s$^2$)" if klipper else
+    ax.set_xlabel("smoothing [mm] " + ("(Klipper's, at 5000 mm/s$^2$)" if measure == "klipper" else
                                        f"(a Var(t)/2 at {settings.reference.acceleration:g} "
                                        "m/s$^2$)"))
     ax.set_ylabel(f"remaining vibration [%] ({measure}'s measure)")
@@ -580,4 +580,30 @@ def save_pareto_figure(calibration, target) -> Path:
     ax.set_title(f"Objective {settings.objective}: vibration against smoothing "
                  "(circles cmmsd-tuned, squares Klipper-tuned, triangle the jerk ramp)",
                  fontsize=9)
+    return _save(fig, Path(target))
+
+
+def save_verification_figure(before, after_power, gain, verification, target) -> Path:
+    """The check after tuning: the before-test, the after-test and the after-test the
+    shaper predicts (the before-test times ``|H(f)|^2``), each mode's band shaded and
+    its measured against predicted reduction written on it."""
+    f = before.frequencies
+    fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
+    ax.semilogy(f[1:], before.power[1:], color="0.5", lw=1, label="before (shaping off)")
+    ax.semilogy(f[1:], after_power[1:], color="C0", lw=1.2, label="after (shaping on)")
+    ax.semilogy(f[1:], (before.power * gain)[1:], color="C3", lw=1, ls="--",
+                label=f"predicted after ({verification.shaping})")
+    for mode in verification.modes:
+        ax.axvspan(*mode.band, color="C1" if mode.verdict == "worse than predicted" else "C2",
+                   alpha=0.15)
+        ax.annotate(f"{mode.frequency:.4g} Hz: {mode.measured_db:+.1f} dB "
+                    f"(predicted {mode.predicted_db:+.1f}), {mode.verdict}",
+                    (mode.frequency, float(np.max(before.power))), fontsize=7, rotation=90,
+                    va="top", ha="right")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("PSD [(m/s$^2$)$^2$/Hz]" if before.kind == "psd" else "|H|$^2$")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title("Shaping checked: before and after against the prediction "
+                 f"(tolerance {verification.tolerance_db:g} dB)", fontsize=9)
     return _save(fig, Path(target))
