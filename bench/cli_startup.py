@@ -1,5 +1,6 @@
 """How long `cmmsd --help` takes, against the bare interpreter and against importing the
-numerical core (what the CLI did before its imports were made lazy): `make bench`.
+numerical core (what the CLI did before its imports were made lazy), and what `from
+cmmsd import simulate` costs against the eager imports it had: `make bench`.
 
 Each command runs in a fresh process (what a user's shell does), best of 10 after a
 warm-up. Issue 12's target: `cmmsd --help` under 0.3 s.
@@ -32,6 +33,15 @@ def main() -> None:
           f"interpreter; target < 300 ms: {'met' if help_ < 0.3 else 'MISSED'})")
     print(f"import the core + rich  {core * 1e3:7.1f} ms  (what --help cost when the CLI "
           f"imported eagerly: {core / help_:.1f}x)")
+    # issue 24, item 1: the import a script pays for one simulation, against the eager
+    # package it was (everything the package holds, scipy.signal and scipy.optimize
+    # among them, which simulate() does not call)
+    simulate_ = best([python, "-c", "from cmmsd import simulate"])
+    eager = best([python, "-c", "from cmmsd import simulate; import cmmsd.analysis.modes, "
+                  "scipy.optimize, scipy.interpolate"])
+    print(f"from cmmsd import simulate {simulate_ * 1e3:7.1f} ms  ({simulate_ / bare:.1f}x the "
+          f"bare interpreter; {simulate_ / eager:.2f}x what the eager imports cost, "
+          f"{eager * 1e3:.1f} ms)")
 
 
 if __name__ == "__main__":

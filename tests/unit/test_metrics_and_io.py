@@ -50,3 +50,40 @@ def test_importing_cmmsd_loads_no_plotting_or_io_libraries():
             " if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def _loaded_after(code: str) -> set[str]:
+    program = f"import sys, json\n{code}\nprint(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True,
+                         check=True)
+    return set(json.loads(out.stdout.splitlines()[-1]))
+
+
+# what a simulation does not call (issue 24, item 1): the spectral analysis and its
+# scipy.signal/scipy.stats, the optimisers (margins, minimum-time moves, EI humps), the
+# map interpolator, every edge (formats, figures, console), the calibration
+NOT_FOR_A_SIMULATION = ("scipy.signal", "scipy.stats", "scipy.optimize", "scipy.interpolate",
+                        "matplotlib", "h5py", "rich", "cmmsd.io", "cmmsd.plotting",
+                        "cmmsd.analysis.modes", "cmmsd.analysis.resonance",
+                        "cmmsd.calibration", "cmmsd.experiments", "cmmsd.sessions")
+
+
+def test_from_cmmsd_import_simulate_loads_only_what_a_simulation_calls():
+    loaded = _loaded_after("from cmmsd import simulate")
+    assert "cmmsd.sim.simulate" in loaded and "numba" in loaded  # the check can see
+    assert sorted(m for m in loaded if m.startswith(NOT_FOR_A_SIMULATION)) == []
+
+
+def test_import_cmmsd_loads_no_numerical_library():
+    loaded = _loaded_after("import cmmsd")
+    assert "cmmsd" in loaded
+    assert sorted(m for m in loaded if m.split(".")[0] in ("numpy", "scipy", "numba")) == []
+
+
+def test_the_lazy_analysis_names_resolve_and_unknown_ones_are_refused():
+    import cmmsd.analysis as analysis
+
+    assert analysis.identify_modes.__module__ == "cmmsd.analysis.modes"
+    assert set(analysis.__all__) <= set(dir(analysis))
+    with pytest.raises(AttributeError, match="no_such_name"):
+        analysis.no_such_name  # noqa: B018

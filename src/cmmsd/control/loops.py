@@ -41,7 +41,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 
 from ..errors import ControlError
 from ..model import Actuator, Chain, zoh
@@ -490,6 +489,7 @@ def analysis_grid(loop: DiscreteSystem, n: int = N_FREQUENCIES) -> np.ndarray:
 
 
 def _crossings(f, omega: np.ndarray, values: np.ndarray) -> list[float]:
+    import scipy.optimize  # here, not at import: issue 24, item 1
     found = []
     for i in np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)[0]:
         found.append(scipy.optimize.brentq(f, omega[i], omega[i + 1], xtol=1e-12, rtol=1e-13))
@@ -526,6 +526,7 @@ def margins(loop: DiscreteSystem, free_positions: int = 0) -> LoopMargins:
     """Margins of a SISO return ratio ``L`` (closed as ``u = u_in - L u``).
     ``free_positions``: eigenvalues at z = 1 that the loop leaves alone by design (a
     velocity loop does not hold the position), left out of the spectral radius."""
+    import scipy.optimize  # here, not at import: issue 24, item 1
     omega, values, response, gains, candidates = _sweep(loop)
     # the phase margin at a crossover: how far L is from -1 along the unit circle,
     # lead or lag (a flexible plant's resonance crosses |L| = 1 far from -1 too)

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-import scipy.interpolate
 
 from ..errors import ModelError
 from .chain import Chain
@@ -167,6 +166,8 @@ class ParameterMap:
             result = np.broadcast_to(values.reshape(-1), (*point.shape[:-1], values.shape[-1]))
             return np.array(result)
         squeezed = values.reshape(*[self.grid[d].size for d in active], -1)
+        import scipy.interpolate  # here: what only a map's evaluation needs
+
         interpolator = scipy.interpolate.RegularGridInterpolator(
             tuple(self.grid[d] for d in active), squeezed, method="linear")
         result = interpolator(np.atleast_2d(point)[:, active])

@@ -29,7 +29,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from ..errors import PlanningError
 from ..validation import positive, positive_or_inf, square_matrix
@@ -95,6 +94,7 @@ def minimum_time_move(distance: float, acceleration: float, omega: float,
 def _minimum_time_switches(d: float, a: float, w: float, z: float):
     """The switches and the end of the shortest move (pure, so cached: a calibration asks
     for the same mode once per objective and per report)."""
+    import scipy.optimize  # here, not at import: issue 24, item 1
     bang = 2.0 * math.sqrt(d / a)  # the rigid bang-bang: a lower bound of the answer
     best = None
     # multi-start over the final time (from the rigid bang-bang up to three periods more)
@@ -128,6 +128,7 @@ def exact_jerk(distance: float, v_max: float, a_max: float, omega: float,
     cap = positive_or_inf("j_max", j_max, PlanningError)
     plan_move(distance, v_max, a_max)  # the move's own checks, before the search
     period = 2 * math.pi / w
+    import scipy.optimize  # here, not at import: issue 24, item 1
 
     def timings(j):
         move = plan_move(distance, v_max, a_max, j)

@@ -43,7 +43,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from ..errors import PlanningError
 from ..validation import finite_float, positive, real_array
@@ -190,6 +189,7 @@ def design_shaper(kind: ShaperKind | str, frequency: float, damping: float = 0.0
 
     if z == 0.0 or ei_definition == "klipper":
         return damped(v)
+    import scipy.optimize  # here, not at import: issue 24, item 1
 
     def excess(v_undamped: float) -> float:
         return hump_height(damped(v_undamped), f, z) - v
@@ -212,6 +212,7 @@ def design_shaper(kind: ShaperKind | str, frequency: float, damping: float = 0.0
 def hump_height(shaper: Shaper, frequency: float, damping: float = 0.0) -> float:
     """The highest local maximum of V below 0.5 within +-60 % of ``frequency`` [Hz]: the
     humps of an EI-family shaper (V at the design point if V has no hump there)."""
+    import scipy.optimize  # here, not at import: issue 24, item 1
     ratio = np.linspace(0.4, 1.6, 12001)
     v = residual_vibration(shaper, ratio * frequency, damping)
     interior = (v[1:-1] > v[:-2]) & (v[1:-1] >= v[2:]) & (v[1:-1] < 0.5)
