@@ -17,10 +17,14 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@ $(VENV)/.installed
 
+# the numba kernels compiled once per install, with a line that says so (issue 24); on
+# a warm cache this loads them in about 2 s
 demo: $(VENV)/.installed
+	$(BIN)/python -m cmmsd.sim.warmup
 	$(BIN)/cmmsd reproduce --out results/
 
 test: $(VENV)/.installed-test
+	$(BIN)/python -m cmmsd.sim.warmup
 	$(BIN)/python -m pytest -q
 
 bench: $(VENV)/.installed-test

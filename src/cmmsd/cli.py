@@ -1560,6 +1560,10 @@ _seed = _integer_at_least(0)  # numpy's SeedSequence takes integers >= 0
 _positive_int = _integer_at_least(1)
 
 
+# the commands whose first run on a fresh install compiles the kernels
+SIMULATING_COMMANDS = ("reproduce", "simulate", "sweep", "learn", "export", "calibrate")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Every failure the user can cause ends here as one line ``cmmsd: error: ...`` and
     exit status 2: the project's typed errors, and the operating system's (a folder
@@ -1575,6 +1579,12 @@ def main(argv: list[str] | None = None) -> int:
             previous = signal.signal(signal.SIGTERM, _raise_stopped)
         except ValueError:  # not the main thread (main() called from a thread)
             previous = None
+    if args.command in SIMULATING_COMMANDS:
+        from .sim.warmup import NOTICE, kernels_cached
+
+        if not kernels_cached():  # say why the first run of an install waits
+            print(NOTICE + " (python -m cmmsd.sim.warmup does it ahead)", file=sys.stderr,
+                  flush=True)
     try:
         return args.handler(args)
     except CmmsdError as error:

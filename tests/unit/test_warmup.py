@@ -1,0 +1,35 @@
+"""The kernels compiled once, visibly (issue 24, item 2): the warm-up reaches every kernel
+Python calls, each with one specialisation (a second would double its compile time on
+a fresh install), says what it did, and the cache test tells a fresh install apart."""
+
+from __future__ import annotations
+
+from cmmsd.sim import warmup
+
+
+def test_the_warm_up_reaches_every_entry_point_once():
+    lines = []
+    report = warmup.compile_kernels(lines.append)
+    assert report["not_reached"] == []
+    assert set(warmup.ENTRY_POINTS) <= set(report["kernels"])
+    assert {name: count for name, count in report["kernels"].items() if count != 1} == {}
+    assert lines[-1].startswith(f"cmmsd: {len(report['kernels'])} kernels")
+    assert warmup.kernels_cached()  # after it, every kernel module has its cache index
+
+
+def test_a_module_without_a_cache_reads_as_not_cached(monkeypatch):
+    monkeypatch.setattr(warmup, "KERNEL_MODULES", warmup.KERNEL_MODULES + ("cmmsd.sim.nothing",))
+    assert not warmup.kernels_cached()
+
+
+def test_every_kernel_module_is_listed():
+    """A kernel in a module the warm-up does not list would compile silently."""
+    import pathlib
+
+    import cmmsd
+
+    root = pathlib.Path(cmmsd.__file__).parent
+    holding = sorted("cmmsd." + ".".join(p.relative_to(root).with_suffix("").parts)
+                     for p in root.rglob("*.py") if "numba.njit" in p.read_text()
+                     and p.name != "warmup.py")
+    assert holding == sorted(warmup.KERNEL_MODULES)
