@@ -1,5 +1,6 @@
 """Sweep benchmarks: the scaling of a real sweep over 1 and 2 local workers (and 2 Dask
-workers), and the per-task overhead of Dask against the process pool.
+workers), the fixed cost of a small sweep (forkserver, spawn, Dask), and the per-task
+overhead of Dask against the process pool.
 
 Run: python bench/sweep.py   (also from `make bench`)
 
@@ -63,6 +64,44 @@ def overhead_dask(client, tasks: int) -> float:
     return (time.perf_counter() - started) / tasks
 
 
+FIRST_SWEEP = """
+import sys, time, tempfile
+sys.path.insert(0, {bench!r})
+from sweep import sweep_document
+from cmmsd.sweep import parse_sweep, run_sweep
+with tempfile.TemporaryDirectory() as folder:
+    started = time.perf_counter()
+    run_sweep(parse_sweep(sweep_document(4)), folder + "/out", workers=2)
+    print(time.perf_counter() - started)
+"""
+
+
+def fixed_costs(folder: Path, client) -> dict[str, float]:
+    """The cost of a 4-point sweep (about 0.1 s of work) with 2 workers: in a new
+    process (the forkserver starts and preloads: what each `cmmsd sweep` pays), again
+    in the same process (the server is up), with spawned workers (the pool before issue
+    24, the peer), and on the running Dask cluster."""
+    import subprocess
+    import sys
+
+    from cmmsd.sweep import runner
+
+    script = FIRST_SWEEP.format(bench=str(Path(__file__).parent))
+    first = min(float(subprocess.run([sys.executable, "-c", script], capture_output=True,
+                                     text=True, check=True).stdout.split()[-1])
+                for _ in range(3))
+    timed_sweep(4, folder / "server-up", workers=2)
+    again = min(timed_sweep(4, folder / f"again{i}", workers=2)[0] for i in range(3))
+    saved = runner.pool_context
+    runner.pool_context = lambda: multiprocessing.get_context("spawn")
+    try:
+        spawn = min(timed_sweep(4, folder / f"spawn{i}", workers=2)[0] for i in range(3))
+    finally:
+        runner.pool_context = saved
+    dask = min(timed_sweep(4, folder / f"dask{i}", client=client)[0] for i in range(3))
+    return {"first": first, "again": again, "spawn": spawn, "dask": dask}
+
+
 def main() -> None:
     from distributed import Client, LocalCluster
 
@@ -82,6 +121,7 @@ def main() -> None:
                           dashboard_address=None) as cluster, Client(cluster) as client:
             dask_two, table_dask = timed_sweep(points, folder / "dask", client=client)
             dask_overhead = overhead_dask(client, 400)
+            fixed = fixed_costs(folder, client)
         for name, table in (("2 workers", table_two), ("Dask", table_dask)):
             np.testing.assert_array_equal(np.array(table), np.array(reference), err_msg=name)
     pool_overhead = overhead_pool(400)
@@ -96,6 +136,14 @@ def main() -> None:
           f"2 workers {start_two:.2f} s")
     print(f"local pool without its start-up: 1 worker {one - start_one:.2f} s, 2 workers "
           f"{two - start_two:.2f} s, speed-up {(one - start_one) / (two - start_two):.2f}x")
+    print("\n## Fixed cost: a sweep of 4 points (about 0.1 s of work), 2 workers, best of 3")
+    print(f"forkserver, new process (server start + preload): {fixed['first']:.2f} s")
+    print(f"forkserver, same process again (server up): {fixed['again']:.2f} s")
+    print(f"spawned workers (the pool before issue 24): {fixed['spawn']:.2f} s "
+          f"({fixed['spawn'] / fixed['again']:.1f}x the server up, "
+          f"{fixed['spawn'] / fixed['first']:.1f}x a new process)")
+    print(f"Dask LocalCluster, running: {fixed['dask']:.2f} s (the server up is "
+          f"{fixed['again'] / fixed['dask']:.2f}x Dask)")
     print("\n## Per-task overhead (tasks that do nothing, 400 of them, workers running)")
     print(f"process pool: {pool_overhead * 1e3:.3f} ms/task; Dask: {dask_overhead * 1e3:.3f} "
           f"ms/task, {dask_overhead / pool_overhead:.1f}x the pool")

@@ -180,12 +180,16 @@ def test_scenario_show_gives_a_file_the_commands_run(tmp_path):
     assert summary["cycle_planned"] < 1.0  # the 500 mm move of the file, not 900 mm
 
 
-def _child_pids() -> list[int]:
+def _child_pids(pid: int | str = "self") -> list[int]:
+    """This process's descendants: the pool's workers are the forkserver's children."""
     pids = []
-    for task in os.listdir("/proc/self/task"):
-        with open(f"/proc/self/task/{task}/children") as handle:
-            pids += [int(p) for p in handle.read().split()]
-    return pids
+    try:
+        for task in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{task}/children") as handle:
+                pids += [int(p) for p in handle.read().split()]
+    except FileNotFoundError:  # ended meanwhile
+        return []
+    return pids + [q for p in pids for q in _child_pids(p)]
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux /proc")
@@ -194,6 +198,7 @@ def test_a_local_worker_that_dies_is_replaced_and_nothing_is_lost(tmp_path):
 
     data = small_sweep(points_per_task=1)
     data["sweep"]["replicates"] = 5  # 20 points, one per task
+    data["scenario"]["iterations"] = 5  # slow enough that the kill lands mid-sweep
     sweep = parse_sweep(data)
     out = tmp_path / "out"
     result = {}
@@ -204,12 +209,23 @@ def test_a_local_worker_that_dies_is_replaced_and_nothing_is_lost(tmp_path):
     deadline = time.time() + 120
     while time.time() < deadline and len(list((out / "points").glob("part-*.parquet"))) < 2:
         time.sleep(0.05)
-    def is_worker(pid: int) -> bool:  # not multiprocessing's resource tracker
+    def command(pid: int) -> bytes:
         with open(f"/proc/{pid}/cmdline", "rb") as handle:
-            return b"resource_tracker" not in handle.read()
+            return handle.read()
+
+    def is_worker(pid: int) -> bool:  # not multiprocessing's resource tracker or server
+        if b"resource_tracker" in command(pid):
+            return False
+        if b"forkserver" in command(pid):  # the server's children are the workers
+            with open(f"/proc/{pid}/stat") as handle:
+                parent = int(handle.read().rsplit(")", 1)[1].split()[1])
+            return b"forkserver" in command(parent)
+        return True
 
     workers = [p for p in _child_pids() if p not in before and is_worker(p)]
     assert workers, "the pool's worker process was not found"
+    done_at_kill = len(list((out / "points").glob("part-*.parquet")))
+    assert runner.is_alive() and done_at_kill < 20  # the kill lands mid-sweep
     for pid in workers:
         os.kill(pid, signal.SIGKILL)  # the worker dies mid-sweep
     runner.join(timeout=300)

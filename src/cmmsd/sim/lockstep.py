@@ -339,8 +339,8 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
                         w[j] = 0.0
                     direction[t] = kernels.advance_piece(
                         column, direction[t], w, phi, gamma, valid, a_cont, g_cont, period,
-                        stiffnesses, dampings, n, has_lag, coulomb, static, levels, 0,
-                        column_trial, stack)
+                        stiffnesses, dampings, n, has_lag, coulomb, static, levels,
+                        np.int64(0), column_trial, stack)  # not a literal: one compile
                     bad = False
                     for i in range(nz):
                         z[i, t] = column[i]

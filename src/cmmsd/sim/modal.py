@@ -311,7 +311,8 @@ def _mode_step(inputs, lower, diagonal, upper, regime, level, j, q, applied, fri
 
 @numba.njit(cache=True, error_model="numpy")
 def _change_basis(change, to, q, scratch):
-    """q <- change[to] q (the same state in the other regime's modes)."""
+    """q <- change[to] q (the same state in the other regime's modes). Callers pass
+    ``to`` as np.int64: a literal regime constant would compile one copy per value."""
     core = q.shape[0] - 2
     for i in range(core):
         acc = 0.0
@@ -342,7 +343,7 @@ def _advance_piece_modal(form, q, trial, y, direction, applied, coulomb, static,
             y[OUT_SECOND_VELOCITY], k_first, c_first, 0.0)
         if abs(f) > static:
             direction = 1 if f > 0.0 else -1
-            _change_basis(form.change, REGIME_SLIP, q, trial)
+            _change_basis(form.change, np.int64(REGIME_SLIP), q, trial)
     top = 1
     stack[0] = 0
     while top > 0:
@@ -392,7 +393,7 @@ def _advance_piece_modal(form, q, trial, y, direction, applied, coulomb, static,
             if direction != 0 and abs(f) <= static:
                 # the motor stops within this piece and sticks: its velocity set to 0
                 # (q - v1 W^-1 e_v1 in the stuck modes), its position held from here
-                _change_basis(form.change, REGIME_STUCK, q, trial)
+                _change_basis(form.change, np.int64(REGIME_STUCK), q, trial)
                 for j in range(core):
                     q[j + 1] -= v1 * form.to_modal[REGIME_STUCK, j, n]
                 y[OUT_MOTOR_VELOCITY] = 0.0
@@ -400,7 +401,7 @@ def _advance_piece_modal(form, q, trial, y, direction, applied, coulomb, static,
                 direction = 0
             else:
                 if direction == 0:
-                    _change_basis(form.change, REGIME_SLIP, q, trial)
+                    _change_basis(form.change, np.int64(REGIME_SLIP), q, trial)
                 direction = 1 if f > 0.0 else -1
     return direction, motor_at_rest, filtered_sum
 
@@ -584,7 +585,7 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
             if abs(f_net) > static:
                 direction = 1 if f_net > 0.0 else -1
                 # the motor breaks away at t_k: the same state in the slipping modes
-                _change_basis(change, REGIME_SLIP, q, trial)
+                _change_basis(change, np.int64(REGIME_SLIP), q, trial)
                 regime = REGIME_SLIP
         friction = -direction * coulomb
         # the step and everything read from its end state, in one pass over the modes

@@ -15,6 +15,7 @@ process would have to compile (the command line prints a line when it would).
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 import time
 from pathlib import Path
@@ -65,36 +66,67 @@ def dispatchers() -> dict[str, object]:
     return found
 
 
-def _exercise() -> None:
-    """Every public path on a tiny problem (the types the package passes its kernels)."""
+def _fixtures():
     import numpy as np
 
-    from .. import (AccelerationFeedback, CascadeController, Chain, MotorFriction, Sensors,
-                    TrialSpec, plan_move, simulate, simulate_batch)
+    from .. import AccelerationFeedback, CascadeController, Chain, MotorFriction, plan_move
+
+    chain = Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    long_chain = Chain((200.0, 20.0, 20.0, 20.0), (0.95e5,) * 3, (80.0,) * 3)
+    return dict(chain=chain, long_chain=long_chain,
+                af=AccelerationFeedback.from_bandwidth(chain.masses, 2 * np.pi * 10),
+                af_long=AccelerationFeedback.from_bandwidth(long_chain.masses, 2 * np.pi * 10),
+                cascade=CascadeController.symmetric_optimum(240.0, 1e-3),
+                move=plan_move(0.01, 2.0, 4.0, 34.0), sticky=MotorFriction(1.0, 2.0))
+
+
+def _single_trials() -> None:
+    import numpy as np
+
+    from .. import MotorFriction, Sensors, simulate
+
+    f = _fixtures()
+    for controller in (f["af"], f["cascade"]):
+        for friction in (MotorFriction(), f["sticky"]):
+            simulate(f["chain"], controller, f["move"], 200, friction=friction,
+                     sensors=Sensors(), rng=np.random.default_rng(0))
+    simulate(f["long_chain"], f["af_long"], f["move"], 200, rng=np.random.default_rng(0))
+
+
+def _batches() -> None:
+    import numpy as np
+
+    from .. import TrialSpec, simulate_batch
+
+    f = _fixtures()
+    specs = [TrialSpec(f["chain"], f["af"], f["move"], f["sticky"]),
+             TrialSpec(f["chain"], f["cascade"], f["move"])]
+    simulate_batch(specs * 2, 200, seeds=np.random.SeedSequence(0), lockstep=False)
+    _learning()
+
+
+def _lockstep_and_modes() -> None:
+    import numpy as np
+
+    from .. import TrialSpec, simulate_batch
     from .simulate import simulate_in_modes
+
+    f = _fixtures()
+    simulate_batch([TrialSpec(f["chain"], f["af"], f["move"])] * 4, 200,
+                   seeds=np.random.SeedSequence(0))
+    simulate_in_modes(f["long_chain"], f["af_long"], f["move"], 200,
+                      rng=np.random.default_rng(0))
+    simulate_batch([TrialSpec(f["long_chain"], f["af_long"], f["move"])] * 2, 200,
+                   seeds=np.random.SeedSequence(0), step="modal")
+
+
+def _learning() -> None:
+    import numpy as np
+
     from ..learning.screening import median_filter, window_counts
     from ..learning.zero_phase import zero_phase_lowpass
     from ..model.exponential import expm, expm_stack
 
-    chain = Chain((200.0, 40.0), (0.95e5,), (80.0,))
-    long_chain = Chain((200.0, 20.0, 20.0, 20.0), (0.95e5,) * 3, (80.0,) * 3)
-    af = AccelerationFeedback.from_bandwidth(chain.masses, 2 * np.pi * 10)
-    af_long = AccelerationFeedback.from_bandwidth(long_chain.masses, 2 * np.pi * 10)
-    cascade = CascadeController.symmetric_optimum(240.0, 1e-3)
-    move = plan_move(0.01, 2.0, 4.0, 34.0)
-    sticky = MotorFriction(1.0, 2.0)
-    for controller in (af, cascade):
-        for friction in (MotorFriction(), sticky):
-            simulate(chain, controller, move, 200, friction=friction, sensors=Sensors(),
-                     rng=np.random.default_rng(0))
-    specs = [TrialSpec(chain, af, move, sticky), TrialSpec(chain, cascade, move)]
-    for lockstep in (True, False):
-        simulate_batch(specs * 2, 200, seeds=np.random.SeedSequence(0), lockstep=lockstep)
-    simulate_batch([TrialSpec(chain, af, move)] * 4, 200, seeds=np.random.SeedSequence(0))
-    simulate(long_chain, af_long, move, 200, rng=np.random.default_rng(0))
-    simulate_in_modes(long_chain, af_long, move, 200, rng=np.random.default_rng(0))
-    simulate_batch([TrialSpec(long_chain, af_long, move)] * 2, 200,
-                   seeds=np.random.SeedSequence(0), step="modal")
     x = np.linspace(0.0, 1.0, 200)
     zero_phase_lowpass(2, 25.0, 1000.0, x)
     zero_phase_lowpass(2, 25.0, 1000.0, np.column_stack((x, x)))
@@ -104,15 +136,41 @@ def _exercise() -> None:
     expm_stack(np.zeros((2, 3, 3)))
 
 
-def compile_kernels(report=print) -> dict:
+# every public path on a tiny problem (the types the package passes its kernels), in
+# groups that compile independently: on a cold cache each group compiles in its own
+# process, so two cores take about half the time (measured: docs in BENCHMARKS.md)
+GROUPS = (_single_trials, _batches, _lockstep_and_modes)
+
+
+def _exercise() -> None:
+    for group in GROUPS:
+        group()
+
+
+def _run_group(index: int) -> float:
+    started = time.perf_counter()
+    GROUPS[index]()
+    return time.perf_counter() - started
+
+
+def compile_kernels(report=print, parallel: bool = True) -> dict:
     """Compile (or load) every kernel through :func:`_exercise`; returns what was done:
     seconds, whether the cache was already there, the kernels with their number of
     specialisations, and those no path reached."""
     cached = kernels_cached()
-    if not cached:
-        report(NOTICE + " ...")
     started = time.perf_counter()
-    _exercise()
+    workers = min(len(GROUPS), os.cpu_count() or 1)
+    if not cached:
+        report(NOTICE + (f", in {workers} processes" if parallel and workers > 1 else "")
+               + " ...")
+        if parallel and workers > 1:
+            import concurrent.futures
+            import multiprocessing
+
+            context = multiprocessing.get_context("spawn")  # a clean interpreter each
+            with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
+                list(pool.map(_run_group, range(len(GROUPS))))
+    _exercise()  # loads what the processes cached, and compiles anything they did not
     seconds = time.perf_counter() - started
     kernels = dispatchers()
     compiled = {name: len(d.signatures) for name, d in kernels.items() if d.signatures}

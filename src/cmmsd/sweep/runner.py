@@ -4,8 +4,10 @@ The points not yet in the results folder are grouped into tasks (``points_per_ta
 or about 4 tasks per worker) and submitted; each task's rows are written as soon as it
 comes back, so a sweep killed at any moment keeps every finished task, and rerunning it
 skips them. One sweep writes to a folder at a time (an OS lock; a second is refused,
-naming the first). Local runs use a process pool started with "spawn" (numba's threads and
-fork do not mix); a pool whose worker died is restarted and the unfinished tasks are
+naming the first). Local runs use a process pool whose workers fork from a forkserver
+that has imported the sweep's code and loaded its kernels once (:func:`pool_context`;
+"spawn" where there is no forkserver; never plain fork: numba's threads and fork do not
+mix); a pool whose worker died is restarted and the unfinished tasks are
 resubmitted. On Dask (``scheduler="tcp://host:port"``), tasks are submitted with
 ``pure=False``: Dask would otherwise take two identical calls for one and run it once,
 and each task carries everything it needs (the base point as plain data, the seed, the
@@ -201,9 +203,40 @@ def die_with_parent(parent: int | None) -> bool:
             return False
     except (OSError, AttributeError):
         return False
-    if parent is not None and os.getppid() != parent:  # it died before the call
+    if parent is not None and not _alive(parent):  # it died before the call
         os._exit(1)
     return True
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists. A forkserver's worker is the server's child, not
+    the sweep's: its parent's pid says nothing about the sweep, so the sweep's own pid
+    is asked (the server ends with the sweep, and the kernel's parent-death signal then
+    ends the worker)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, another user's (a reused pid)
+        return True
+    return True
+
+
+# what the forkserver imports once, so each worker forks from a process that already
+# holds the sweep's code and its loaded kernels (issue 24, item 3)
+FORKSERVER_PRELOAD = ["cmmsd.sweep.preload"]
+
+
+def pool_context():
+    """The local pool's start method: a forkserver that preloads the sweep's code and
+    kernels where the platform has one (each worker then starts in milliseconds, and
+    the server once per process, not per sweep), else spawn. Never fork: numba's
+    threads and fork do not mix, and the server forks before any kernel ran threads."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(FORKSERVER_PRELOAD)
+        return context
+    return multiprocessing.get_context("spawn")
 
 
 def _stop_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
@@ -226,7 +259,7 @@ def _stop_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
 def _run_pool(tasks, arguments, workers, record, restarts: int) -> None:
     workers = workers or os.cpu_count() or 1
     pending = list(tasks)
-    context = multiprocessing.get_context("spawn")
+    context = pool_context()
     for attempt in range(restarts + 1):
         pool = concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(pending)),
                                                       mp_context=context,
