@@ -249,19 +249,44 @@ def checked(error: type[ParameterError] = ArgumentError):
     def decorate(function):
         signature = inspect.signature(function)
         table: dict[str, _Check] | None = None
+        # a fast path for the usual call (no *args or **kwargs in the signature, no
+        # positional argument too many): ``Signature.bind`` costs about 30 us, 17 % of a
+        # short simulate() (issue 24, item 4); anything else, and every malformed call,
+        # goes through bind, whose message the typed error carries
+        parameters = list(signature.parameters.values())
+        plain = all(p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) for p in parameters)
+        positional = [p.name for p in parameters if p.kind is p.POSITIONAL_OR_KEYWORD]
+        order = [p.name for p in parameters]
+        required = {p.name for p in parameters if p.default is p.empty}
+
+        def arguments(args, kwargs) -> dict | None:
+            if not plain or len(args) > len(positional):
+                return None
+            given = dict(zip(positional, args))
+            for name in kwargs:
+                if name in given or name not in signature.parameters:
+                    return None
+            given.update(kwargs)
+            return given if required <= given.keys() else None
 
         @functools.wraps(function)
         def wrapper(*args, **kwargs):
             nonlocal table
             if table is None:
                 table = _checks(function)
-            try:
-                bound = signature.bind(*args, **kwargs)
-            except TypeError as problem:
-                raise error(function.__name__, "arguments", str(problem)) from None
-            for name, value in bound.arguments.items():
+            given = arguments(args, kwargs)
+            if given is None:
+                try:
+                    given = signature.bind(*args, **kwargs).arguments
+                except TypeError as problem:
+                    raise error(function.__name__, "arguments", str(problem)) from None
+                names = list(given)
+            else:
+                names = [name for name in order if name in given]
+            for name in names:
                 check = table.get(name)
                 if check is not None:
+                    value = given[name]
                     problem = check(value)
                     if problem is not None:
                         raise _error(error, name, value, problem)

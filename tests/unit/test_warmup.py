@@ -8,8 +8,18 @@ from cmmsd.sim import warmup
 
 
 def test_the_warm_up_reaches_every_entry_point_once():
-    lines = []
-    report = warmup.compile_kernels(lines.append)
+    # in a process of its own: another test's call with other types would add
+    # specialisations to this process's kernels
+    import json
+    import subprocess
+    import sys
+
+    program = ("import json; from cmmsd.sim import warmup; lines = []; "
+               "report = warmup.compile_kernels(lines.append, parallel=False); "
+               "print(json.dumps([report, lines]))")
+    out = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True,
+                         check=True, timeout=900)
+    report, lines = json.loads(out.stdout.splitlines()[-1])
     assert report["not_reached"] == []
     assert set(warmup.ENTRY_POINTS) <= set(report["kernels"])
     assert {name: count for name, count in report["kernels"].items() if count != 1} == {}

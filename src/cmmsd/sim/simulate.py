@@ -143,6 +143,14 @@ def _segments(reference: Reference | None, rest_position: float) -> np.ndarray:
     if not isinstance(reference, (Move, Path, ShapedMove)):
         raise SimulationError("reference", reference,
                               "must be a Move, a ShapedMove, a Path or None")
+    try:  # a reference is a frozen value: its table is built once (issue 24, item 4)
+        return _segment_table(reference).copy()
+    except TypeError:  # unhashable (a field holding an array): built each time
+        return np.ascontiguousarray(reference.segments())
+
+
+@lru_cache(maxsize=256)
+def _segment_table(reference) -> np.ndarray:
     return np.ascontiguousarray(reference.segments())
 
 
@@ -335,9 +343,12 @@ def simulate(
         _dropout_mask(encoder_dropout, n_samples)
     status, stop = kernel.run_trial(
         z0, direction0, n_samples, ts, segments,
-        kernel.Controller(kind, params, open_loop if open_loop is not None else np.empty(0),
-                          np.empty(0) if feedforward is None else finite_array(
-                              "feedforward", feedforward, SimulationError, shape=(n_samples,)),
+        # contiguous always: a strided array would compile the kernel a second time
+        kernel.Controller(kind, params, np.ascontiguousarray(open_loop) if open_loop is not None
+                          else np.empty(0),
+                          np.empty(0) if feedforward is None else np.ascontiguousarray(
+                              finite_array("feedforward", feedforward, SimulationError,
+                                           shape=(n_samples,))),
                           *_supervision_fields(supervision)),
         kernel.Plant(phi, gamma, np.array(masses), np.array(stiffnesses), np.array(dampings),
                      np.array(chain.hardening), friction.viscous, friction.coulomb,
@@ -807,8 +818,13 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
             segments[index, :table.shape[0]] = table
             segments[index, table.shape[0]:] = table[-1]
             segments[index, table.shape[0]:, 0] = np.inf  # padding is never reached
-        bound = max(excursion_bound(segments[i], z0[j, :n], starts[j])
-                    for j, i in enumerate(segment_index))
+        # excursion_bound of every trial at once (the largest is the chunk's): the span
+        # of each reference table used, and of every initial position from its start
+        used = np.unique(segment_index)
+        reference_span = max(float(np.max(segments[i, :, 1]) - np.min(segments[i, :, 1]))
+                             for i in used)
+        initial_span = float(np.max(np.abs(z0[:, :n] - starts[:, None]))) if n else 0.0
+        bound = 1.0 + EXCURSION_FACTOR * max(reference_span, initial_span)
         status = np.empty(m, dtype=np.int64)
         stop = np.empty(m, dtype=np.int64)
         plants = kernel.Plant(phi, gamma, masses, stiffnesses, dampings, hardening, viscous,

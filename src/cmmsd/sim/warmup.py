@@ -176,7 +176,8 @@ def compile_kernels(report=print, parallel: bool = True) -> dict:
     compiled = {name: len(d.signatures) for name, d in kernels.items() if d.signatures}
     missed = sorted(name for name in ENTRY_POINTS if not kernels[name].signatures)
     report(f"cmmsd: {len(compiled)} kernels ({sum(compiled.values())} specialisations) "
-           f"{'loaded from the cache' if cached else 'compiled'} in {seconds:.1f} s"
+           f"{'ready (loaded from the cache, any stale one recompiled)' if cached else 'compiled'}"
+           f" in {seconds:.1f} s"
            + (f"; reached on first use only: {', '.join(missed)}" if missed else ""))
     return {"seconds": seconds, "cached_before": cached, "kernels": compiled,
             "not_reached": missed}
