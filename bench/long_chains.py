@@ -5,7 +5,9 @@ Each row: ``simulate_batch`` of 100 trials x 10^4 samples, one trial at a time
 (``lockstep=False``), ``step="dense"`` and ``step="modal"``, per trial-sample; the best
 and the worst of 5 repeats (the run-to-run spread). The chains split the Section V load
 over N - 1 masses. Printed last: N = 20 against N = 2 as ``simulate_batch`` chooses by
-default (``step="auto"``: dense at N = 2, modes at N = 20), the issue's target being 4x.
+``step="auto"`` with lockstep off (dense at N = 2, modes at N = 20), and then as
+``simulate_batch``'s defaults choose (lockstep on: the lockstep batch at N = 2, modes at
+N = 20), the issue's target being 4x.
 
 Run: python bench/long_chains.py [--quick]
 """
@@ -32,7 +34,8 @@ def heavy_chain(n: int) -> Chain:
 
 
 def per_trial_sample(n: int, friction: MotorFriction, step: str, n_trials: int,
-                     repeats: int, chain: Chain | None = None) -> tuple[float, float]:
+                     repeats: int, chain: Chain | None = None,
+                     lockstep: bool = False) -> tuple[float, float]:
     chain = chain or chain_of(n)
     controller = AccelerationFeedback.from_bandwidth(chain.masses, 2 * np.pi * 10)
     specs = [TrialSpec(chain, controller, MOVE, friction) for _ in range(n_trials)]
@@ -40,7 +43,7 @@ def per_trial_sample(n: int, friction: MotorFriction, step: str, n_trials: int,
 
     def run():
         return simulate_batch(specs, N_SAMPLES, seeds=np.random.SeedSequence(1), step=step,
-                              lockstep=False, sensors=sensors)
+                              lockstep=lockstep, sensors=sensors)
 
     run()  # compile, fill the caches
     times = []
@@ -48,8 +51,9 @@ def per_trial_sample(n: int, friction: MotorFriction, step: str, n_trials: int,
         start = time.perf_counter()
         result = run()
         times.append(time.perf_counter() - start)
-    expected_modes = step == "modal" or (step == "auto" and 2 * n >= 16)
-    assert bool(result.in_modes.all()) == expected_modes, (n, step)
+    if not lockstep:  # with lockstep on, auto takes the lockstep batch up to N = 12
+        expected_modes = step == "modal" or (step == "auto" and 2 * n >= 16)
+        assert bool(result.in_modes.all()) == expected_modes, (n, step)
     scale = 1e9 / (n_trials * N_SAMPLES)
     return min(times) * scale, max(times) * scale
 
@@ -89,9 +93,20 @@ def main() -> None:
               f" | {dense[0] / in_modes[0]:.1f}x |", flush=True)
     for label, _ in (("none", None), ("Coulomb 10 N, viscous 5, static 12 N", None)):
         default_2, default_20 = best[(label, 2)][0], best[(label, 20)][1]
-        print(f"friction {label}: N = 20 / N = 2 as simulate_batch chooses (dense at 2, modes "
-              f"at 20): {default_20:.1f} / {default_2:.1f} ns = {default_20 / default_2:.2f}x "
-              f"(target <= 4x); dense at both: {best[(label, 20)][0] / default_2:.2f}x")
+        print(f"friction {label}, lockstep off: N = 20 / N = 2 with step='auto' (dense at 2, "
+              f"modes at 20): {default_20:.1f} / {default_2:.1f} ns = "
+              f"{default_20 / default_2:.2f}x (target <= 4x); dense at both: "
+              f"{best[(label, 20)][0] / default_2:.2f}x")
+    # issue 24, item 5: what a user gets without choosing anything (lockstep on, auto):
+    # the lockstep batch at N = 2, the modal step at N = 20
+    for label, friction in (("none", MotorFriction()),
+                            ("Coulomb 10 N, viscous 5, static 12 N",
+                             MotorFriction(coulomb=10.0, viscous=5.0, static=12.0))):
+        two = per_trial_sample(2, friction, "auto", n_trials, repeats, lockstep=True)
+        twenty = per_trial_sample(20, friction, "auto", n_trials, repeats, lockstep=True)
+        print(f"friction {label}, simulate_batch's defaults (lockstep on, step='auto'): "
+              f"N = 20 / N = 2 = {twenty[0]:.1f} / {two[0]:.1f} ns = {twenty[0] / two[0]:.2f}x "
+              f"(worst / best {twenty[1] / two[0]:.2f}x; target <= 4x)", flush=True)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
 
