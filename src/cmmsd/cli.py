@@ -215,6 +215,11 @@ def _shaper(args: argparse.Namespace) -> int:
 def _read_and_identify(args: argparse.Namespace):
     """The files of ``args.logs`` read by the one vibration reader, their spectra averaged
     and the modes fitted: (fit, spectrum, records, notes)."""
+    return _identify(args, _read_records(args, args.logs))
+
+
+def _read_records(args: argparse.Namespace, paths):
+    """``paths`` read by the one vibration reader with the command's reading options."""
     from .io.logs import LogSchema, builtin_schema
     from .io.vibration import read_vibrations
 
@@ -222,10 +227,9 @@ def _read_and_identify(args: argparse.Namespace):
     if args.schema:
         schema = (LogSchema.from_file(args.schema) if Path(args.schema).suffix == ".json"
                   else builtin_schema(args.schema))
-    records = read_vibrations(args.logs, axis=args.axis, period=args.period,
-                              column=args.column, input_column=args.input_column,
-                              use_input=not args.no_input, schema=schema, scale=args.scale)
-    return _identify(args, records)
+    return read_vibrations(paths, axis=args.axis, period=args.period, column=args.column,
+                           input_column=args.input_column, use_input=not args.no_input,
+                           schema=schema, scale=args.scale)
 
 
 def _identify(args: argparse.Namespace, records):
@@ -378,7 +382,6 @@ def _verify_shaping(args: argparse.Namespace) -> int:
     from .io.export_files import read_shaping
     from .io.outputs import output_folder
     from .io.results import json_text
-    from .io.vibration import read_vibration
     from .plotting import save_verification_figure
 
     if args.logs:
@@ -387,12 +390,9 @@ def _verify_shaping(args: argparse.Namespace) -> int:
         raise CalibrationError("--shaper", None, "--verify needs the shaping checked: the "
                                "shaper.toml cmmsd calibrate wrote")
     shaping = read_shaping(args.shaper)
-    options = dict(axis=args.axis, period=args.period, column=args.column,
-                   input_column=args.input_column, use_input=not args.no_input,
-                   scale=args.scale)
     before_path, after_path = args.verify
-    before_record, after_record = (read_vibration(before_path, **options),
-                                   read_vibration(after_path, **options))
+    before_record, = _read_records(args, [before_path])
+    after_record, = _read_records(args, [after_path])
     fit, before, _, notes = _identify(args, [before_record])
     if after_record.spectrum is not None:
         after = after_record.spectrum
@@ -455,16 +455,9 @@ def _verify_shaping(args: argparse.Namespace) -> int:
 def _axis_groups(args: argparse.Namespace) -> dict:
     """The files read and grouped by the axis they measured (one group when ``--axis``
     is given or all name one axis): never an average of two axes."""
-    from .io.logs import LogSchema, builtin_schema
-    from .io.vibration import VibrationFormatError, read_vibrations
+    from .io.vibration import VibrationFormatError
 
-    schema = None
-    if args.schema:
-        schema = (LogSchema.from_file(args.schema) if Path(args.schema).suffix == ".json"
-                  else builtin_schema(args.schema))
-    records = read_vibrations(args.logs, axis=args.axis, period=args.period,
-                              column=args.column, input_column=args.input_column,
-                              use_input=not args.no_input, schema=schema, scale=args.scale)
+    records = _read_records(args, args.logs)
     axes = {r.axis for r in records}
     if args.axis or len(axes) == 1:
         return {args.axis or next(iter(axes)): records}
