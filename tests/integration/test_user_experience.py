@@ -283,9 +283,11 @@ def test_files_are_written_with_the_users_umask(tmp_path, umask):
 # --- stopping a sweep ---------------------------------------------------------------
 
 def _children(pid: int) -> list[int]:
+    """Every descendant: the pool's workers are its forkserver's children."""
     listed = subprocess.run(["ps", "--ppid", str(pid), "-o", "pid="], capture_output=True,
                             text=True).stdout
-    return [int(line) for line in listed.split()]
+    direct = [int(line) for line in listed.split()]
+    return direct + [grandchild for child in direct for grandchild in _children(child)]
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux ps and /proc")
