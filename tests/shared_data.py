@@ -34,11 +34,17 @@ def missing_reason(paths: tuple[Path, ...] = ()) -> str | None:
     return None
 
 
+def under_ci() -> bool:
+    """``CI`` set to anything but empty, 0, false, no or off (the CI services set
+    "true" or "1"; ``CI=false`` is someone saying it is not CI)."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no", "off")
+
+
 def require_shared_data(*paths: Path) -> None:
     """Skip the calling test (or fixture) without the measured data; fail under CI."""
     reason = missing_reason(tuple(paths))
     if reason is None:
         return
-    if os.environ.get("CI"):
+    if under_ci():
         pytest.fail(f"{reason}; CI must have it", pytrace=False)
     pytest.skip(reason)

@@ -6,7 +6,6 @@ installs it): skips, naming it, on a machine without it, and fails under CI."""
 from __future__ import annotations
 
 import dataclasses
-import os
 import re
 import shutil
 import subprocess
@@ -17,6 +16,7 @@ import pytest
 from cmmsd.experiments import PaperScenario
 from cmmsd.export import export_from_paper_scenario
 from cmmsd.export.c_code import generate_c
+from ..shared_data import under_ci
 
 # MISRA C:2012's category of each rule the addon has reported on this code at some time
 # (Amendment 2 numbering); a rule missing here fails the test until it is classified
@@ -32,7 +32,7 @@ def need_cppcheck() -> str:
     path = shutil.which("cppcheck")
     if path is None:
         message = "cppcheck is not installed (Debian package cppcheck)"
-        if os.environ.get("CI"):
+        if under_ci():
             pytest.fail(message + ": CI installs it (.ci/run)")
         pytest.skip(message)
     return path

@@ -27,6 +27,7 @@ from cmmsd.export import export_from_paper_scenario
 from cmmsd.export.c_code import generate_c
 from cmmsd.export.selftest import SOURCE, generate_selftest, reference_vectors
 from cmmsd.export.sil import find_compiler
+from ..shared_data import under_ci
 
 SCENARIO = PaperScenario()
 TARGET_DIR = Path(__file__).parents[1] / "target"
@@ -48,7 +49,7 @@ def need(*tools: str) -> None:
     if missing:
         message = (f"{', '.join(missing)} not on this machine (Debian: gcc-arm-none-eabi, "
                    "libnewlib-arm-none-eabi, qemu-system-arm)")
-        if os.environ.get("CI"):
+        if under_ci():
             pytest.fail(message + ": CI installs them (.ci/run)")
         pytest.skip(message)
 

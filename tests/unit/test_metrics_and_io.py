@@ -87,3 +87,13 @@ def test_the_lazy_analysis_names_resolve_and_unknown_ones_are_refused():
     assert set(analysis.__all__) <= set(dir(analysis))
     with pytest.raises(AttributeError, match="no_such_name"):
         analysis.no_such_name  # noqa: B018
+
+
+@pytest.mark.parametrize("value, expected", [("true", True), ("1", True), ("yes", True),
+                                             ("", False), ("0", False), ("false", False),
+                                             ("False", False), ("no", False), ("off", False)])
+def test_ci_false_is_not_ci(monkeypatch, value, expected):
+    from ..shared_data import under_ci
+
+    monkeypatch.setenv("CI", value)
+    assert under_ci() is expected
