@@ -24,6 +24,13 @@ def test_fig6_shows_the_overshoot_it_exists_to_show(result):
     low, high = ax.get_ylim()
     assert high >= 1e3 * result.af_initial.motor_overshoot > 1.2  # the 1.3 mm of AF initial
     assert low <= -high + 1e-9
+    # scaled to the stop: the 0.2 mm band is at least a twentieth of the frame (the
+    # approach once set it to about +-270 mm, issue 25, item 9)
+    assert high <= 20 * 0.2
+    for line in ax.get_lines():  # everything after the move's end is inside the frame
+        t, y = line.get_xdata(), line.get_ydata()
+        settled = np.asarray(y)[np.asarray(t) >= result.af_initial.move.duration + 0.05]
+        assert settled.size == 0 or np.max(np.abs(settled)) < high
     assert "[mm]" in ax.get_ylabel() and "[s]" in ax.get_xlabel()
     plt.close(fig)
 
@@ -43,8 +50,9 @@ def test_fig9_draws_identical_planners_once_and_clips_no_lobe(result):
     plt.close(fig)
 
 
-def test_fig8_axes_carry_units(result):
+def test_fig8_axes_carry_units_and_its_band_shows(result):
     fig, ax = plt.subplots()
     plot_jerk_and_servo(result.af_initial_jerk, result.af_tuned, ax)
     assert "[mm]" in ax.get_ylabel() and "[s]" in ax.get_xlabel()
+    assert ax.get_ylim()[1] <= 20 * 2.0  # the 2 mm band, not the approach, sets the scale
     plt.close(fig)

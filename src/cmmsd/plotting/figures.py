@@ -79,15 +79,18 @@ def _plot_positions(runs: list[tuple[Run, str, str]], mass: int, tolerance: floa
     ax.axhspan(-tolerance * 1e3, tolerance * 1e3, color="0.85", zorder=0,
                label=f"$\\pm${tolerance * 1e3:g} mm")
     ax.set_xlim(end - window, end + 2 * window)
-    # at least 6 bands each way, and every excursion in view with a 10 % margin: the
-    # overshoot is the point of Fig. 6 and must never touch the frame
-    in_view = [np.abs(run.trial.positions[(run.trial.time >= end - window)
-                                          & (run.trial.time <= end + 2 * window), mass]
-                      - run.move.target) for run, _, _ in runs]
-    peak = max(float(np.max(v)) if v.size else 0.0 for v in in_view)
-    limit = max(6 * tolerance, 1.1 * peak,
-                1.1 * max(run_overshoot(run, mass) for run, _, _ in runs)) * 1e3
+    # scaled to the stop, not the approach (issue 25, item 9): at least 6 bands each way,
+    # and everything after each move's end (overshoot, ringing, settling) in view with a
+    # 30 % margin; the approach, hundreds of millimetres below, enters from off the frame
+    after_end = [np.abs(run.trial.positions[(run.trial.time >= run.move.duration)
+                                            & (run.trial.time <= end + 2 * window), mass]
+                        - run.move.target) for run, _, _ in runs]
+    peak = max(float(np.max(v)) if v.size else 0.0 for v in after_end)
+    limit = max(6 * tolerance, 1.3 * peak,
+                1.3 * max(run_overshoot(run, mass) for run, _, _ in runs)) * 1e3
     ax.set_ylim(-limit, limit)
+    ax.annotate("the approach enters from below the frame", (0.01, 0.02),
+                xycoords="axes fraction", fontsize=7, color="0.4")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position - target [mm]")
     ax.legend(fontsize=8)
