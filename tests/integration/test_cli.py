@@ -138,3 +138,30 @@ def test_bad_option_is_a_clear_error(tmp_path):
                                capture_output=True, text=True)
     assert completed.returncode == 2
     assert "--seed" in completed.stderr
+
+
+def test_af_is_held_to_the_baselines_margin_rule(reproduction):
+    """Issue 25, item 4: one rule for every controller, the force-command loop included,
+    with the delay margin stated beside the phase margin."""
+    import math
+
+    out, _ = reproduction
+    results = json.loads((out / "results.json").read_text())
+    rows = [*results["baselines"].items(), ("af", results["af"])]
+    for name, row in rows:
+        loops = row["loops"]
+        assert "force" in loops, name
+        assert row["phase_margin_deg"] == min(m["phase_margin_deg"] for m in loops.values())
+        assert row["gain_margin_db"] == min(m["gain_margin_db"] for m in loops.values())
+        assert row["delay_margin_s"] == min(m["delay_margin_s"] for m in loops.values())
+        for m in loops.values():
+            assert m["delay_margin_s"] == pytest.approx(
+                math.radians(m["phase_margin_deg"]) / (2 * math.pi * m["phase_margin_hz"]))
+    af = results["af"]
+    assert af["phase_margin_deg"] <= af["loops"]["pd"]["phase_margin_deg"]
+    report = (out / "report.md").read_text()
+    rule = results["margin_rule"]
+    short = af["phase_margin_deg"] < rule["phase_margin_deg"] or \
+        af["gain_margin_db"] < rule["gain_margin_db"]
+    assert "Held to the baselines' rule" in report
+    assert ("is not met by AF" in report) == short

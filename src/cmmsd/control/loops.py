@@ -431,6 +431,16 @@ class LoopMargins:
     def stable(self) -> bool:
         return self.spectral_radius < 1.0
 
+    @property
+    def delay_margin_s(self) -> float:
+        """The extra loop delay [s] that uses up the least phase margin at its crossover:
+        ``PM / (2 pi f_PM)`` (inf without a crossover). A loop with a low crossover
+        keeps a long delay margin at a small phase margin, so both are stated."""
+        if not (math.isfinite(self.phase_margin_deg) and math.isfinite(self.phase_margin_hz)
+                and self.phase_margin_hz > 0):
+            return math.inf
+        return math.radians(self.phase_margin_deg) / (2 * math.pi * self.phase_margin_hz)
+
     def meets(self, phase_margin_deg: float, gain_margin_db: float) -> bool:
         return (self.stable and self.phase_margin_deg >= phase_margin_deg
                 and self.gain_margin_db >= gain_margin_db
@@ -446,6 +456,7 @@ class LoopMargins:
                 "gain_margin_hz": number(self.gain_margin_hz),
                 "gain_reduction_margin_db": number(self.gain_reduction_margin_db),
                 "modulus_margin": float(self.modulus_margin),
+                "delay_margin_s": number(self.delay_margin_s),
                 "spectral_radius": float(self.spectral_radius)}
 
 

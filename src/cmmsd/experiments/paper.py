@@ -171,14 +171,20 @@ class ControllerFigures:
     loops: dict  # loop name -> LoopMargins
 
     def summary(self) -> dict:
+        """One rule for every controller (issue 25, item 4): the margins are the least
+        over every loop the controller has, the loop at the force command included (AF
+        was once shown by its PD loop alone, 61.4 deg, where at the force command it has
+        31.5 deg); the delay margin is the least over the same loops."""
         primary = self.loops["pd" if "pd" in self.loops else "velocity"]
         whole = self.loops["force"]
-        margins_of = [m for k, m in self.loops.items()
-                      if not (k == "force" and "pd" in self.loops)]
+        margins_of = list(self.loops.values())
+        least_phase = min(margins_of, key=lambda m: m.phase_margin_deg)
         return {
             "crossover_hz": _json_float(primary.crossover_hz),
-            "phase_margin_deg": _json_float(min(m.phase_margin_deg for m in margins_of)),
+            "phase_margin_deg": _json_float(least_phase.phase_margin_deg),
+            "phase_margin_loop": next(k for k, m in self.loops.items() if m is least_phase),
             "gain_margin_db": _json_float(min(m.gain_margin_db for m in margins_of)),
+            "delay_margin_s": _json_float(min(m.delay_margin_s for m in margins_of)),
             "modulus_margin": whole.modulus_margin,
             "spectral_radius": whole.spectral_radius,
             "loops": {k: m.summary() for k, m in self.loops.items()},

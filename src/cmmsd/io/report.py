@@ -212,21 +212,39 @@ def _claims_section(s: dict) -> list[str]:
     lines += ["", "## The controllers' loops, measured on the drive", "",
               "Sampled loops with the drive's delay and current loop, the motor's viscous "
               "friction, the velocity filter (cmmsd.control.loops). Cascade: crossover of "
-              "the velocity loop; margins the least over the velocity, position and "
-              "force-command loops. AF: its PD loop (broken at the PD's output with the "
-              "acceleration feedback closed). Modulus margin and spectral radius: the loop "
-              "at the force command, the whole closed loop.", "",
-              "| controller | crossover [Hz] | phase margin [deg] | gain margin [dB] | "
-              "modulus margin [-] | spectral radius [-] |", "|---|---|---|---|---|---|"]
+              "the velocity loop; AF: its PD loop (broken at the PD's output with the "
+              "acceleration feedback closed). One rule for every controller: the margins "
+              "are the least over every loop it has, the loop at the force command "
+              "included (the loop named is where the least phase margin is); the delay "
+              "margin is the extra delay that uses that phase margin up. Modulus margin "
+              "and spectral radius: the loop at the force command, the whole closed loop.",
+              "",
+              "| controller | crossover [Hz] | phase margin [deg] (loop) | gain margin [dB] | "
+              "delay margin [ms] | modulus margin [-] | spectral radius [-] |",
+              "|---|---|---|---|---|---|---|"]
     table = [(n, b[n]) for n in names]
     if s.get("af"):
         table.append((f"AF, iteration {it} masses", s["af"]))
     if s.get("af_fixed_gains"):
         table.append(("AF, initial masses, fixed gains", s["af_fixed_gains"]))
     for n, row in table:
+        delay = row.get("delay_margin_s")
         lines.append(f"| {n} | {_num(row['crossover_hz'], 1)} | {_num(row['phase_margin_deg'], 1)} "
-                     f"| {_num(row['gain_margin_db'], 1)} | {row['modulus_margin']:.3f} | "
-                     f"{row['spectral_radius']:.5f} |")
+                     f"({row.get('phase_margin_loop', '-')}) "
+                     f"| {_num(row['gain_margin_db'], 1)} | "
+                     f"{'-' if delay is None else f'{1e3 * delay:.1f}'} | "
+                     f"{row['modulus_margin']:.3f} | {row['spectral_radius']:.5f} |")
+    rule = s["margin_rule"]
+    short = [n for n, row in table
+             if row["phase_margin_deg"] is None or row["gain_margin_db"] is None
+             or row["phase_margin_deg"] < rule["phase_margin_deg"] - 1e-6
+             or row["gain_margin_db"] < rule["gain_margin_db"] - 1e-6]
+    lines += ["", f"Held to the baselines' rule ({rule['phase_margin_deg']:g} deg and "
+              f"{rule['gain_margin_db']:g} dB at every loop): "
+              + ("every controller meets it." if not short else
+                 "it is not met by " + ", ".join(short) + " (their gains are placed by "
+                 "the AF bandwidth, not by this rule; the comparisons above are at those "
+                 "gains).")]
     radii = s["trial_spectral_radius_by_run"]
     worst = s["max_trial_spectral_radius"]
     lines += ["", "## Stability through the learning", "",
