@@ -165,3 +165,17 @@ def test_af_is_held_to_the_baselines_margin_rule(reproduction):
         af["gain_margin_db"] < rule["gain_margin_db"]
     assert "Held to the baselines' rule" in report
     assert ("is not met by AF" in report) == short
+
+
+def test_the_tuned_gains_are_in_both_outputs(reproduction):
+    """Issue 25, item 10: a referee rebuilds each loop from the gains written."""
+    out, _ = reproduction
+    results = json.loads((out / "results.json").read_text())
+    report = (out / "report.md").read_text()
+    for name, row in results["baselines"].items():
+        gains = row["gains"]
+        assert gains["velocity_gain_n_s_per_m"] > 0 and gains["position_gain_per_s"] > 0
+        assert f"{name}: k_p {gains['position_gain_per_s']:.6g} 1/s, K_v " \
+               f"{gains['velocity_gain_n_s_per_m']:.6g} N s/m" in report
+    af = results["af"]["gains"]
+    assert len(af["masses_kg"]) == 2 and f"k_1 {af['derivative_gain_n_s_per_m']:.6g}" in report

@@ -187,8 +187,23 @@ class ControllerFigures:
             "delay_margin_s": _json_float(min(m.delay_margin_s for m in margins_of)),
             "modulus_margin": whole.modulus_margin,
             "spectral_radius": whole.spectral_radius,
+            "gains": _gains(self.controller),
             "loops": {k: m.summary() for k, m in self.loops.items()},
         }
+
+
+def _gains(controller: AccelerationFeedback | CascadeController) -> dict:
+    """The tuned gains a referee needs to rebuild the loop (issue 25, item 10), SI."""
+    if isinstance(controller, AccelerationFeedback):
+        return {"masses_kg": list(controller.masses),
+                "derivative_gain_n_s_per_m": controller.derivative_gain,
+                "proportional_gain_n_per_m": controller.proportional_gain}
+    return {"position_gain_per_s": controller.position_gain,
+            "velocity_gain_n_s_per_m": controller.velocity_gain,
+            "integral_time_s": controller.integral_time,
+            "velocity_feedforward": controller.velocity_feedforward,
+            "acceleration_feedforward_kg": controller.acceleration_feedforward,
+            "velocity_filter_s": controller.velocity_filter}
 
 
 @dataclass(frozen=True, eq=False)
