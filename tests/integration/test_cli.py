@@ -179,3 +179,16 @@ def test_the_tuned_gains_are_in_both_outputs(reproduction):
                f"{gains['velocity_gain_n_s_per_m']:.6g} N s/m" in report
     af = results["af"]["gains"]
     assert len(af["masses_kg"]) == 2 and f"k_1 {af['derivative_gain_n_s_per_m']:.6g}" in report
+
+
+def test_fig7_statement_is_a_row_per_baseline(reproduction):
+    """Issue 25, item 2: the paper's Fig. 7 statement (the jerk-limited cascade settles
+    within 2 mm sooner than bang-bang) measured against every baseline."""
+    out, _ = reproduction
+    results = json.loads((out / "results.json").read_text())
+    report = (out / "report.md").read_text()
+    row = next(line for line in report.splitlines()
+               if line.startswith("| The jerk-limited cascade's cycle is shorter"))
+    for name, b in results["baselines"].items():
+        bang, jerk = b["bang_bang_cycle_time_2mm"], b["cycle_time_2mm"]
+        assert f"{bang:.3f} -> {jerk:.3f} s" in row, name

@@ -292,6 +292,9 @@ class Reproduction:
                 "rise_time": _json_float(bang.rise_time),
                 "cycle_time_2mm": _json_float(jerk.settling["load_2mm"]["from_start"]),
                 "cycle_time_0p2mm": _json_float(jerk.settling["load_0p2mm"]["from_start"]),
+                # the same baseline on the bang-bang move: Fig. 7's comparison
+                "bang_bang_cycle_time_2mm": _json_float(
+                    bang.settling["load_2mm"]["from_start"]),
                 "settle_after_move_end": {k: _json_float(v["after_move_end"])
                                           for k, v in jerk.settling.items()},
                 "overshoot_mm": 1e3 * bang.motor_overshoot,

@@ -183,6 +183,20 @@ def _claims_section(s: dict) -> list[str]:
                  f"{s['runs']['af_tuned']['settling']['load_2mm']['after_move_end'] * 1e3:+.0f} "
                  "ms. A negative time is inside the band before the move ends: the 2 mm band "
                  "cannot tell servos with feed-forward apart"))
+    claim_text = ("The jerk-limited cascade's cycle is shorter than the bang-bang one's "
+                  "despite the slower move (Fig. 7)")
+    threshold = "load within 2 mm sooner with eq. (6)'s jerk than bang-bang"
+
+    def fig7(n: str) -> str:
+        bang, jerk = b[n].get("bang_bang_cycle_time_2mm"), b[n].get("cycle_time_2mm")
+        if bang is None or jerk is None:
+            return _verdict(None, "never settled")
+        return _verdict(jerk < bang, f"{bang:.3f} -> {jerk:.3f} s")
+
+    rows.append((claim_text, threshold, [fig7(n) for n in names],
+                 "the paper's own statement about its cascade, measured per baseline: a "
+                 "baseline for which it fails does not behave as the paper's cascade, and "
+                 "the timing claims against it are weighed accordingly"))
     claim_text = "(added) the same cycle time in a 0.2 mm load band"
     threshold = f"> {t['cycle_time_gain_pct']:g} %, load within 0.2 mm"
     cells = per_baseline("cycle_time_0p2mm_gain_pct", lambda g: _verdict(
