@@ -192,3 +192,16 @@ def test_fig7_statement_is_a_row_per_baseline(reproduction):
     for name, b in results["baselines"].items():
         bang, jerk = b["bang_bang_cycle_time_2mm"], b["cycle_time_2mm"]
         assert f"{bang:.3f} -> {jerk:.3f} s" in row, name
+
+
+def test_under_estimated_masses_keep_af_stable_is_a_row(reproduction):
+    """Issue 25, item 8: the Section V statement tested on a grid, with its row."""
+    out, _ = reproduction
+    results = json.loads((out / "results.json").read_text())
+    u = results["underestimated_masses_stability"]
+    assert u["points"] == 500 and u["stable"] == (u["largest_spectral_radius"] < 1.0)
+    assert all(0.1 <= r <= 1.0 for r in u["at_ratios"])
+    report = (out / "report.md").read_text()
+    row = next(line for line in report.splitlines()
+               if line.startswith("| Under-estimated masses keep AF stable"))
+    assert f"largest {u['largest_spectral_radius']:.5f}" in row

@@ -251,6 +251,7 @@ class Reproduction:
     trial_spectral_radius: dict = field(default_factory=dict)  # learning run -> radii
     refusals: dict = field(default_factory=dict)  # learning run -> refusals
     second_mode: SecondModeCheck | None = None
+    underestimate: dict | None = None  # underestimate_check
     planners: "PlannerComparison | None" = None
     shaper_learning: tuple[IterationRecord, ...] = ()
     estimator_study: tuple[dict, ...] = ()
@@ -367,6 +368,7 @@ class Reproduction:
                                 for k, v in self.trial_spectral_radius.items()
                                 for i, r in enumerate(v) if r >= 1.0],
             "refusals": {k: list(v) for k, v in self.refusals.items()},
+            "underestimated_masses_stability": self.underestimate,
             "second_mode": None if self.second_mode is None else self.second_mode.summary(),
             "planners": None if self.planners is None else self.planners.summary(),
             "estimator_study": list(self.estimator_study),
@@ -468,6 +470,27 @@ def trial_radius(s: PaperScenario, chain: Chain, masses) -> float:
     controller = AccelerationFeedback.from_bandwidth(masses, s.bandwidth)
     return spectral_radius(closed_loop_matrix(chain, controller, s.period, s.drive,
                                               s.friction.viscous))
+
+
+UNDERESTIMATE_GRID = (20, 25)  # points of m1_hat / m1 and m2_hat / m2 over [0.1, 1]
+
+
+def underestimate_check(s: PaperScenario, chain: Chain) -> dict:
+    """Section V's "under-estimated masses keep AF stable", tested (issue 25, item 8):
+    AF placed with every estimate of a grid of m_hat = ratio x m (each ratio in
+    [0.1, 1]) on the true plant and the drive; the largest spectral radius and where."""
+    worst, at = -1.0, None
+    low, high = 0.1, 1.0
+    for a in np.linspace(low, high, UNDERESTIMATE_GRID[0]):
+        for b in np.linspace(low, high, UNDERESTIMATE_GRID[1]):
+            ratios = (float(a), float(b)) + (float(b),) * (chain.n_masses - 2)
+            radius = trial_radius(s, chain, tuple(r * m for r, m in zip(ratios,
+                                                                        chain.masses)))
+            if radius > worst:
+                worst, at = radius, ratios
+    return {"ratio_range": [low, high], "grid": list(UNDERESTIMATE_GRID),
+            "points": UNDERESTIMATE_GRID[0] * UNDERESTIMATE_GRID[1],
+            "largest_spectral_radius": worst, "at_ratios": list(at), "stable": worst < 1.0}
 
 
 def tune_baselines(s: PaperScenario, chain: Chain) -> dict:
@@ -579,6 +602,8 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
     af_fixed_figures = _af_figures(s, s.chain, fixed, "af_fixed",
                                    f"AF, initial masses, PD gains placed with m1 = "
                                    f"{s.fixed_gain_mass:g} kg")
+    step("under-estimated masses: a grid of estimates")
+    underestimate = underestimate_check(s, s.chain)
     step("second mode: the three-mass axis")
     second = run_second_mode(s, streams)
     step("planners against the physical limit")
@@ -604,6 +629,7 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         baseline_sensitivity=sensitivity, baselines=baselines, af_figures=af_figures,
         af_fixed_initial=af_fixed_initial, af_fixed_figures=af_fixed_figures,
         trial_spectral_radius=radii, refusals=refusals, second_mode=second,
+        underestimate=underestimate,
     )
 
 

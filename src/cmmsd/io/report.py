@@ -183,6 +183,16 @@ def _claims_section(s: dict) -> list[str]:
                  f"{s['runs']['af_tuned']['settling']['load_2mm']['after_move_end'] * 1e3:+.0f} "
                  "ms. A negative time is inside the band before the move ends: the 2 mm band "
                  "cannot tell servos with feed-forward apart"))
+    u = s.get("underestimated_masses_stability")
+    if u is not None:
+        claim_text = "Under-estimated masses keep AF stable (Section V)"
+        threshold = (f"spectral radius < 1 for every estimate m_hat = ratio x m, ratios "
+                     f"{u['ratio_range'][0]:g}-{u['ratio_range'][1]:g}")
+        same(u["stable"], f"largest {u['largest_spectral_radius']:.5f}",
+             f"AF placed with each estimate of a {u['grid'][0]} x {u['grid'][1]} grid "
+             f"({u['points']} points) on the true plant and the drive; the largest radius at "
+             f"ratios ({', '.join(f'{r:.3f}' for r in u['at_ratios'])}); no baseline enters "
+             "this claim")
     claim_text = ("The jerk-limited cascade's cycle is shorter than the bang-bang one's "
                   "despite the slower move (Fig. 7)")
     threshold = "load within 2 mm sooner with eq. (6)'s jerk than bang-bang"
