@@ -205,3 +205,21 @@ def test_under_estimated_masses_keep_af_stable_is_a_row(reproduction):
     row = next(line for line in report.splitlines()
                if line.startswith("| Under-estimated masses keep AF stable"))
     assert f"largest {u['largest_spectral_radius']:.5f}" in row
+
+
+def test_the_prior_spread_is_varied_and_its_verdict_stated(reproduction):
+    """Issue 25, item 7: the convergence claim rests on a hand-chosen prior; the run
+    varies it and says at which spreads the claim holds."""
+    out, _ = reproduction
+    results = json.loads((out / "results.json").read_text())
+    study = results["prior_sensitivity"]
+    assert [p["load_prior_std_kg"] for p in study] == [30.0, 50.0, 70.0, 100.0]
+    report = (out / "report.md").read_text()
+    row = next(line for line in report.splitlines()
+               if line.startswith("| (added) the convergence claim with the load's prior"))
+    for p in study:
+        c = p["converged_iteration_5pct"]
+        assert (f"{p['load_prior_std_kg']:g} kg: " + (f"iteration {c}" if c is not None
+                                                      else "never")) in row
+        assert (p["unstable_trials"] > 0) == (p["max_trial_spectral_radius"] >= 1.0)
+    assert f"{study[-1]['max_trial_spectral_radius']:.5f}" in row

@@ -252,6 +252,9 @@ class Reproduction:
     refusals: dict = field(default_factory=dict)  # learning run -> refusals
     second_mode: SecondModeCheck | None = None
     underestimate: dict | None = None  # underestimate_check
+    # the load's prior spread varied (issue 25, item 7): spread [kg] -> the combined
+    # learning's records and each trial's spectral radius
+    prior_study: tuple = ()
     planners: "PlannerComparison | None" = None
     shaper_learning: tuple[IterationRecord, ...] = ()
     estimator_study: tuple[dict, ...] = ()
@@ -369,6 +372,15 @@ class Reproduction:
                                 for i, r in enumerate(v) if r >= 1.0],
             "refusals": {k: list(v) for k, v in self.refusals.items()},
             "underestimated_masses_stability": self.underestimate,
+            "prior_sensitivity": [
+                {"load_prior_std_kg": spread,
+                 "converged_iteration_5pct": converged_at(records, 0.05),
+                 "final_masses": list(records[-1].masses),
+                 "masses_at_tuned_iteration": list(records[min(s.tuned_iteration,
+                                                               len(records) - 1)].masses),
+                 "max_trial_spectral_radius": max(radii),
+                 "unstable_trials": sum(r >= 1.0 for r in radii)}
+                for spread, records, radii in self.prior_study],
             "second_mode": None if self.second_mode is None else self.second_mode.summary(),
             "planners": None if self.planners is None else self.planners.summary(),
             "estimator_study": list(self.estimator_study),
@@ -472,6 +484,7 @@ def trial_radius(s: PaperScenario, chain: Chain, masses) -> float:
                                               s.friction.viscous))
 
 
+PRIOR_SPREADS = (30.0, 50.0, 70.0, 100.0)  # the load's sqrt(P0) [kg]: the default first
 UNDERESTIMATE_GRID = (20, 25)  # points of m1_hat / m1 and m2_hat / m2 over [0.1, 1]
 
 
@@ -617,6 +630,15 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
 
     direct = compare_direct_indirect(s, tuned_masses, seed,
                                      cascade=baselines["pi-vff"][0].controller)
+    step("the load's prior spread varied")
+    prior_study = []
+    for spread in PRIOR_SPREADS:  # last, so that every run above keeps its noise
+        prior = tuple(s.prior_std[:-1]) + (spread,)
+        records = tuple(run_jerk_tuning(af_trial, estimator(prior=prior), s.n_iterations,
+                                        stiffnesses=s.chain.stiffnesses, a_max=s.a_max,
+                                        tune_jerk=True, guard=guard))
+        prior_study.append((spread, records,
+                            tuple(trial_radius(s, s.chain, r.masses) for r in records)))
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,
@@ -629,7 +651,7 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         baseline_sensitivity=sensitivity, baselines=baselines, af_figures=af_figures,
         af_fixed_initial=af_fixed_initial, af_fixed_figures=af_fixed_figures,
         trial_spectral_radius=radii, refusals=refusals, second_mode=second,
-        underestimate=underestimate,
+        underestimate=underestimate, prior_study=tuple(prior_study),
     )
 
 

@@ -183,6 +183,24 @@ def _claims_section(s: dict) -> list[str]:
                  f"{s['runs']['af_tuned']['settling']['load_2mm']['after_move_end'] * 1e3:+.0f} "
                  "ms. A negative time is inside the band before the move ends: the 2 mm band "
                  "cannot tell servos with feed-forward apart"))
+    prior = s.get("prior_sensitivity") or []
+    if prior:
+        claim_text = ("(added) the convergence claim with the load's prior spread varied "
+                      "(the scenario's is hand-chosen)")
+        threshold = (f"every mass within {CONVERGENCE_BAND:.0%} by iteration "
+                     f"{t['convergence_iterations']}, at every spread")
+        holds = all(p["converged_iteration_5pct"] is not None
+                    and p["converged_iteration_5pct"] <= t["convergence_iterations"]
+                    for p in prior)
+        same(holds, ", ".join(
+            f"{p['load_prior_std_kg']:g} kg: "
+            + (f"iteration {p['converged_iteration_5pct']}"
+               if p["converged_iteration_5pct"] is not None else "never")
+            for p in prior),
+            "the same combined learning with the load's sqrt(P0) set to each spread; the "
+            "largest trial spectral radius per spread: " + ", ".join(
+                f"{p['load_prior_std_kg']:g} kg {p['max_trial_spectral_radius']:.5f}"
+                for p in prior))
     u = s.get("underestimated_masses_stability")
     if u is not None:
         claim_text = "Under-estimated masses keep AF stable (Section V)"
