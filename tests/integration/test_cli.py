@@ -223,3 +223,27 @@ def test_the_prior_spread_is_varied_and_its_verdict_stated(reproduction):
                                                       else "never")) in row
         assert (p["unstable_trials"] > 0) == (p["max_trial_spectral_radius"] >= 1.0)
     assert f"{study[-1]['max_trial_spectral_radius']:.5f}" in row
+
+
+def test_the_timing_claims_are_shown_with_the_tuning_varied(reproduction):
+    """Issue 25, item 1: other position gains meet the same margin rule; the report
+    shows AF's gains against each and says where the rise-time claim turns."""
+    out, _ = reproduction
+    results = json.loads((out / "results.json").read_text())
+    study = results["tuning_sensitivity"]
+    assert [r["position_gain_per_s"] for r in study][:1] == [14.0] and len(study) >= 3
+    gains = [r["velocity_gain_n_s_per_m"] for r in study]
+    assert gains[0] == pytest.approx(results["baselines"]["pi-vff"]["gains"]
+                                     ["velocity_gain_n_s_per_m"])  # the same rule, same K_v
+    report = (out / "report.md").read_text()
+    assert "## The timing claims with the baselines' tuning varied" in report
+    for row in study:
+        assert f"| {row['position_gain_per_s']:g} | {row['velocity_gain_n_s_per_m']:.4g} |" \
+            in report
+    for claim in ("The rise-time claim: ", "The 2 mm cycle claim: "):
+        line = next(x for x in report.splitlines() if x.startswith(claim))
+        assert "holds at" in line or "turns on the tuning" in line
+    # pi-paper: the rise-time claim holds at k_p 14 and fails at 30 (the issue's case)
+    paper = [r["baselines"]["pi-paper"]["rise_time_gain_pct"] for r in study]
+    if paper[0] >= 20.0 and min(paper) < 20.0:
+        assert "turns on the tuning against pi-paper" in report

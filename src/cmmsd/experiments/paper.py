@@ -25,7 +25,7 @@ from ..control import AccelerationFeedback, CascadeController, closed_loop_matri
 from ..control.baselines import (BASELINE_DESCRIPTIONS, BASELINES, MarginRule, baseline,
                                  tune_for_margins)
 from ..control.loops import spectral_radius
-from ..errors import ExperimentError
+from ..errors import ControlError, ExperimentError
 from ..learning import (IterationRecord, ModalMassEstimator, StabilityGuard, jerk_from_masses,
                         run_jerk_tuning)
 from ..model import Actuator, Chain, MotorFriction
@@ -255,6 +255,9 @@ class Reproduction:
     # the load's prior spread varied (issue 25, item 7): spread [kg] -> the combined
     # learning's records and each trial's spectral radius
     prior_study: tuple = ()
+    # the baselines' position gain varied, K_v retuned by the same rule (issue 25,
+    # item 1): (k_p, K_v, {baseline: (bang-bang Run, eq. (6) Run)})
+    tuning_study: tuple = ()
     planners: "PlannerComparison | None" = None
     shaper_learning: tuple[IterationRecord, ...] = ()
     estimator_study: tuple[dict, ...] = ()
@@ -372,6 +375,18 @@ class Reproduction:
                                 for i, r in enumerate(v) if r >= 1.0],
             "refusals": {k: list(v) for k, v in self.refusals.items()},
             "underestimated_masses_stability": self.underestimate,
+            "tuning_sensitivity": [
+                {"position_gain_per_s": k_p, "velocity_gain_n_s_per_m": k_v,
+                 "baselines": {
+                     name: {"rise_time_gain_pct": _gain(bang.rise_time,
+                                                        self.af_tuned_servo.rise_time),
+                            "cycle_time_gain_pct": _gain(jerk.cycle_time,
+                                                         self.af_tuned.cycle_time),
+                            "cycle_time_0p2mm_gain_pct": _gain(
+                                jerk.settling["load_0p2mm"]["from_start"],
+                                self.af_tuned.settling["load_0p2mm"]["from_start"])}
+                     for name, (bang, jerk) in runs.items()}}
+                for k_p, k_v, runs in self.tuning_study],
             "prior_sensitivity": [
                 {"load_prior_std_kg": spread,
                  "converged_iteration_5pct": converged_at(records, 0.05),
@@ -484,6 +499,7 @@ def trial_radius(s: PaperScenario, chain: Chain, masses) -> float:
                                               s.friction.viscous))
 
 
+POSITION_GAINS = (14.0, 20.0, 25.0, 30.0)  # the baselines' k_p [1/s]: the paper's first
 PRIOR_SPREADS = (30.0, 50.0, 70.0, 100.0)  # the load's sqrt(P0) [kg]: the default first
 UNDERESTIMATE_GRID = (20, 25)  # points of m1_hat / m1 and m2_hat / m2 over [0.1, 1]
 
@@ -639,6 +655,21 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
                                         tune_jerk=True, guard=guard))
         prior_study.append((spread, records,
                             tuple(trial_radius(s, s.chain, r.masses) for r in records)))
+    step("the baselines' position gain varied")
+    tuning_study = []
+    for k_p in POSITION_GAINS:  # last too: every run above keeps its noise
+        rule = replace(s.margin_rule, position_gain=k_p)
+        try:
+            tuned_k = tune_for_margins(s.chain, s.period, s.drive, s.chain.total_mass, rule,
+                                       s.friction.viscous)
+        except ControlError:  # no gain meets the rule at this k_p: nothing to compare
+            continue
+        runs = {}
+        for name in BASELINES:
+            controller = baseline(name, tuned_k)
+            runs[name] = (measure(f"{name}_kp{k_p:g}_bang_bang", *trial(controller, math.inf)),
+                          measure(f"{name}_kp{k_p:g}_jerk", *trial(controller, s.true_jerk)))
+        tuning_study.append((k_p, tuned_k.controller.velocity_gain, runs))
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,
@@ -652,6 +683,7 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         af_fixed_initial=af_fixed_initial, af_fixed_figures=af_fixed_figures,
         trial_spectral_radius=radii, refusals=refusals, second_mode=second,
         underestimate=underestimate, prior_study=tuple(prior_study),
+        tuning_study=tuple(tuning_study),
     )
 
 

@@ -93,6 +93,50 @@ def _verdict(holds: bool | None, value: str) -> str:
     return f"{'yes' if holds else 'no'} ({value})"
 
 
+def _tuning_section(s: dict) -> list[str]:
+    """The timing claims with the baselines' position gain varied (issue 25, item 1)."""
+    study = s.get("tuning_sensitivity") or []
+    if not study:
+        return []
+    t = PAPER_THRESHOLDS
+    names = list(s["baselines"])
+    lines = ["", "## The timing claims with the baselines' tuning varied", "",
+             "The margin rule fixes k_p and retunes K_v; other position gains meet the same "
+             "rule. Each row: the baselines with that k_p and K_v retuned by the rule, run "
+             "again (new noise; the first row is the default tuning), against the same "
+             "tuned AF. Cells: AF's gain in rise time / 2 mm cycle / 0.2 mm cycle; the "
+             f"claims need >= {t['rise_time_gain_pct']:g} % / > {t['cycle_time_gain_pct']:g} % "
+             f"/ > {t['cycle_time_gain_pct']:g} %.", "",
+             "| k_p [1/s] | K_v [N s/m] | " + " | ".join(names) + " |",
+             "|---|---|" + "---|" * len(names)]
+    for row in study:
+        cells = []
+        for n in names:
+            g = row["baselines"][n]
+            cells.append(" / ".join(_pct(g[k]) for k in ("rise_time_gain_pct",
+                                                          "cycle_time_gain_pct",
+                                                          "cycle_time_0p2mm_gain_pct")))
+        lines.append(f"| {row['position_gain_per_s']:g} | {row['velocity_gain_n_s_per_m']:.4g} | "
+                     + " | ".join(cells) + " |")
+    def verdicts(key: str, threshold: float, strict: bool) -> str:
+        groups = {"holds at every tuning": [], "holds at none": [], "turns on the tuning": []}
+        for n in names:
+            values = [r["baselines"][n][key] for r in study]
+            passed = [v is not None and (v > threshold if strict else v >= threshold)
+                      for v in values]
+            groups["holds at every tuning" if all(passed) else "holds at none"
+                   if not any(passed) else "turns on the tuning"].append(n)
+        return "; ".join(f"{k} against {', '.join(v)}" for k, v in groups.items() if v)
+
+    lines += ["", "The rise-time claim: " + verdicts("rise_time_gain_pct",
+                                                    t["rise_time_gain_pct"], False) + ".",
+              "The 2 mm cycle claim: " + verdicts("cycle_time_gain_pct",
+                                                  t["cycle_time_gain_pct"], True) + ".",
+              "The 0.2 mm cycle (added): " + verdicts("cycle_time_0p2mm_gain_pct",
+                                                      t["cycle_time_gain_pct"], True) + "."]
+    return lines
+
+
 def _claims_section(s: dict) -> list[str]:
     """The paper's claims, one column per baseline, judged at the paper's numbers."""
     t = PAPER_THRESHOLDS
@@ -396,6 +440,7 @@ def render_report(summary: dict) -> str:
         "",
     ]
     lines += _claims_section(s)
+    lines += _tuning_section(s)
     lines += [
         "",
         "## Runs",
