@@ -231,15 +231,17 @@ def test_the_timing_claims_are_shown_with_the_tuning_varied(reproduction):
     out, _ = reproduction
     results = json.loads((out / "results.json").read_text())
     study = results["tuning_sensitivity"]
-    assert [r["position_gain_per_s"] for r in study][:1] == [14.0] and len(study) >= 3
+    assert study[0]["varied"] == "default" and study[0]["position_gain_per_s"] == 14.0
+    assert {r["varied"] for r in study} >= {"position_gain", "velocity_filter",
+                                           "integral_ratio"}
     gains = [r["velocity_gain_n_s_per_m"] for r in study]
     assert gains[0] == pytest.approx(results["baselines"]["pi-vff"]["gains"]
                                      ["velocity_gain_n_s_per_m"])  # the same rule, same K_v
     report = (out / "report.md").read_text()
     assert "## The timing claims with the baselines' tuning varied" in report
     for row in study:
-        assert f"| {row['position_gain_per_s']:g} | {row['velocity_gain_n_s_per_m']:.4g} |" \
-            in report
+        assert f"| {row['position_gain_per_s']:g} | {1e3 * row['velocity_filter_s']:g} | " \
+               f"{row['integral_ratio']:g} | {row['velocity_gain_n_s_per_m']:.4g} |" in report
     for claim in ("The rise-time claim: ", "The 2 mm cycle claim: "):
         line = next(x for x in report.splitlines() if x.startswith(claim))
         assert "holds at" in line or "turns on the tuning" in line

@@ -255,8 +255,9 @@ class Reproduction:
     # the load's prior spread varied (issue 25, item 7): spread [kg] -> the combined
     # learning's records and each trial's spectral radius
     prior_study: tuple = ()
-    # the baselines' position gain varied, K_v retuned by the same rule (issue 25,
-    # item 1): (k_p, K_v, {baseline: (bang-bang Run, eq. (6) Run)})
+    # the baselines' tuning choices varied one at a time, K_v retuned by the same rule
+    # (issue 25, items 1 and 5): (choice, value, MarginRule, K_v, {baseline: (bang-bang
+    # Run, eq. (6) Run)})
     tuning_study: tuple = ()
     planners: "PlannerComparison | None" = None
     shaper_learning: tuple[IterationRecord, ...] = ()
@@ -376,7 +377,11 @@ class Reproduction:
             "refusals": {k: list(v) for k, v in self.refusals.items()},
             "underestimated_masses_stability": self.underestimate,
             "tuning_sensitivity": [
-                {"position_gain_per_s": k_p, "velocity_gain_n_s_per_m": k_v,
+                {"varied": choice, "value": value,
+                 "position_gain_per_s": rule.position_gain,
+                 "integral_ratio": rule.integral_ratio,
+                 "velocity_filter_s": rule.velocity_filter,
+                 "velocity_gain_n_s_per_m": k_v,
                  "baselines": {
                      name: {"rise_time_gain_pct": _gain(bang.rise_time,
                                                         self.af_tuned_servo.rise_time),
@@ -386,7 +391,7 @@ class Reproduction:
                                 jerk.settling["load_0p2mm"]["from_start"],
                                 self.af_tuned.settling["load_0p2mm"]["from_start"])}
                      for name, (bang, jerk) in runs.items()}}
-                for k_p, k_v, runs in self.tuning_study],
+                for choice, value, rule, k_v, runs in self.tuning_study],
             "prior_sensitivity": [
                 {"load_prior_std_kg": spread,
                  "converged_iteration_5pct": converged_at(records, 0.05),
@@ -499,7 +504,12 @@ def trial_radius(s: PaperScenario, chain: Chain, masses) -> float:
                                               s.friction.viscous))
 
 
-POSITION_GAINS = (14.0, 20.0, 25.0, 30.0)  # the baselines' k_p [1/s]: the paper's first
+# the baselines' tuning choices, one varied at a time (the scenario's rule first, run
+# again with new noise): the position gain k_p [1/s], the velocity filter [s], the PI's
+# integral ratio (T_i = ratio m / K_v)
+TUNING_VARIANTS = (("default", 0.0), ("position_gain", 20.0), ("position_gain", 25.0),
+                   ("position_gain", 30.0), ("velocity_filter", 0.0),
+                   ("velocity_filter", 2e-3), ("integral_ratio", 8.0))
 PRIOR_SPREADS = (30.0, 50.0, 70.0, 100.0)  # the load's sqrt(P0) [kg]: the default first
 UNDERESTIMATE_GRID = (20, 25)  # points of m1_hat / m1 and m2_hat / m2 over [0.1, 1]
 
@@ -655,21 +665,22 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
                                         tune_jerk=True, guard=guard))
         prior_study.append((spread, records,
                             tuple(trial_radius(s, s.chain, r.masses) for r in records)))
-    step("the baselines' position gain varied")
+    step("the baselines' tuning choices varied")
     tuning_study = []
-    for k_p in POSITION_GAINS:  # last too: every run above keeps its noise
-        rule = replace(s.margin_rule, position_gain=k_p)
+    for choice, value in TUNING_VARIANTS:  # last too: every run above keeps its noise
+        rule = replace(s.margin_rule, **({} if choice == "default" else {choice: value}))
         try:
             tuned_k = tune_for_margins(s.chain, s.period, s.drive, s.chain.total_mass, rule,
                                        s.friction.viscous)
-        except ControlError:  # no gain meets the rule at this k_p: nothing to compare
+        except ControlError:  # no gain meets the rule with this choice: nothing to compare
             continue
         runs = {}
         for name in BASELINES:
             controller = baseline(name, tuned_k)
-            runs[name] = (measure(f"{name}_kp{k_p:g}_bang_bang", *trial(controller, math.inf)),
-                          measure(f"{name}_kp{k_p:g}_jerk", *trial(controller, s.true_jerk)))
-        tuning_study.append((k_p, tuned_k.controller.velocity_gain, runs))
+            label = f"{name}_{choice}_{value:g}"
+            runs[name] = (measure(f"{label}_bang_bang", *trial(controller, math.inf)),
+                          measure(f"{label}_jerk", *trial(controller, s.true_jerk)))
+        tuning_study.append((choice, value, rule, tuned_k.controller.velocity_gain, runs))
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,

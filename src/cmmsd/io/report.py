@@ -101,14 +101,16 @@ def _tuning_section(s: dict) -> list[str]:
     t = PAPER_THRESHOLDS
     names = list(s["baselines"])
     lines = ["", "## The timing claims with the baselines' tuning varied", "",
-             "The margin rule fixes k_p and retunes K_v; other position gains meet the same "
-             "rule. Each row: the baselines with that k_p and K_v retuned by the rule, run "
-             "again (new noise; the first row is the default tuning), against the same "
-             "tuned AF. Cells: AF's gain in rise time / 2 mm cycle / 0.2 mm cycle; the "
-             f"claims need >= {t['rise_time_gain_pct']:g} % / > {t['cycle_time_gain_pct']:g} % "
-             f"/ > {t['cycle_time_gain_pct']:g} %.", "",
-             "| k_p [1/s] | K_v [N s/m] | " + " | ".join(names) + " |",
-             "|---|---|" + "---|" * len(names)]
+             "The margin rule fixes the position gain, the velocity filter and the PI's "
+             "integral ratio, and retunes K_v; other choices meet the same rule. Each row "
+             "varies one choice, retunes K_v by the rule and runs the baselines again (new "
+             "noise; the first row is the scenario's rule), against the same tuned AF. "
+             "Cells: AF's gain in rise time / 2 mm cycle / 0.2 mm cycle; the claims need "
+             f">= {t['rise_time_gain_pct']:g} % / > {t['cycle_time_gain_pct']:g} % / > "
+             f"{t['cycle_time_gain_pct']:g} %.", "",
+             "| choice varied | k_p [1/s] | velocity filter [ms] | T_i ratio | K_v [N s/m] | "
+             + " | ".join(names) + " |",
+             "|---|---|---|---|---|" + "---|" * len(names)]
     for row in study:
         cells = []
         for n in names:
@@ -116,8 +118,12 @@ def _tuning_section(s: dict) -> list[str]:
             cells.append(" / ".join(_pct(g[k]) for k in ("rise_time_gain_pct",
                                                           "cycle_time_gain_pct",
                                                           "cycle_time_0p2mm_gain_pct")))
-        lines.append(f"| {row['position_gain_per_s']:g} | {row['velocity_gain_n_s_per_m']:.4g} | "
-                     + " | ".join(cells) + " |")
+        choice = {"default": "none (the scenario's rule)", "position_gain": "k_p",
+                  "velocity_filter": "velocity filter",
+                  "integral_ratio": "T_i ratio"}.get(row["varied"], row["varied"])
+        lines.append(f"| {choice} | {row['position_gain_per_s']:g} | "
+                     f"{1e3 * row['velocity_filter_s']:g} | {row['integral_ratio']:g} | "
+                     f"{row['velocity_gain_n_s_per_m']:.4g} | " + " | ".join(cells) + " |")
     def verdicts(key: str, threshold: float, strict: bool) -> str:
         groups = {"holds at every tuning": [], "holds at none": [], "turns on the tuning": []}
         for n in names:
