@@ -249,3 +249,19 @@ def test_the_timing_claims_are_shown_with_the_tuning_varied(reproduction):
     paper = [r["baselines"]["pi-paper"]["rise_time_gain_pct"] for r in study]
     if paper[0] >= 20.0 and min(paper) < 20.0:
         assert "turns on the tuning against pi-paper" in report
+
+
+def test_the_three_mass_text_quotes_the_masses_its_figures_use(reproduction):
+    """Issue 25, item 6: the masses an iteration ran with (its runs) are quoted as such,
+    apart from what it learned; the crossover is shown with the least margin's frequency."""
+    out, _ = reproduction
+    results = json.loads((out / "results.json").read_text())
+    m = results["second_mode"]
+    it = results["tuned_iteration"]
+    ran = ", ".join(f"{x:.1f}" for x in m["iteration_masses"][it])
+    learned = ", ".join(f"{x:.1f}" for x in m["learned_masses"][it])
+    report = (out / "report.md").read_text()
+    assert f"it ran with {ran} kg (the AF row and its runs use these) and learned {learned}" \
+        in report
+    assert m["iteration_masses"][it] == m["learned_masses"][it - 1]  # learned, then run
+    assert "| least PM at [Hz] |" in report

@@ -183,6 +183,7 @@ class ControllerFigures:
             "crossover_hz": _json_float(primary.crossover_hz),
             "phase_margin_deg": _json_float(least_phase.phase_margin_deg),
             "phase_margin_loop": next(k for k, m in self.loops.items() if m is least_phase),
+            "phase_margin_hz": _json_float(least_phase.phase_margin_hz),
             "gain_margin_db": _json_float(min(m.gain_margin_db for m in margins_of)),
             "delay_margin_s": _json_float(min(m.delay_margin_s for m in margins_of)),
             "modulus_margin": whole.modulus_margin,
@@ -225,6 +226,8 @@ class SecondModeCheck:
             "controllers": {k: c.summary() for k, c in self.controllers.items()},
             "bang_bang": {k: _run_summary(r) for k, r in self.bang_bang.items()},
             "jerk": {k: _run_summary(r) for k, r in self.jerk.items()},
+            # what each iteration ran with (its figures) and what it learned (the next's)
+            "iteration_masses": [list(r.masses) for r in self.learning],
             "learned_masses": [list(r.learned_masses) for r in self.learning],
             "trial_spectral_radius": list(self.trial_spectral_radius),
         }

@@ -402,17 +402,24 @@ def _second_mode_section(m: dict, tuned_iteration: int) -> list[str]:
              f"Masses {m['masses']} kg, stiffnesses {m['stiffnesses']} N/m, dampings "
              f"{m['dampings']} N s/m: modes at {', '.join(f'{f:.1f}' for f in m['modes_hz'])} Hz. "
              "The same margin rule tunes the baselines on this plant (its rigid-body mass); "
-             "AF learns its three masses from half the truth by the same learning, "
-             f"iteration {tuned_iteration} reported (learned "
-             f"{', '.join(f'{x:.1f}' for x in m['learned_masses'][tuned_iteration])} kg); "
-             "largest trial spectral radius "
-             f"{max(m['trial_spectral_radius']):.5f}.", "",
-             "| controller | crossover [Hz] | PM [deg] | GM [dB] | modulus margin | rise, "
-             "bang-bang [s] | load 2 mm, eq. (6) move [s] | load 0.2 mm, eq. (6) move [s] |",
-             "|---|---|---|---|---|---|---|---|"]
+             "AF learns its three masses from half the truth by the same learning; "
+             f"iteration {tuned_iteration} is reported: it ran with "
+             + ", ".join(f"{x:.1f}" for x in (m.get("iteration_masses")
+                                               or m["learned_masses"])[tuned_iteration])
+             + " kg (the AF row and its runs use these) and learned "
+             f"{', '.join(f'{x:.1f}' for x in m['learned_masses'][tuned_iteration])} kg from "
+             "it; largest trial spectral radius "
+             f"{max(m['trial_spectral_radius']):.5f}. The crossover is the highest |L| = 1 "
+             "crossing, which on this plant can be a resonance peak's; the frequency of "
+             "the least phase margin beside it is where the loop's bandwidth ends.", "",
+             "| controller | crossover [Hz] (highest) | least PM at [Hz] | PM [deg] | GM [dB] "
+             "| modulus margin | rise, bang-bang [s] | load 2 mm, eq. (6) move [s] | load "
+             "0.2 mm, eq. (6) move [s] |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for n, c in m["controllers"].items():
         bb, jm = m["bang_bang"][n], m["jerk"][n]
-        lines.append(f"| {n} | {_num(c['crossover_hz'], 1)} | {_num(c['phase_margin_deg'], 1)} | "
+        lines.append(f"| {n} | {_num(c['crossover_hz'], 1)} | "
+                     f"{_num(c.get('phase_margin_hz'), 1)} | {_num(c['phase_margin_deg'], 1)} | "
                      f"{_num(c['gain_margin_db'], 1)} | {c['modulus_margin']:.3f} | "
                      f"{_s(bb['rise_time'])} | {_s(jm['settling']['load_2mm']['from_start'])} | "
                      f"{_s(jm['settling']['load_0p2mm']['from_start'])} |")
