@@ -233,14 +233,19 @@ def test_the_timing_claims_are_shown_with_the_tuning_varied(reproduction):
     study = results["tuning_sensitivity"]
     assert study[0]["varied"] == "default" and study[0]["position_gain_per_s"] == 14.0
     assert {r["varied"] for r in study} >= {"position_gain", "velocity_filter",
-                                           "integral_ratio"}
+                                           "integral_ratio", "period"}
+    fast = [r for r in study if r["varied"] == "period"]
+    assert min(r["period_s"] for r in fast) == 125e-6
+    # a faster loop admits a larger K_v by the same rule (issue 25, item 3)
+    assert min(r["velocity_gain_n_s_per_m"] for r in fast) > study[0]["velocity_gain_n_s_per_m"]
     gains = [r["velocity_gain_n_s_per_m"] for r in study]
     assert gains[0] == pytest.approx(results["baselines"]["pi-vff"]["gains"]
                                      ["velocity_gain_n_s_per_m"])  # the same rule, same K_v
     report = (out / "report.md").read_text()
     assert "## The timing claims with the baselines' tuning varied" in report
     for row in study:
-        assert f"| {row['position_gain_per_s']:g} | {1e3 * row['velocity_filter_s']:g} | " \
+        assert f"| {1e6 * row['period_s']:g} | {row['position_gain_per_s']:g} | " \
+               f"{1e3 * row['velocity_filter_s']:g} | " \
                f"{row['integral_ratio']:g} | {row['velocity_gain_n_s_per_m']:.4g} |" in report
     for claim in ("The rise-time claim: ", "The 2 mm cycle claim: "):
         line = next(x for x in report.splitlines() if x.startswith(claim))

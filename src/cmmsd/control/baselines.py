@@ -23,6 +23,7 @@ margins (tested).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -111,7 +112,18 @@ def tune_for_margins(chain: Chain, period: float, actuator: Actuator, rigid_mass
     m = positive("rigid_mass", rigid_mass, ControlError)
     if not isinstance(rule, MarginRule):
         raise ControlError("rule", rule, "must be a MarginRule")
+    try:  # the rule is deterministic: one tuning per (plant, drive, rule) in a process
+        return _tuned(chain, period, actuator, m, rule, viscous)
+    except TypeError:  # an unhashable argument: tuned without the cache
+        return _tune(chain, period, actuator, m, rule, viscous)
 
+
+@functools.lru_cache(maxsize=64)
+def _tuned(chain, period, actuator, m, rule, viscous) -> TunedCascade:
+    return _tune(chain, period, actuator, m, rule, viscous)
+
+
+def _tune(chain, period, actuator, m, rule, viscous) -> TunedCascade:
     def figures(gain: float) -> dict[str, LoopMargins]:
         return loop_figures(chain, _cascade(rule, m, gain), period, actuator, viscous)
 

@@ -259,8 +259,8 @@ class Reproduction:
     # learning's records and each trial's spectral radius
     prior_study: tuple = ()
     # the baselines' tuning choices varied one at a time, K_v retuned by the same rule
-    # (issue 25, items 1 and 5): (choice, value, MarginRule, K_v, {baseline: (bang-bang
-    # Run, eq. (6) Run)})
+    # (issue 25, items 1, 3 and 5): (choice, value, MarginRule, period, K_v, {baseline:
+    # (bang-bang Run, eq. (6) Run)})
     tuning_study: tuple = ()
     planners: "PlannerComparison | None" = None
     shaper_learning: tuple[IterationRecord, ...] = ()
@@ -384,6 +384,7 @@ class Reproduction:
                  "position_gain_per_s": rule.position_gain,
                  "integral_ratio": rule.integral_ratio,
                  "velocity_filter_s": rule.velocity_filter,
+                 "period_s": period,
                  "velocity_gain_n_s_per_m": k_v,
                  "baselines": {
                      name: {"rise_time_gain_pct": _gain(bang.rise_time,
@@ -394,7 +395,7 @@ class Reproduction:
                                 jerk.settling["load_0p2mm"]["from_start"],
                                 self.af_tuned.settling["load_0p2mm"]["from_start"])}
                      for name, (bang, jerk) in runs.items()}}
-                for choice, value, rule, k_v, runs in self.tuning_study],
+                for choice, value, rule, period, k_v, runs in self.tuning_study],
             "prior_sensitivity": [
                 {"load_prior_std_kg": spread,
                  "converged_iteration_5pct": converged_at(records, 0.05),
@@ -512,7 +513,9 @@ def trial_radius(s: PaperScenario, chain: Chain, masses) -> float:
 # integral ratio (T_i = ratio m / K_v)
 TUNING_VARIANTS = (("default", 0.0), ("position_gain", 20.0), ("position_gain", 25.0),
                    ("position_gain", 30.0), ("velocity_filter", 0.0),
-                   ("velocity_filter", 2e-3), ("integral_ratio", 8.0))
+                   ("velocity_filter", 2e-3), ("integral_ratio", 8.0),
+                   # drives close the speed loop at 62.5-250 us (issue 25, item 3)
+                   ("period", 250e-6), ("period", 125e-6), ("fast drive", 125e-6))
 PRIOR_SPREADS = (30.0, 50.0, 70.0, 100.0)  # the load's sqrt(P0) [kg]: the default first
 UNDERESTIMATE_GRID = (20, 25)  # points of m1_hat / m1 and m2_hat / m2 over [0.1, 1]
 
@@ -670,10 +673,24 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
                             tuple(trial_radius(s, s.chain, r.masses) for r in records)))
     step("the baselines' tuning choices varied")
     tuning_study = []
+    def trial_at(controller, jerk: float, period: float) -> tuple[Trial, Move]:
+        """A trial of the same duration sampled every ``period`` (a drive's loop rate)."""
+        move = plan_move(s.distance, s.v_max, s.a_max, jerk)
+        return simulate(s.chain, controller, move, int(round(s.n_samples * s.period / period)),
+                        period=period, friction=s.friction, sensors=s.sensors,
+                        actuator=s.drive, rng=np.random.default_rng(next(streams))), move
+
     for choice, value in TUNING_VARIANTS:  # last too: every run above keeps its noise
-        rule = replace(s.margin_rule, **({} if choice == "default" else {choice: value}))
+        period, changes = s.period, {}
+        if choice == "period":  # the cascade at a drive's loop rate (AF stays at s.period)
+            period = value
+        elif choice == "fast drive":  # 125 us and a 0.25 ms velocity filter
+            period, changes = value, {"velocity_filter": 0.25e-3}
+        elif choice != "default":
+            changes = {choice: value}
+        rule = replace(s.margin_rule, **changes)
         try:
-            tuned_k = tune_for_margins(s.chain, s.period, s.drive, s.chain.total_mass, rule,
+            tuned_k = tune_for_margins(s.chain, period, s.drive, s.chain.total_mass, rule,
                                        s.friction.viscous)
         except ControlError:  # no gain meets the rule with this choice: nothing to compare
             continue
@@ -681,9 +698,10 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         for name in BASELINES:
             controller = baseline(name, tuned_k)
             label = f"{name}_{choice}_{value:g}"
-            runs[name] = (measure(f"{label}_bang_bang", *trial(controller, math.inf)),
-                          measure(f"{label}_jerk", *trial(controller, s.true_jerk)))
-        tuning_study.append((choice, value, rule, tuned_k.controller.velocity_gain, runs))
+            runs[name] = (measure(f"{label}_bang_bang", *trial_at(controller, math.inf, period)),
+                          measure(f"{label}_jerk", *trial_at(controller, s.true_jerk, period)))
+        tuning_study.append((choice, value, rule, period, tuned_k.controller.velocity_gain,
+                             runs))
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,
