@@ -270,3 +270,21 @@ def test_the_three_mass_text_quotes_the_masses_its_figures_use(reproduction):
         in report
     assert m["iteration_masses"][it] == m["learned_masses"][it - 1]  # learned, then run
     assert "| least PM at [Hz] |" in report
+
+
+def test_vibratory_behaviour_and_misestimated_masses_are_rows(reproduction):
+    """Issue 25, item 8: "better vibratory behaviour" on both moves, and the 0.2 mm limit
+    with every mass 15 % low against pi-vff-aff with its feed-forward low alike."""
+    out, _ = reproduction
+    results = json.loads((out / "results.json").read_text())
+    report = (out / "report.md").read_text().splitlines()
+    vib = next(x for x in report if x.startswith("| Tuned AF has the better vibratory"))
+    af_bb = results["runs"]["af_tuned_servo"]["settling"]["load_2mm"]["from_start"]
+    for name, b in results["baselines"].items():
+        assert f"bang-bang {af_bb:.3f} vs {b['bang_bang_cycle_time_2mm']:.3f} s" in vib
+    low = results["misestimated_masses"]
+    assert low["factor"] == 0.85
+    row = next(x for x in report if x.startswith("| (added) the 0.2 mm limit with every mass"))
+    ov = low["motor_overshoot_mm"]
+    assert f"{ov['af_bang_bang']:.3f} mm bang-bang" in row
+    assert ("| yes " in row) == (max(ov["af_bang_bang"], ov["af_jerk"]) <= 0.2)

@@ -262,6 +262,9 @@ class Reproduction:
     # (issue 25, items 1, 3 and 5): (choice, value, MarginRule, period, K_v, {baseline:
     # (bang-bang Run, eq. (6) Run)})
     tuning_study: tuple = ()
+    # every mass of AF, and pi-vff-aff's feed-forward mass, 15 % under the truth (issue
+    # 25, item 8): label -> Run
+    misestimate: dict = field(default_factory=dict)
     planners: "PlannerComparison | None" = None
     shaper_learning: tuple[IterationRecord, ...] = ()
     estimator_study: tuple[dict, ...] = ()
@@ -396,6 +399,11 @@ class Reproduction:
                                 self.af_tuned.settling["load_0p2mm"]["from_start"])}
                      for name, (bang, jerk) in runs.items()}}
                 for choice, value, rule, period, k_v, runs in self.tuning_study],
+            "misestimated_masses": None if not self.misestimate else {
+                "factor": MISESTIMATE,
+                "motor_overshoot_mm": {k: 1e3 * r.motor_overshoot
+                                       for k, r in self.misestimate.items()},
+                "jerk": {k: _json_float(r.move.j_max) for k, r in self.misestimate.items()}},
             "prior_sensitivity": [
                 {"load_prior_std_kg": spread,
                  "converged_iteration_5pct": converged_at(records, 0.05),
@@ -508,6 +516,7 @@ def trial_radius(s: PaperScenario, chain: Chain, masses) -> float:
                                               s.friction.viscous))
 
 
+MISESTIMATE = 0.85  # every estimated mass this fraction of the truth (issue 25, item 8)
 # the baselines' tuning choices, one varied at a time (the scenario's rule first, run
 # again with new noise): the position gain k_p [1/s], the velocity filter [s], the PI's
 # integral ratio (T_i = ratio m / K_v)
@@ -702,6 +711,18 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
                           measure(f"{label}_jerk", *trial_at(controller, s.true_jerk, period)))
         tuning_study.append((choice, value, rule, period, tuned_k.controller.velocity_gain,
                              runs))
+    step("masses 15 % under the truth")
+    low = tuple(MISESTIMATE * m for m in s.chain.masses)
+    af_low = AccelerationFeedback.from_bandwidth(low, s.bandwidth)
+    jerk_low = jerk_from_masses(low, s.chain.stiffnesses, s.a_max)
+    aff = baselines["pi-vff-aff"][0].controller
+    aff_low = replace(aff, acceleration_feedforward=MISESTIMATE * aff.acceleration_feedforward)
+    misestimate = {
+        "af_bang_bang": measure("af_low_bang_bang", *trial(af_low, math.inf)),
+        "af_jerk": measure("af_low_jerk", *trial(af_low, jerk_low)),
+        "pi-vff-aff_bang_bang": measure("aff_low_bang_bang", *trial(aff_low, math.inf)),
+        "pi-vff-aff_jerk": measure("aff_low_jerk", *trial(aff_low, s.true_jerk)),
+    }
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,
@@ -715,7 +736,7 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         af_fixed_initial=af_fixed_initial, af_fixed_figures=af_fixed_figures,
         trial_spectral_radius=radii, refusals=refusals, second_mode=second,
         underestimate=underestimate, prior_study=tuple(prior_study),
-        tuning_study=tuple(tuning_study),
+        tuning_study=tuple(tuning_study), misestimate=misestimate,
     )
 
 

@@ -223,6 +223,35 @@ def _claims_section(s: dict) -> list[str]:
     ov_bb = s["af_tuned_bang_bang_overshoot_mm"]
     same(ov <= t["overshoot_limit_mm"] and ov_bb <= t["overshoot_limit_mm"],
          f"{ov:.3f} mm jerk-tuned, {ov_bb:.3f} mm bang-bang", "no baseline enters this claim")
+    low = s.get("misestimated_masses")
+    if low is not None:
+        ov_low = low["motor_overshoot_mm"]
+        claim_text = (f"(added) the 0.2 mm limit with every mass {100 * (1 - low['factor']):.0f} "
+                      "% under-estimated")
+        worst = max(ov_low["af_bang_bang"], ov_low["af_jerk"])
+        same(worst <= t["overshoot_limit_mm"],
+             f"{ov_low['af_jerk']:.3f} mm eq. (6) move, {ov_low['af_bang_bang']:.3f} mm bang-bang",
+             "AF placed with the low masses (its jerk from eq. (6) of them); pi-vff-aff with "
+             "its feed-forward mass low by the same factor keeps "
+             f"{ov_low['pi-vff-aff_jerk']:.3f} mm (eq. (6)) and "
+             f"{ov_low['pi-vff-aff_bang_bang']:.3f} mm (bang-bang)")
+    runs = s["runs"]
+    claim_text = "Tuned AF has the better vibratory behaviour (Section V)"
+    threshold = "load within 2 mm sooner than the baseline, bang-bang and eq. (6) moves"
+
+    def vibration(n: str) -> str:
+        af_bb = runs["af_tuned_servo"]["settling"]["load_2mm"]["from_start"]
+        af_j = runs["af_tuned"]["settling"]["load_2mm"]["from_start"]
+        b_bb, b_j = b[n].get("bang_bang_cycle_time_2mm"), b[n].get("cycle_time_2mm")
+        if None in (af_bb, af_j, b_bb, b_j):
+            return _verdict(None, "never settled")
+        return _verdict(af_bb < b_bb and af_j < b_j,
+                        f"bang-bang {af_bb:.3f} vs {b_bb:.3f} s, eq. (6) {af_j:.3f} vs {b_j:.3f} s")
+
+    rows.append((claim_text, threshold, [vibration(n) for n in names],
+                 "the load's settling into 2 mm from the move's start: tuned AF after the "
+                 "servo learning on the bang-bang move and after the jerk learning on its "
+                 "own eq. (6) move, against each baseline on the same moves"))
     claim_text = ("Cycle time more than 10 % shorter than the industrial jerk-limited "
                   "cascade (Fig. 8)")
     threshold = f"> {t['cycle_time_gain_pct']:g} %, load within 2 mm (the paper's band)"
