@@ -232,6 +232,28 @@ def _read_records(args: argparse.Namespace, paths):
                            schema=schema, scale=args.scale)
 
 
+def _sweep_input(args: argparse.Namespace):
+    """The known test input of ``--sweep-input`` (None: the spectrum is read as is)."""
+    if getattr(args, "sweep_input", "none") == "none":
+        return None
+    from .analysis.excitation import SweepInput
+
+    low, high = args.sweep_band
+    return SweepInput(accel_per_hz=args.accel_per_hz * 1e-3, hz_per_sec=args.hz_per_sec,
+                      min_freq=low, max_freq=high)
+
+
+def _measured_psd(records, spec):
+    """The records' PSD as measured (the sweep's input not divided out), on the bins the
+    fit used: what Klipper's measure and scan read."""
+    from .analysis.modes import average_spectra, estimate_spectrum
+
+    if records[0].spectrum is not None:
+        return average_spectra([r.spectrum for r in records])
+    return average_spectra([estimate_spectrum(r.signal, r.period, None, spec.segment_length,
+                                              r.source) for r in records])
+
+
 def _identify(args: argparse.Namespace, records):
     """The records' spectra averaged and the modes fitted: (fit, spectrum, records, notes)."""
     from .analysis.modes import average_spectra, identify_modes
@@ -243,10 +265,20 @@ def _identify(args: argparse.Namespace, records):
     notes.append(f"modal model: {kind}" + ("" if args.model else
                  " (motion-driven Klipper sweep)" if kind == "transmissibility" else
                  " (force-driven or broadband; --model changes it)"))
+    sweep = _sweep_input(args)
+    if sweep is not None:
+        notes.append(sweep.describe())
+    elif all(r.motion_driven for r in records):
+        notes.append("the sweep's input is taken as white (its f^2 tilt is left in the "
+                     "spectrum; --sweep-input klipper divides Klipper's test input out)")
     if records[0].spectrum is not None:
         spec = average_spectra([r.spectrum for r in records])
+        if sweep is not None:
+            spec = sweep.divide(spec)
         fit = identify_modes(spec, f_min=args.fmin, f_max=args.fmax, n_modes=args.modes,
                              kind=kind)
+        if sweep is not None:
+            fit = sweep.checked(fit)
     else:
         with_input = [r.excitation is not None for r in records]
         if any(with_input) and not all(with_input):
@@ -258,7 +290,7 @@ def _identify(args: argparse.Namespace, records):
         fit, spec = identify_records([r.signal for r in records], records[0].period,
                                      [r.excitation for r in records], f_min=args.fmin,
                                      f_max=args.fmax, n_modes=args.modes, kind=kind,
-                                     sources=[r.source for r in records])
+                                     sources=[r.source for r in records], sweep=sweep)
     if len(records) > 1:
         notes.append(f"{len(records)} files averaged")
     return fit, spec, records, notes
@@ -403,6 +435,8 @@ def _verify_shaping(args: argparse.Namespace) -> int:
                                    f"({before_path}) for their spectra to be compared")
         after = spectrum(after_record.signal, after_record.period, after_record.excitation,
                          before.segment_length)
+    if _sweep_input(args) is not None and after.kind == "psd":
+        after = _sweep_input(args).divide(after)  # like BEFORE: the ratio is unchanged
     if (after.kind != before.kind):
         raise CalibrationError("AFTER", after_path, f"is a {after.kind} where BEFORE is a "
                                f"{before.kind}: compare like with like")
@@ -497,6 +531,11 @@ def _calibrate_axis(args: argparse.Namespace, records):
     else:
         notes.append("Klipper's measure and scan read the axis's own spectrum (Klipper "
                      "sums the accelerometer's three axes; cmmsd reads one)")
+        if _sweep_input(args) is not None:
+            klipper_spectrum = _measured_psd(records, spec)
+            notes.append("Klipper's measure reads the PSD as measured, the sweep's input "
+                         "not divided out (as Klipper does); cmmsd's reads the "
+                         "transmissibility")
     return calibrate(spec, fit, settings, klipper_spectrum), fit, notes
 
 
@@ -1220,6 +1259,20 @@ def _vibration_options(parser, logs_required: bool = True) -> None:
                              "the input's band for an FRF)")
     parser.add_argument("--modes", type=_integer_at_least(1), default=3,
                         help="modes to fit at most (default 3)")
+    parser.add_argument("--sweep-input", choices=["none", "klipper"], default="none",
+                        help="the test's known input, divided out of the PSD before the fit: "
+                             "klipper = TEST_RESONANCES' swept square wave (see --accel-per-hz,"
+                             " --hz-per-sec, --sweep-band); none (default) reads the PSD as "
+                             "if the input were white")
+    parser.add_argument("--accel-per-hz", type=float, default=75.0,
+                        help="the sweep's acceleration per test frequency [mm/s^2/Hz] "
+                             "(Klipper's accel_per_hz, default 75)")
+    parser.add_argument("--hz-per-sec", type=float, default=1.0,
+                        help="the sweep's rate [Hz/s] (Klipper's hz_per_sec, default 1)")
+    parser.add_argument("--sweep-band", type=float, nargs=2, default=(5.0, 135.0),
+                        metavar=("MIN_HZ", "MAX_HZ"),
+                        help="the swept band [Hz] (Klipper's min_freq, max_freq; default 5 "
+                             "135); the fit is cut to it")
     parser.add_argument("--model", choices=["accelerance", "transmissibility"], default=None,
                         help="modal terms: accelerance (force-driven; default) or "
                              "transmissibility (motion-driven; default for Klipper's files)")

@@ -144,9 +144,12 @@ def identify_records(signals: list[np.ndarray], period: float,
                      excitations: list[np.ndarray | None] | None = None, *,
                      f_min: float | None = None, f_max: float | None = None, n_modes: int = 3,
                      kind: str = "accelerance", min_prominence: float = 2.0,
-                     sources: list[str] | None = None) -> tuple[ModeFit, MeasuredSpectrum]:
+                     sources: list[str] | None = None, sweep=None
+                     ) -> tuple[ModeFit, MeasuredSpectrum]:
     """Several records of one axis at one sampling period: their spectra (with one
-    segment length, the shortest record's choice) averaged, then fitted."""
+    segment length, the shortest record's choice) averaged, then fitted. With ``sweep``
+    (a :class:`cmmsd.analysis.excitation.SweepInput`), each PSD is divided by the sweep's
+    input and the band is cut to the swept one."""
     if not signals:
         raise ResonanceError("signals", [], "give at least one record")
     excitations = excitations or [None] * len(signals)
@@ -160,17 +163,28 @@ def identify_records(signals: list[np.ndarray], period: float,
     low_default, high_default = default_band(shortest, ts)
     low = low_default if f_min is None else positive("f_min", f_min, ResonanceError)
     high = high_default if f_max is None else positive("f_max", f_max, ResonanceError)
+    if sweep is not None:
+        if any(u is not None for u in excitations):
+            raise ResonanceError("sweep", "a known sweep input", "applies to records without "
+                                 "a measured input (an FRF divides its own input out)")
+        low = max(low, sweep.min_freq) if f_min is None else low
+        high = min(high, sweep.max_freq) if f_max is None else high
     for x, name in zip(xs, sources):
         check_band(x.size, ts, low, high, name)
 
     def compute(length):
-        return [estimate_spectrum(x, ts, u, length, name)
-                for x, u, name in zip(xs, excitations, sources)]
+        spectra = [estimate_spectrum(x, ts, u, length, name)
+                   for x, u, name in zip(xs, excitations, sources)]
+        return spectra if sweep is None else [sweep.divide(s) for s in spectra]
 
-    first = compute(int(math.ceil(8.0 / (low * ts))))
+    length = int(math.ceil(8.0 / (low * ts)))
+    if sweep is not None:  # a narrow swept band still gets 64 bins (within 7 averages)
+        length = min(max(length, int(math.ceil(64.0 / ((high - low) * ts)))), shortest // 4)
+    first = compute(length)
     if f_max is None:
         high = excited_band_top(average_spectra(first), high)
-    return _refine(first, ts, shortest, low, high, n_modes, kind, min_prominence, compute)
+    fit, spec = _refine(first, ts, shortest, low, high, n_modes, kind, min_prominence, compute)
+    return (fit if sweep is None else sweep.checked(fit)), spec
 
 
 @checked(ResonanceError)
