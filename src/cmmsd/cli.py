@@ -261,7 +261,7 @@ def _identify(args: argparse.Namespace, records):
 
     kind = args.model or ("transmissibility" if all(r.motion_driven for r in records)
                           else "accelerance")
-    notes = [note for r in records for note in r.notes]
+    notes = list(dict.fromkeys(note for r in records for note in r.notes))  # parts repeat
     notes.append(f"modal model: {kind}" + ("" if args.model else
                  " (motion-driven Klipper sweep)" if kind == "transmissibility" else
                  " (force-driven or broadband; --model changes it)"))
@@ -423,9 +423,10 @@ def _verify_shaping(args: argparse.Namespace) -> int:
                                "shaper.toml cmmsd calibrate wrote")
     shaping = read_shaping(args.shaper)
     before_path, after_path = args.verify
-    before_record, = _read_records(args, [before_path])
-    after_record, = _read_records(args, [after_path])
-    fit, before, _, notes = _identify(args, [before_record])
+    before_records = _read_records(args, [before_path])  # several: the parts between gaps
+    after_records = _read_records(args, [after_path])
+    after_record = after_records[0]
+    fit, before, _, notes = _identify(args, before_records)
     if after_record.spectrum is not None:
         after = after_record.spectrum
     else:
@@ -433,8 +434,10 @@ def _verify_shaping(args: argparse.Namespace) -> int:
                 abs(after_record.period - before.period) > 1e-6 * before.period:
             raise CalibrationError("AFTER", after_path, "must be sampled like BEFORE "
                                    f"({before_path}) for their spectra to be compared")
-        after = spectrum(after_record.signal, after_record.period, after_record.excitation,
-                         before.segment_length)
+        from .analysis.modes import average_spectra
+
+        after = average_spectra([spectrum(r.signal, r.period, r.excitation,
+                                          before.segment_length) for r in after_records])
     if _sweep_input(args) is not None and after.kind == "psd":
         after = _sweep_input(args).divide(after)  # like BEFORE: the ratio is unchanged
     if (after.kind != before.kind):
@@ -446,12 +449,12 @@ def _verify_shaping(args: argparse.Namespace) -> int:
                                                           else f"jerk ramp {shaping.ramp_time:.6g} s")
                             + f" from {args.shaper}")
     gain = shaping_power_gain(before.frequencies, shaping.shaper, shaping.ramp_time)
-    summary = {"schema": "cmmsd-shaper-check/1", "before": before_record.source,
-               "after": after_record.source, "notes": notes, **result.to_dict(),
+    summary = {"schema": "cmmsd-shaper-check/1", "before": str(before_path),
+               "after": str(after_path), "notes": notes, **result.to_dict(),
                "modes_of_before": [m.to_dict() for m in fit.modes]}
     out_folder = "shaper-check" if args.out == "calibration" else args.out
-    lines = ["# Shaper check", "", f"Before (shaping off): {before_record.source}; after "
-             f"(shaping on): {after_record.source}; shaping: {result.shaping}.", "",
+    lines = ["# Shaper check", "", f"Before (shaping off): {str(before_path)}; after "
+             f"(shaping on): {str(after_path)}; shaping: {result.shaping}.", "",
              "Predicted: the before-test's power times |H(f)|^2 of the shaping, in each "
              "mode's half-power band; measured: the after-test's band power over the "
              "before-test's, less the after-test's noise floor (cmmsd.calibration.verify). "
@@ -1242,7 +1245,8 @@ def _vibration_options(parser, logs_required: bool = True) -> None:
     parser.add_argument("--period", type=float, default=None,
                         help="sampling period [s] of a file without a time column")
     parser.add_argument("--column", default=None,
-                        help="the acceleration column (name or 0-based index)")
+                        help="the acceleration column (name or 0-based index; in .mat/.h5 a "
+                             "variable, or VARIABLE:INDEX for a channel of a matrix)")
     parser.add_argument("--input-column", default=None,
                         help="a measured input column (force, torque): gives an FRF")
     parser.add_argument("--no-input", action="store_true",

@@ -323,9 +323,10 @@ def test_bad_input_names_the_file_and_what_to_change(tmp_path, printer_files):
     assert result.returncode == 2 and "no peak above the noise" in result.stderr
     slow = tmp_path / "raw_data_x_slow.csv"
     write_klipper_raw(slow, np.arange(n) / 1600.0, np.zeros(n))
+    # a file at another rate is resampled onto the lowest (and said so), not refused
     result = cmmsd("calibrate", printer_files[0], slow, "--out", tmp_path / "d")
-    assert result.returncode == 2
-    assert "raw_data_x_slow.csv" in result.stderr and "1600 Hz" in result.stderr
+    assert result.returncode == 0, result.stderr
+    assert "raw_data_x_0.csv: resampled from 3200 Hz onto 1600 Hz" in result.stdout
     odd = tmp_path / "odd.csv"
     odd.write_text("alpha,beta\n1,2\n3,4\n")
     result = cmmsd("calibrate", odd, "--out", tmp_path / "e")

@@ -152,6 +152,11 @@ def test_a_time_series_csv_takes_its_period_from_the_time_column(tmp_path):
     gap[300:] += 0.01  # five samples lost
     np.savetxt(path, np.column_stack((gap, np.sin(t))), delimiter=",", header="time_s,acc",
                comments="")
+    split = read_vibration(path)  # five samples lost: two parts, analysed apart
+    assert split.breaks == (300,) and any("split into 2 parts" in n for n in split.notes)
+    jitter = t + np.where(np.arange(t.size) == 200, 0.6e-3, 0.0)  # off the grid, no gap
+    np.savetxt(path, np.column_stack((jitter, np.sin(t))), delimiter=",",
+               header="time_s,acc", comments="")
     with pytest.raises(VibrationFormatError, match=r"series.csv.*off the uniform grid"):
         read_vibration(path)
 
@@ -168,6 +173,29 @@ def test_a_headerless_two_column_table_is_input_then_output(tmp_path):
     assert any("(input, output)" in note for note in record.notes)
     swapped = read_vibration(path, period=0.01, column=0, input_column=1)
     np.testing.assert_allclose(swapped.signal, data[:, 0], rtol=1e-12)
+
+
+def test_a_channel_of_a_multi_channel_matrix_is_read_by_its_index(tmp_path):
+    """A structure's record of 30 accelerometers and 2 shakers as one 8523 x 30 matrix
+    (and its transpose, as MATLAB users save it): --column data:INDEX picks a channel."""
+    rng = np.random.default_rng(8)
+    data = rng.normal(size=(8523, 30))
+    forces = rng.normal(size=(8523, 2))
+    mat = tmp_path / "structure.mat"
+    scipy.io.savemat(mat, {"data": data, "forces": forces.T})
+    record = read_vibration(mat, column="data:7", input_column="forces:1", period=1 / 1024)
+    np.testing.assert_array_equal(record.signal, data[:, 7])
+    np.testing.assert_array_equal(record.excitation, forces[:, 1])
+    with pytest.raises(VibrationFormatError, match=r"must be 0 \.\. 29 .*30 channels of 8523"):
+        read_vibration(mat, column="data:30", period=1 / 1024)
+    with pytest.raises(VibrationFormatError, match=r"--column data:INDEX"):
+        read_vibration(mat, column="data", period=1 / 1024)
+    h5py = pytest.importorskip("h5py")
+    h5 = tmp_path / "structure.h5"
+    with h5py.File(h5, "w") as handle:
+        handle["data"] = data
+    np.testing.assert_array_equal(read_vibration(h5, column="data:29", period=1e-3).signal,
+                                  data[:, 29])
 
 
 def test_mat_and_hdf5_through_the_log_reader(tmp_path):
@@ -221,17 +249,113 @@ def test_unknown_layouts_and_bad_files_name_the_file_and_what_to_change(tmp_path
         read_vibration(wide, period=-1.0)
 
 
-def test_files_sampled_at_different_rates_are_not_averaged(tmp_path):
-    t1, x1 = ringing(period=1 / 3200)
-    t2, x2 = ringing(period=1 / 1600)
+def resonant(duration=8.0, rate=RATE, f=55.0, damping=0.03, seed=0):
+    """White noise through one mode (scipy's bilinear transform of its accelerance),
+    sampled at ``rate``: a record to identify [mm/s^2]."""
+    w = 2 * np.pi * f
+    b, a = scipy.signal.bilinear([1.0, 0.0, 0.0], [1.0, 2 * damping * w, w * w], fs=rate)
+    noise = np.random.default_rng(seed).normal(size=int(duration * rate))
+    t = np.arange(noise.size) / rate
+    return t, scipy.signal.lfilter(b, a, noise) * 1000.0
+
+
+def identified(paths, **options):
+    from cmmsd.analysis.resonance import identify_records
+
+    records = read_vibrations(paths, **options)
+    assert len({r.period for r in records}) == 1
+    fit, _ = identify_records([r.signal for r in records], records[0].period,
+                              kind="accelerance", f_min=20.0, f_max=200.0, n_modes=1)
+    return fit.modes[0], records
+
+
+def test_files_sampled_at_slightly_different_rates_are_resampled_onto_the_lowest(tmp_path):
+    """Klipper's raw files of one printer at 3200 and 3180 Hz: the faster one is resampled
+    (resample_poly 159/160), said so, and the average reads the mode both files read."""
+    t1, x1 = resonant(rate=3200.0, seed=1)
+    t2, x2 = resonant(rate=3180.0, seed=2)
     a = write_klipper_raw(tmp_path / "raw_data_x_a.csv", t1, x1)
     b = write_klipper_raw(tmp_path / "raw_data_x_b.csv", t2, x2)
-    with pytest.raises(VibrationFormatError, match=r"raw_data_x_b.csv.*1600 Hz.*3200 Hz"):
-        read_vibrations([a, b])
+    mode, records = identified([a, b])
+    assert records[0].period == pytest.approx(1 / 3180.0, rel=1e-4)
+    assert any("resampled from 3200 Hz onto 3180 Hz" in n for n in records[0].notes)
+    assert abs(mode.frequency - 55.0) <= max(3 * mode.frequency_std, 0.01 * 55.0)
+    alone, _ = identified([b])
+    assert abs(mode.frequency - alone.frequency) <= 3 * max(mode.frequency_std,
+                                                           alone.frequency_std)
+    t3, x3 = resonant(rate=1600.0, seed=3)  # a factor of two: also resampled, onto 1600
+    c = write_klipper_raw(tmp_path / "raw_data_x_c.csv", t3, x3)
+    assert read_vibrations([a, c])[0].period == pytest.approx(1 / 1600.0, rel=1e-4)
     f, p = scipy.signal.welch(x1, fs=RATE, nperseg=1024)
     psd = write_klipper_psd(tmp_path / "calibration_data_x.csv", f, p)
     with pytest.raises(VibrationFormatError, match="not both"):
         read_vibrations([a, psd])
+
+
+def test_a_record_with_a_gap_is_split_and_its_parts_averaged(tmp_path):
+    """A raw record with 20 ms lost (64 samples at 3200 Hz): split where the time jumps,
+    said so, each part's spectrum apart; the mode is the one the unbroken record reads."""
+    t, x = resonant(seed=4)
+    whole = write_klipper_raw(tmp_path / "raw_data_x_whole.csv", t, x)
+    keep = np.ones(t.size, dtype=bool)
+    keep[12000:12064] = False
+    broken = write_klipper_raw(tmp_path / "raw_data_x_gap.csv", t[keep], x[keep], jitter=0.1)
+    record = read_vibration(broken)
+    assert record.breaks == (12000,) and record.signal.size == t.size - 64
+    assert any("1 gap(s)" in n and "split into 2 parts" in n for n in record.notes)
+    mode, parts = identified([broken])
+    assert len(parts) == 2 and [p.signal.size for p in parts] == [12000, t.size - 12064]
+    reference, _ = identified([whole])
+    assert abs(mode.frequency - reference.frequency) <= 3 * max(mode.frequency_std,
+                                                               reference.frequency_std)
+    # a part too short to add an average is dropped, and the note says how many samples
+    keep[-200:-100] = False
+    short = read_vibration(write_klipper_raw(tmp_path / "raw_data_x_short.csv", t[keep],
+                                             x[keep]))
+    assert len(short.breaks) == 1 and "100 samples in parts shorter" in " ".join(short.notes)
+    # a change of rate inside one file is still refused, with the way out
+    tt = np.concatenate((t[:6000], t[6000] + np.arange(6000) * 2 / RATE))
+    with pytest.raises(VibrationFormatError, match="off the uniform grid|one rate"):
+        read_vibration(write_klipper_raw(tmp_path / "raw_data_x_rates.csv", tt, x[:12000]))
+
+
+def test_psd_tables_on_other_bins_are_put_on_the_coarsest_keeping_each_bins_power(tmp_path):
+    """Two PSDs of one printer at 1.609 and 1.517 Hz bins (Klipper's files of two
+    sessions): bin-averaged onto the 1.609 Hz bins over the band both cover, the band's
+    power kept to 0.5 %, and the mode read from their average."""
+    from cmmsd.analysis.modes import identify_modes
+
+    def table(step, name):
+        f = np.arange(0.0, 400.0, step)
+        w, z = 55.0, 0.04
+        power = 1e4 * f ** 4 / ((w * w - f * f) ** 2 + (2 * z * w * f) ** 2) + 1.0
+        return write_klipper_psd(tmp_path / name, f, power, extra_columns=False), f, power
+
+    a, fa, pa = table(3200 / 1989, "resonances_x_a.csv")
+    b, fb, pb = table(3200 / 2109, "resonances_x_b.csv")
+    records = read_vibrations([a, b])
+    spectra = [r.spectrum for r in records]
+    assert all(np.array_equal(s.frequencies, spectra[0].frequencies) for s in spectra)
+    assert spectra[0].bin_width == pytest.approx(3200 / 1989)
+    assert any("put on the coarsest" in n for n in records[0].notes)
+    # the power of the resampled bins over 20-300 Hz against the analytic spectrum's
+    # integral over the same bins (scipy.integrate.quad), both in (m/s^2)^2
+    import scipy.integrate
+
+    width = spectra[1].bin_width
+    band = (spectra[1].frequencies > 20) & (spectra[1].frequencies < 300)
+    centres = spectra[1].frequencies[band]
+    kept = spectra[1].power[band].sum() * width
+    low, high = centres[0] - width / 2, centres[-1] + width / 2
+    exact = scipy.integrate.quad(lambda f: 1e-6 * (1e4 * f ** 4 / ((55.0 ** 2 - f * f) ** 2 +
+                                 (2 * 0.04 * 55.0 * f) ** 2) + 1.0), low, high,
+                                 points=[55.0], limit=200)[0]
+    assert kept == pytest.approx(exact, rel=5e-3)
+    from cmmsd.analysis.modes import average_spectra
+
+    fit = identify_modes(average_spectra(spectra), f_min=20.0, f_max=200.0, n_modes=1,
+                         kind="accelerance")
+    assert abs(fit.modes[0].frequency - 55.0) <= 0.01 * 55.0
 
 
 def test_period_from_time_accepts_jitter_below_a_quarter_period():

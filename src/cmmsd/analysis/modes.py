@@ -229,6 +229,60 @@ def _welch_averages(samples: int, segment: int) -> float:
     return float(max(1, (samples - segment) // (segment // 2) + 1))
 
 
+def _bin_averaged(spectrum: MeasuredSpectrum, centres: np.ndarray, width: float,
+                  values: np.ndarray) -> np.ndarray:
+    """``values`` (a density on ``spectrum``'s bins, each constant over its bin) averaged
+    over the bins of ``width`` centred on ``centres``: the power in each new bin is the
+    power the old bins put there."""
+    f, step = spectrum.frequencies, spectrum.bin_width
+    edges = np.concatenate(([f[0] - step / 2], f + step / 2))
+    cumulative = np.concatenate(([0.0], np.cumsum(values * step)))
+    upper = np.interp(centres + width / 2, edges, cumulative)
+    lower = np.interp(centres - width / 2, edges, cumulative)
+    return (upper - lower) / width
+
+
+def on_common_bins(spectra: list[MeasuredSpectrum]) -> tuple[list[MeasuredSpectrum], str | None]:
+    """Spectra of one axis put on one set of bins, to be averaged: those of the coarsest,
+    inside the band every spectrum covers, each power bin-averaged (the power each bin
+    holds is kept; Klipper's PSDs of one printer come at 1.517 and 1.609 Hz bins). The
+    note says what was done (None when the bins already agree)."""
+    if len(spectra) < 2 or all(
+            s.frequencies.shape == spectra[0].frequencies.shape
+            and np.allclose(s.frequencies, spectra[0].frequencies, rtol=1e-9, atol=0.0)
+            for s in spectra[1:]):
+        return list(spectra), None
+    coarsest = max(spectra, key=lambda s: s.bin_width)
+    width = coarsest.bin_width
+    low = max(s.frequencies[0] - s.bin_width / 2 for s in spectra)
+    high = min(s.frequencies[-1] + s.bin_width / 2 for s in spectra)
+    f = coarsest.frequencies
+    centres = f[(f - width / 2 >= low - 1e-9 * width) & (f + width / 2 <= high + 1e-9 * width)]
+    if centres.size < 8:
+        raise ResonanceError("spectra", f"bins of {[round(s.bin_width, 6) for s in spectra]} Hz",
+                             "must share at least 8 bins of the coarsest to be averaged")
+    out = []
+    for s in spectra:
+        same = s is coarsest or (s.frequencies.shape == f.shape and np.allclose(
+            s.frequencies, f, rtol=1e-9, atol=0.0))
+        keep = np.isin(f, centres)
+        power = s.power[keep] if same else _bin_averaged(s, centres, width, s.power)
+        coherence = None if s.coherence is None else (
+            s.coherence[keep] if same else np.clip(_bin_averaged(s, centres, width,
+                                                                 s.coherence), 0.0, 1.0))
+        input_power = None if s.input_power is None else (
+            s.input_power[keep] if same else _bin_averaged(s, centres, width, s.input_power))
+        # a finer spectrum averaged over a coarser bin has at least its own averages
+        out.append(MeasuredSpectrum(centres, power, s.kind, s.averages, coherence,
+                                    s.record_duration, s.segment_length, s.period,
+                                    s.source if same else f"{s.source} (on {width:.4g} Hz bins)",
+                                    input_power))
+    note = (f"spectra on bins of {', '.join(f'{s.bin_width:.4g}' for s in spectra)} Hz put on "
+            f"the coarsest ({width:.4g} Hz, {centres[0]:.4g}-{centres[-1]:.4g} Hz, the band all "
+            "cover), each bin's power kept, then averaged")
+    return out, note
+
+
 def average_spectra(spectra: list[MeasuredSpectrum]) -> MeasuredSpectrum:
     """The mean of several spectra on the same bins (as Klipper averages its files)."""
     if not spectra:

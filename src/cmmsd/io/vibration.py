@@ -15,7 +15,8 @@ layout             how it is recognised                        acceleration unit
                    or commas), e.g. DaISy's ``u y`` columns
 ``schema``         ``.mat``/``.h5`` with a cmmsd log schema    the schema's scales
 ``variables``      ``.mat``/``.h5`` with ``column`` naming a   as given (assumed m/s^2)
-                   variable and ``period``
+                   variable (``VAR:INDEX``: a channel of a
+                   matrix) and ``period``
 =================  ==========================================  =========================
 
 A ``klipper-psd`` table with shaper columns after ``psd_xyz`` (``mzv(53.8)``, ...) is
@@ -24,6 +25,10 @@ normalisation is undone (and the notes say which of Klipper's two versions it wa
 ``scale`` overrides the assumed unit (the factor to m/s^2). A time column gives the
 period: the timestamps must lie on a uniform grid (no sample further than a quarter of a
 period from it; Klipper's timestamps jitter by less) and agree with ``period`` if given.
+Where the time jumps (samples lost), the record is split into its parts, each analysed
+alone (:meth:`VibrationRecord.split`); files at other rates are resampled onto the lowest
+and tables on other bins put on the coarsest (:func:`read_vibrations`), and the notes say
+so.
 A headerless table of two columns is read as DaISy and system identification lay them
 out: the input (force, torque) then the output (acceleration); one column is the output
 alone; with more, ``column`` must say which is the acceleration. Every error names the
@@ -32,6 +37,7 @@ file and what to change.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -47,6 +53,10 @@ KLIPPER_ACCELERATION_SCALE = 1e-3  # Klipper's accelerometer data are in mm/s^2
 TIME_COLUMNS = ("t", "time", "time_s", "timestamp")
 AXES = ("x", "y", "z", "xyz")
 GRID_TOLERANCE = 0.25  # a timestamp may lie this share of a period off the uniform grid
+GAP_STEPS = 1.75  # a step this many periods long is a gap (samples were lost), not jitter
+MIN_PART_SHARE = 0.05  # a part between gaps shorter than this share of the record is dropped
+MIN_PART_SAMPLES = 64
+MAX_GAPS = 10  # more jumps than this (or 0.1 % of the samples) is not a record with gaps
 
 
 class VibrationFormatError(LogFormatError):
@@ -79,6 +89,18 @@ class VibrationRecord:
     axis: str | None = None
     notes: tuple[str, ...] = field(default=())
     klipper_spectrum: MeasuredSpectrum | None = None
+    breaks: tuple[int, ...] = field(default=())
+
+    def split(self) -> list["VibrationRecord"]:
+        """The record's uninterrupted parts, one record each (itself when it has no gap):
+        a spectrum is averaged over parts, never across a gap."""
+        if not self.breaks:
+            return [self]
+        bounds = (0, *self.breaks, self.signal.size)
+        return [dataclasses.replace(  # the source stays the file: names derive from it
+            self, signal=self.signal[a:b],
+            excitation=None if self.excitation is None else self.excitation[a:b], breaks=())
+            for a, b in zip(bounds[:-1], bounds[1:])]
 
     @property
     def motion_driven(self) -> bool:
@@ -162,6 +184,49 @@ def period_from_time(path: Path, time: np.ndarray, period: float | None = None,
                     f"does not match --period {period:g} s (leave --period out to use the "
                     "time column)")
     return step
+
+
+def time_grid(path: Path, time: np.ndarray, period: float | None = None,
+              column: str = "time") -> tuple[float, np.ndarray, tuple[int, ...], str | None]:
+    """The sampling period of a time column that may have gaps (lost samples, a paused
+    logger): (period, the samples kept, the breaks between parts among the kept samples,
+    a note or None). Each part between gaps must lie on a uniform grid of one period
+    (:func:`period_from_time`); a part too short to add a Welch average is dropped, and
+    the note says so. A change of rate within a file is refused."""
+    steps = np.diff(time)
+    if time.size < 3 or np.any(steps <= 0):
+        return period_from_time(path, time, period, column), np.arange(time.size), (), None
+    typical = float(np.median(steps))
+    gaps = np.flatnonzero(steps > GAP_STEPS * typical) + 1
+    if not gaps.size:
+        return period_from_time(path, time, period, column), np.arange(time.size), (), None
+    if gaps.size > max(MAX_GAPS, 1e-3 * time.size):
+        raise _fail(path, f"column {column}: the time jumps at {gaps.size} places (first at "
+                    f"{time[gaps[0]]:.9g} s)", "a file must keep one rate and have few gaps "
+                    "(a rate change or a broken clock: give its parts as separate files, "
+                    "those are resampled onto one rate)")
+    bounds = [0, *gaps.tolist(), time.size]
+    shortest = max(MIN_PART_SAMPLES, int(MIN_PART_SHARE * time.size))
+    parts = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= shortest]
+    if not parts:
+        raise _fail(path, f"column {column}: {gaps.size} gaps", f"leave no part of at least "
+                    f"{shortest} samples between them: record without interruption")
+    found = [period_from_time(path, time[a:b], period, column) for a, b in parts]
+    step = float(np.average(found, weights=[b - a for a, b in parts]))
+    if max(found) - min(found) > 1e-3 * step:
+        raise _fail(path, f"column {column}: parts sampled every {min(found):.6g} to "
+                    f"{max(found):.6g} s", "a file must keep one rate (give its parts as "
+                    "separate files: those are resampled onto one rate)")
+    kept = np.concatenate([np.arange(a, b) for a, b in parts])
+    breaks = tuple(int(v) for v in np.cumsum([b - a for a, b in parts])[:-1])
+    lost = [float(time[g] - time[g - 1] - step) for g in gaps]
+    dropped = time.size - kept.size
+    note = (f"{path.name}: {gaps.size} gap(s) in column {column} (the longest "
+            f"{max(lost):.3g} s): the record is split into {len(parts)} parts, each "
+            "analysed alone and their spectra averaged"
+            + (f"; {dropped} samples in parts shorter than {shortest} dropped" if dropped
+               else ""))
+    return step, kept, breaks, note
 
 
 # the names Klipper gives its files: <kind>_<axis>_<suffix>.csv (TEST_RESONANCES,
@@ -282,10 +347,11 @@ def read_vibration(path: str | os.PathLike[str], *, axis: str | None = None,
                      f"mm/s^2 (x{factor:g} to m/s^2)" if scale is None else
                      f"Klipper raw accelerometer data: axis {chosen}; acceleration x{factor:g} "
                      "to m/s^2 (--scale)")
-        step = period_from_time(path, values[:, 0], period, "time")
+        step, kept, breaks, gap_note = time_grid(path, values[:, 0], period, "time")
+        notes += [gap_note] if gap_note else []
         return VibrationRecord(str(path), "klipper-raw", step,
-                               values[:, header.index(f"accel_{chosen}")] * factor, None, None,
-                               chosen, tuple(notes))
+                               values[kept, header.index(f"accel_{chosen}")] * factor, None,
+                               None, chosen, tuple(notes), breaks=breaks)
     if header and header[:5] == ["freq", "psd_x", "psd_y", "psd_z", "psd_xyz"]:
         chosen = _pick_axis(path, axis, header, "psd_")
         factor = KLIPPER_ACCELERATION_SCALE if scale is None else scale
@@ -322,12 +388,14 @@ def read_vibration(path: str | os.PathLike[str], *, axis: str | None = None,
         index = (header.index(accelerometers[-1]) if column is None
                  else _column_index(path, header, width, column, "--column"))
         factor = 1.0 if scale is None else scale
-        step = period_from_time(path, values[:, header.index("t")], period, "t")
-        excitation = values[:, header.index("force")] if use_input else None
+        step, kept, breaks, gap_note = time_grid(path, values[:, header.index("t")], period,
+                                                 "t")
+        excitation = values[kept, header.index("force")] if use_input else None
         notes.append(f"cmmsd log: acceleration {header[index]} [m/s^2]"
                      + (", input force [N] (an FRF)" if use_input else ""))
-        return VibrationRecord(str(path), "cmmsd-log", step, values[:, index] * factor,
-                               excitation, None, None, tuple(notes))
+        notes += [gap_note] if gap_note else []
+        return VibrationRecord(str(path), "cmmsd-log", step, values[kept, index] * factor,
+                               excitation, None, None, tuple(notes), breaks=breaks)
     if header:
         times = [h for h in header if h in TIME_COLUMNS]
         if not times:
@@ -342,16 +410,18 @@ def read_vibration(path: str | os.PathLike[str], *, axis: str | None = None,
                         "give --column: which one is the acceleration")
         index = others[0] if column is None else _column_index(path, header, width, column,
                                                                 "--column")
+        step, kept, breaks, gap_note = time_grid(path, values[:, time_index], period,
+                                                 header[time_index])
         excitation = None
         if input_column is not None and use_input:
-            excitation = values[:, _column_index(path, header, width, input_column,
-                                                 "--input-column")]
-        step = period_from_time(path, values[:, time_index], period, header[time_index])
+            excitation = values[kept, _column_index(path, header, width, input_column,
+                                                    "--input-column")]
         factor = 1.0 if scale is None else scale
         notes.append(f"time series: acceleration {header[index]} (unit assumed m/s^2"
                      + (")" if scale is None else f", x{factor:g} by --scale)"))
-        return VibrationRecord(str(path), "time-series", step, values[:, index] * factor,
-                               excitation, None, None, tuple(notes))
+        notes += [gap_note] if gap_note else []
+        return VibrationRecord(str(path), "time-series", step, values[kept, index] * factor,
+                               excitation, None, None, tuple(notes), breaks=breaks)
     # a headerless table
     if period is None:
         raise _fail(path, "no time column", "give --period (the sampling period [s]): the "
@@ -396,18 +466,43 @@ def _read_binary(path, period, column, input_column, use_input, schema, scale):
         listing = _variable_names(path)
         raise _fail(path, "a .mat/.h5 file", "give --schema (a cmmsd log schema), or "
                     f"--column VARIABLE and --period (the file has {listing[:20]})")
-    wanted = {str(column)} | ({str(input_column)} if input_column is not None else set())
+    def split(name):
+        """``VARIABLE`` or ``VARIABLE:INDEX`` (a column of a matrix variable)."""
+        text = str(name)
+        base, sep, index = text.rpartition(":")
+        if sep and base and index.isdigit():
+            return base, int(index)
+        return text, None
+
+    wanted = {split(column)[0]} | ({split(input_column)[0]} if input_column is not None
+                                   else set())
     columns = _read_columns(path, wanted)
 
     def variable(name):
-        raw = columns.get(str(name))
+        base, index = split(name)
+        raw = columns.get(base)
         if raw is None:
-            raise _fail(path, f"variable {name}", f"is missing; the file has "
+            raise _fail(path, f"variable {base}", f"is missing; the file has "
                         f"{sorted(columns)[:20]}")
         raw = np.asarray(raw)
-        if raw.dtype.kind not in "fiub" or sum(s > 1 for s in raw.shape) > 1:
-            raise _fail(path, f"variable {name} of shape {raw.shape}",
-                        "must be one numeric signal (a vector)")
+        if raw.dtype.kind not in "fiub":
+            raise _fail(path, f"variable {base} of type {raw.dtype}", "must be numeric")
+        if index is not None:
+            # a matrix of channels, time-major (samples x channels) as a logger writes it;
+            # MATLAB users often save the transpose, so the longer side is time
+            if raw.ndim != 2:
+                raise _fail(path, f"--column {name}: variable {base} of shape {raw.shape}",
+                            "VARIABLE:INDEX picks a column of a 2-D matrix")
+            matrix = raw if raw.shape[0] >= raw.shape[1] else raw.T
+            if not 0 <= index < matrix.shape[1]:
+                raise _fail(path, f"--column {name}", f"the channel must be 0 .. "
+                            f"{matrix.shape[1] - 1} (variable {base} holds {matrix.shape[1]} "
+                            f"channels of {matrix.shape[0]} samples)")
+            raw = matrix[:, index]
+        elif sum(s > 1 for s in raw.shape) > 1:
+            raise _fail(path, f"variable {base} of shape {raw.shape}",
+                        f"must be one numeric signal (a vector); pick a channel of a matrix "
+                        f"with --column {base}:INDEX (0-based)")
         values = raw.astype(float).reshape(-1)
         if not np.all(np.isfinite(values)):
             raise _fail(path, f"variable {name}", "must be finite")
@@ -433,7 +528,10 @@ def _variable_names(path: Path) -> list[str]:
 
 def read_vibrations(paths, **options) -> list[VibrationRecord]:
     """Several files of one axis, to be averaged: one layout kind (time records or
-    spectrum tables) and one sampling period for all (named in the error otherwise)."""
+    spectrum tables), each record's parts between gaps apart, records at other rates
+    resampled onto the lowest (scipy's resample_poly), tables on other bins put on the
+    coarsest (:func:`cmmsd.analysis.modes.on_common_bins`); what was done is in the
+    records' notes."""
     records = [read_vibration(p, **options) for p in paths]
     if not records:
         raise VibrationFormatError("logs", [], "give at least one file")
@@ -443,9 +541,62 @@ def read_vibrations(paths, **options) -> list[VibrationRecord]:
             raise _fail(Path(record.source), f"a {record.layout} file",
                         f"cannot be averaged with {first.source} (a {first.layout} file): "
                         "give time records or spectrum tables, not both")
-        if record.period is not None and abs(record.period - first.period) > 1e-6 * first.period:
-            raise _fail(Path(record.source), f"sampled every {record.period:.6g} s "
-                        f"({1 / record.period:.6g} Hz)", f"must be sampled like {first.source} "
-                        f"({first.period:.6g} s, {1 / first.period:.6g} Hz) to be averaged: "
-                        "record at one rate, or calibrate them separately")
-    return records
+    if first.spectrum is not None:
+        return _on_common_bins(records)
+    records = [part for record in records for part in record.split()]
+    return _on_one_rate(records)
+
+
+RESAMPLING_DENOMINATOR = 1000  # rates are brought to ratios p/q with q at most this
+
+
+def _on_one_rate(records: list[VibrationRecord]) -> list[VibrationRecord]:
+    slowest = max(r.period for r in records)
+    if all(abs(r.period - slowest) <= 1e-6 * slowest for r in records):
+        return records
+    import fractions
+
+    import scipy.signal
+
+    out = []
+    for record in records:
+        if abs(record.period - slowest) <= 1e-6 * slowest:
+            out.append(record)
+            continue
+        ratio = fractions.Fraction(record.period / slowest).limit_denominator(
+            RESAMPLING_DENOMINATOR)
+        if abs(float(ratio) - record.period / slowest) > 1e-6 * record.period / slowest:
+            raise _fail(Path(record.source), f"sampled at {1 / record.period:.6g} Hz",
+                        f"cannot be resampled onto {1 / slowest:.6g} Hz by a ratio p/q with q "
+                        f"<= {RESAMPLING_DENOMINATOR}: calibrate it separately")
+        up, down = ratio.numerator, ratio.denominator
+
+        def resampled(x):
+            return None if x is None else scipy.signal.resample_poly(x, up, down)
+
+        note = (f"{Path(record.source).name}: resampled from {1 / record.period:.6g} Hz onto "
+                f"{1 / slowest:.6g} Hz (the lowest rate of the files; resample_poly x{up}/"
+                f"{down}, its anti-alias filter) to be averaged")
+        out.append(dataclasses.replace(record, period=slowest, signal=resampled(record.signal),
+                                       excitation=resampled(record.excitation),
+                                       notes=record.notes + (note,)))
+    return out
+
+
+def _on_common_bins(records: list[VibrationRecord]) -> list[VibrationRecord]:
+    from ..analysis.modes import ResonanceError, on_common_bins
+
+    try:
+        spectra, note = on_common_bins([r.spectrum for r in records])
+        summed = [r.klipper_spectrum for r in records]
+        if all(s is not None for s in summed):
+            summed, _ = on_common_bins(summed)
+    except ResonanceError as error:
+        raise VibrationFormatError("logs", [r.source for r in records],
+                                   f"{error.value}: {error.allowed}") from None
+    if note is None:
+        return records
+    return [dataclasses.replace(r, spectrum=s, notes=r.notes + (note,) * (i == 0),
+                                klipper_spectrum=summed[i] if r.klipper_spectrum is not None
+                                else None)
+            for i, (r, s) in enumerate(zip(records, spectra))]
