@@ -67,6 +67,7 @@ MAX_RELATIVE_DAMPING_STD = 0.07  # a damping is reported only when known to +-7 
 # variance independent bins would
 HANN_BIN_CORRELATION = 1.0 + 2.0 * (4.0 / 9.0 + 1.0 / 36.0)
 DAMPING_BOUNDS = (1e-4, 0.5)
+MAX_DAMPING_BOUND = 1.0  # critical damping: an unresolved damping's bound stops there
 MIN_PEAK_COHERENCE = 0.7  # an FRF's peak counts where the coherence is at least this
 UNRESOLVED_FREQUENCY_STD_BINS = 0.25  # the least frequency std of an unresolved peak
 FLOOR_SLOPE_BOUND = 8.0  # the floor's power-law exponent, at most this steep
@@ -678,8 +679,14 @@ def identify_modes(spectrum: MeasuredSpectrum, *, f_min: float | None = None,
             damping, damping_std, bound = float(z[j]), float(z[j] * zlog_std), None
         else:
             damping, damping_std = None, None
-            bound = float(max(z[j] * (1.0 + 2.0 * max(zlog_std, 0.0)),
-                              MIN_BANDWIDTH_BINS * df / (2.0 * fn[j])))
+            # an upper bound: the fit's value two of its (log) stds up, never below what
+            # the bins can show or the peak's half-power width (a model-free, window-
+            # broadened and so high reading), and never above critical damping, where a
+            # mode no longer rings (beyond it the bound says nothing)
+            half_power = _half_power(f, p, i)
+            bound = float(min(max(z[j] * (1.0 + 2.0 * max(zlog_std, 0.0)),
+                                  MIN_BANDWIDTH_BINS * df / (2.0 * fn[j]),
+                                  half_power or 0.0), MAX_DAMPING_BOUND))
         modes.append(Mode(frequency=float(fn[j]), frequency_std=float(f_std), damping=damping,
                           damping_std=damping_std, damping_reason=reason, damping_bound=bound,
                           half_power_damping=_half_power(f, p, i), peak_frequency=float(f[i]),
