@@ -973,6 +973,23 @@ def _write_learning_report(session) -> None:
     for entry in session.history:
         if entry.get("mismatch"):
             lines += [f"- **model mismatch** at {entry['log']}: {entry['mismatch']}"]
+    lines += ["", "Each log against the logs before it: the force the estimate before it "
+              "predicts (fit = 100 (1 - |y - y_predicted| / |y - mean y|), as MATLAB's "
+              "`compare`), the log's own least squares, the own residual's autocorrelation "
+              "at lags 1-20 outside the 99 % band of white noise (`resid`), and the check "
+              "made.", "",
+              "| log | predicted fit [%] | own fit [%] | prediction residual RMS [N] | "
+              "lags outside 99 % | check |", "|---|---|---|---|---|---|"]
+    for entry in session.history:
+        told = entry.get("prediction")
+        cells = (["-"] * 4 if not told else
+                 [f"{told['fit_percent']:.2f}", f"{told['own_fit_percent']:.2f}",
+                  f"{told['residual_rms_n']:.4g}",
+                  f"{told['autocorrelation_lags_outside_99']} of "
+                  f"{told['autocorrelation_lags']}"])
+        check = entry.get("check") or "not recorded (a log of an older version)"
+        lines.append(f"| {entry['log']} | " + " | ".join(cells) + f" | "
+                     f"{'**MISMATCH**: ' if entry.get('mismatch') else ''}{check} |")
     lines += ["", "![convergence](convergence.png)", ""]
     save_convergence_figure(session.history, session.folder / "convergence.png")
     write_text(session.folder / "report.md", "\n".join(lines))
@@ -1032,7 +1049,9 @@ def _session_history(args: argparse.Namespace) -> int:
     session = open_session(args.session, read_only=True)
     logs = [{"log": e["log"], "sha256": e["sha256"], "equations": e.get("equations"),
              "parameters": e["parameters"], "events": e.get("events", []),
-             "mismatch": e.get("mismatch"), "accept_change": bool(e.get("accept_change"))}
+             "mismatch": e.get("mismatch"), "check": e.get("check"),
+             "prediction": e.get("prediction"),
+             "accept_change": bool(e.get("accept_change"))}
             for e in session.history]
     if args.json:
         _print_json({"folder": args.session, "logs": logs, "journal": session.journal})
@@ -1041,18 +1060,31 @@ def _session_history(args: argparse.Namespace) -> int:
     names = list(session.estimator.state.names)
     from .sessions import parameter_unit
 
-    table = Table(title=f"Session {args.session}: logs in the order learned")
-    table.add_column("#")
-    table.add_column("log")
+    # every cell folds rather than being cut, so the table fits 80 columns without
+    # hiding a log's name or a note
+    table = Table(title=_label(f"Session {args.session}: logs in the order learned"))
+    table.add_column("#", overflow="fold")
+    table.add_column("log", overflow="fold")
     for name in names:
-        table.add_column(_label(f"{name} [{parameter_unit(name)}]"), justify="right")
-    table.add_column("notes")
+        table.add_column(_label(f"{name} [{parameter_unit(name)}]"), justify="right",
+                         overflow="fold")
+    table.add_column(_label("fit [%]"), justify="right", overflow="fold")
+    table.add_column("notes", overflow="fold")
     for i, entry in enumerate(logs, 1):
-        notes = ([f"mismatch: {entry['mismatch']}"] if entry["mismatch"] else []) + (
+        notes = (["MISMATCH" + ("" if args.verbose else " (--verbose)")]
+                 if entry["mismatch"] else []) + (
             ["change accepted"] if entry["accept_change"] else [])
-        table.add_row(str(i), entry["log"], *[f"{entry['parameters'][n]:.4f}" for n in names],
+        told = entry["prediction"]
+        table.add_row(str(i), _label(entry["log"]),
+                      *[f"{entry['parameters'][n]:.4g}" for n in names],
+                      "-" if not told else f"{told['fit_percent']:.1f}",
                       _label("; ".join(notes)))
     console.print(table)
+    if args.verbose:
+        for i, entry in enumerate(logs, 1):
+            for what in ("check", "mismatch"):
+                if entry[what]:
+                    console.print(f"{i} {entry['log']} {what}: {entry[what]}", markup=False)
     for item in session.journal:
         console.print(f"{item['time']} {item['action']}: {item['detail']}", markup=False)
     return 0
@@ -1559,6 +1591,9 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("session", help="session folder")
         if action != "reset":
             _json_option(sub)
+        if action == "history":
+            sub.add_argument("--verbose", action="store_true",
+                             help="each log's check and mismatch in full, below the table")
         sub.set_defaults(handler=handler)
     sweep = _command(commands, "sweep", "run a sweep of learning runs (a sweep file), "
                                         "locally or on a Dask cluster; resumable",

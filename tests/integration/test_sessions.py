@@ -271,3 +271,54 @@ def test_sessions_learn_robustly_and_older_sessions_keep_how_they_learned(tmp_pa
     assert SessionSettings.from_dict(data).estimator == "idim"
     with pytest.raises(SessionError, match="settings.estimator"):
         SessionSettings(estimator="magic")
+
+
+def _scaled_force(path, factor):
+    """The log at ``path`` with its force column times ``factor`` (a wrong scale in the
+    drive's trace: the review's x1.6)."""
+    lines = path.read_text().splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("t,"))
+    column = lines[header].split(",").index("force")
+    out = lines[:header + 1]
+    for line in lines[header + 1:]:
+        cells = line.split(",")
+        cells[column] = repr(float(cells[column]) * factor)
+        out.append(",".join(cells))
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def test_a_one_way_log_with_its_force_scaled_is_flagged_as_a_mismatch(tmp_path, capsys):
+    """Jerk-tuned one-way logs do not determine Coulomb friction and the offset apart, so
+    they have no full own fit. Each is still checked on the combinations it determines
+    against the logs before it: good logs pass, a log with its force x1.6 (m1 200 -> 320
+    kg) is a mismatch, and every log's prediction fit is in the history and report."""
+    from cmmsd.cli import main
+
+    session = open_session(tmp_path / "s", section_v_settings(tmp_path))
+    for k in range(2):
+        ingest(session, section_v_log(tmp_path, f"good{k}.csv", k + 1))
+    first, second = session.history
+    assert first["check"].startswith("not checked: the first log")
+    assert second["own_fit"] is None and second["partial_fit"]["rank"] == 4
+    assert "mismatch" not in second and "chi-square" in second["check"]
+    assert "information-based" in second["check"]
+    assert second["prediction"]["fit_percent"] > 99.0
+    ingest(session, _scaled_force(section_v_log(tmp_path, "scaled.csv", 9), 1.6))
+    scaled = session.history[-1]
+    assert scaled["own_fit"] is None and "disagrees" in scaled["mismatch"]
+    assert scaled["consistency"]["probability"] < 1e-6
+    assert scaled["prediction"]["fit_percent"] < 80.0  # the estimate before it: 62.5 %
+    assert sessions.uncertainty_report(session)["mismatches"] == ["scaled.csv"]
+    # the CLI shows it: the history's table and its details, the report's per-log table
+    capsys.readouterr()
+    assert main(["session", "history", str(tmp_path / "s"), "--verbose"]) == 0
+    shown = capsys.readouterr().out
+    assert "3 scaled.csv mismatch: this log's estimate" in shown and "fit [%]" in shown
+    # the report is written by `cmmsd learn`: one more good log (refused or not, exit 0 or
+    # 3, the report is rewritten)
+    assert main(["learn", str(tmp_path / "s"), str(section_v_log(tmp_path, "good2.csv", 3))]
+                ) in (0, 3)
+    report = (tmp_path / "s" / "report.md").read_text()
+    assert "| scaled.csv |" in report and "**MISMATCH**" in report
+    assert "predicted fit [%]" in report

@@ -103,6 +103,96 @@ def sandwich_fit(observation: np.ndarray, force: np.ndarray, blocks: int = BLOCK
 
 
 @dataclass(frozen=True)
+class PartialFit:
+    """What a log that does not determine every parameter does determine: its fit of the
+    combinations ``c = W^T theta`` it identifies (a one-way move determines Coulomb
+    friction plus the offset, not each), with their sandwich covariance.
+
+    Attributes:
+        directions: ``W`` (p, r), the combinations as columns over the parameters.
+        fit: the combinations' own fit (:class:`OwnFit` of r values).
+    """
+
+    directions: np.ndarray
+    fit: OwnFit
+
+    @property
+    def rank(self) -> int:
+        return int(self.directions.shape[1])
+
+    def of(self, mean: np.ndarray, covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Another estimate of the parameters as these combinations (mean, covariance)."""
+        w = self.directions
+        return w.T @ np.asarray(mean, dtype=float), w.T @ np.asarray(covariance, dtype=float) @ w
+
+
+def partial_fit(observation: np.ndarray, force: np.ndarray, blocks: int = BLOCKS
+                ) -> PartialFit | None:
+    """The combinations a log determines alone (the right singular vectors of its
+    column-normalised regressors whose singular values are within the identifiable
+    condition of the largest) and their sandwich fit; None when it determines none."""
+    x = np.asarray(observation, dtype=float)
+    y = np.asarray(force, dtype=float)
+    if x.ndim != 2 or y.shape != (x.shape[0],):
+        raise LearningError("observation", x.shape, f"must be (n, p) with force (n,) {y.shape}")
+    scale = np.sqrt(np.einsum("ij,ij->j", x, x))
+    scale = np.where(scale > 0, scale, 1.0)
+    _, singular, vt = np.linalg.svd(x / scale, full_matrices=False)
+    if singular.size == 0 or not singular[0] > 0:
+        return None
+    keep = (singular / singular[0]) ** 2 >= 1.0 / IDENTIFIABLE_CONDITION
+    basis = vt[keep].T  # (p, r): orthonormal over the normalised parameters
+    fit = sandwich_fit((x / scale) @ basis, y, blocks)
+    if fit is None:
+        return None
+    return PartialFit(directions=basis * scale[:, None], fit=fit)  # c = (s V)^T theta
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """How well an estimate made before a log predicts that log's force (MATLAB's
+    ``compare`` and ``resid``): ``fit_percent = 100 (1 - |y - X theta| / |y - mean y|)``
+    for the estimate before (``predicted``) and the log's own least squares (``own``);
+    the RMS of the prediction residual [N]; of the own fit's residual autocorrelation at
+    lags 1 .. ``lags``, how many lie outside the 99 % band +-2.58/sqrt(n) of white noise
+    (filtered signals are never white: it says how far from white, the sandwich
+    covariance allows for it)."""
+
+    fit_percent: float
+    own_fit_percent: float
+    residual_rms: float
+    own_residual_rms: float
+    lags: int
+    lags_outside: int
+
+    def to_dict(self) -> dict:
+        return {"fit_percent": self.fit_percent, "own_fit_percent": self.own_fit_percent,
+                "residual_rms_n": self.residual_rms, "own_residual_rms_n": self.own_residual_rms,
+                "autocorrelation_lags": self.lags,
+                "autocorrelation_lags_outside_99": self.lags_outside}
+
+
+def prediction(observation: np.ndarray, force: np.ndarray, mean: np.ndarray, lags: int = 20
+               ) -> Prediction:
+    """The prediction of ``force`` by ``mean`` (an estimate made without this log)."""
+    x = np.asarray(observation, dtype=float)
+    y = np.asarray(force, dtype=float)
+    spread = float(np.linalg.norm(y - y.mean())) or 1.0
+    predicted = y - x @ np.asarray(mean, dtype=float)
+    own = y - x @ np.linalg.lstsq(x, y, rcond=None)[0]
+    centred = own - own.mean()
+    energy = float(centred @ centred) or 1.0
+    lags = max(1, min(lags, y.size - 1))
+    rho = np.array([centred[k:] @ centred[:-k] for k in range(1, lags + 1)]) / energy
+    band = 2.58 / math.sqrt(y.size)
+    return Prediction(fit_percent=100.0 * (1.0 - float(np.linalg.norm(predicted)) / spread),
+                      own_fit_percent=100.0 * (1.0 - float(np.linalg.norm(own)) / spread),
+                      residual_rms=float(np.sqrt(np.mean(predicted ** 2))),
+                      own_residual_rms=float(np.sqrt(np.mean(own ** 2))),
+                      lags=lags, lags_outside=int(np.count_nonzero(np.abs(rho) > band)))
+
+
+@dataclass(frozen=True)
 class Consistency:
     """``chi2`` of a difference with ``dof`` degrees of freedom and its tail
     ``probability``; ``worst``: the parameter with the largest normalised difference."""

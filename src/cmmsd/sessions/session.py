@@ -40,7 +40,8 @@ from ..validation import float_tuple, non_negative, positive
 from ..learning import (FrictionTerms, MassMapLearner, PooledEstimator, PooledLearner,
                         PooledState, StabilityGuard, identification_signals, jerk_from_masses)
 from ..learning.uncertainty import (BLOCKS, MISMATCH_PROBABILITY, PooledUncertainty,
-                                    consistency, correlated_pairs, pool, sandwich_fit)
+                                    consistency, correlated_pairs, partial_fit, pool,
+                                    prediction, sandwich_fit)
 from ..io.atomic import _fsync_directory, atomic_path
 from ..io.locking import FolderLockedError, exclusive
 from ..io.logs import LogSchema, builtin_schema, check_log_file, log_identity, read_log
@@ -760,6 +761,7 @@ def ingest(session: Session, log: str | os.PathLike[str]) -> bool:
                 f"(session state {identity['session'] or 'none: a scenario export'}), not "
                 f"by the one this session applies (state {session.seen}); it is learned "
                 "from as a log of that controller")
+    before_state = session.estimator.state  # what the logs before this one taught
     if session.learner is not None:
         learner = session.learner
         learner.events = []
@@ -787,7 +789,10 @@ def ingest(session: Session, log: str | os.PathLike[str]) -> bool:
                            "signals and scales); it is not recorded as ingested")
     entry["parameters"] = state.as_dict()
     if equations is not None and len(equations[1]):
-        _check_against_the_session(session, entry, *equations)
+        _check_against_the_session(session, entry, *equations, before_state)
+    elif session.settings.has_map:
+        entry["check"] = ("not checked: a map's parameters are its nodes' masses, and one "
+                          "log does not determine them all")
     session.history.append(entry)
     entry["std"] = uncertainty_report(session)["std"]  # as reported after this log
     session.applied = _controller(session)
@@ -852,36 +857,97 @@ def accept_refused_change(session: Session) -> dict:
             "change": change["change"], "accepted": accepted, "applied": applied}
 
 
-def _check_against_the_session(session: Session, entry: dict, observation, force) -> None:
-    """The log's own fit with its sandwich covariance (kept in the entry), and whether
-    it agrees with what the logs before it taught (``cmmsd.learning.uncertainty``): a
-    disagreement beyond both uncertainties is a model mismatch, recorded in the entry."""
+def _check_against_the_session(session: Session, entry: dict, observation, force,
+                               before_state: PooledState) -> None:
+    """The log checked against what the logs before it taught, recorded in its entry:
+
+    - ``prediction``: how well the estimate before this log predicts its force (fit
+      percentage, residual RMS, the residual's autocorrelation), for every log;
+    - ``own_fit``: the log's own fit with its sandwich covariance, when it determines
+      every parameter; else ``partial_fit``: the combinations it does determine (a
+      one-way move: Coulomb friction plus the offset, not each) and their fit;
+    - ``consistency`` and ``mismatch``: the own (or partial) fit against the logs' own
+      fits pooled (or, where no log had a full own fit, the session's estimate before
+      this log, information-based) beyond both uncertainties; ``check`` says which
+      comparison was made, or why none could be (the first log, or nothing determined).
+    """
+    names = list(before_state.names)
+    if session.history:
+        entry["prediction"] = prediction(observation, force, before_state.mean).to_dict()
     fit = sandwich_fit(observation, force)
-    names = list(session.estimator.state.names)
-    if fit is None:
-        entry["own_fit"] = None  # the log alone does not determine every parameter
+    partial = None if fit is not None else partial_fit(observation, force)
+    entry["own_fit"] = None if fit is None else {
+        "mean": fit.mean.tolist(), "covariance": fit.covariance.tolist(),
+        "inflation": fit.inflation.tolist(), "residual_std": fit.residual_std}
+    if partial is not None:
+        entry["partial_fit"] = {"directions": partial.directions.tolist(),
+                                "mean": partial.fit.mean.tolist(),
+                                "covariance": partial.fit.covariance.tolist(),
+                                "residual_std": partial.fit.residual_std,
+                                "rank": partial.rank, "parameters": len(names)}
+    if fit is None and partial is None:
+        entry["check"] = ("not checked: the log alone determines no combination of the "
+                          "parameters")
         return
-    entry["own_fit"] = {"mean": fit.mean.tolist(), "covariance": fit.covariance.tolist(),
-                        "inflation": fit.inflation.tolist(),
-                        "residual_std": fit.residual_std}
     before = robust_uncertainty(session)
-    if before is None:
+    if before is not None:
+        mean_b, cov_b = before.mean, before.scaled_covariance
+        against = f"the {sum(bool(e.get('own_fit')) for e in session.history)} logs' own fits pooled"
+    elif session.history:
+        mean_b, cov_b = before_state.mean, before_state.covariance
+        against = (f"the session's estimate after the {len(session.history)} logs before it "
+                   "(information-based: no log had a full own fit)")
+    else:
+        entry["check"] = "not checked: the first log has nothing before it to agree with"
         return
-    check = consistency(fit.mean, fit.covariance, before.mean, before.scaled_covariance)
+    if fit is not None:
+        mine, mine_cov, theirs, theirs_cov = fit.mean, fit.covariance, mean_b, cov_b
+        what, labels = "its own estimate", names
+    else:
+        mine, mine_cov = partial.fit.mean, partial.fit.covariance
+        theirs, theirs_cov = partial.of(mean_b, cov_b)
+        what = (f"its estimate of the {partial.rank} of {len(names)} parameter combinations "
+                "it determines alone")
+        labels = [_combination(partial.directions[:, j], names) for j in range(partial.rank)]
+    check = consistency(mine, mine_cov, theirs, theirs_cov)
     entry["consistency"] = {"chi2": check.chi2, "dof": check.dof,
-                            "probability": check.probability}
+                            "probability": check.probability, "against": against}
+    entry["check"] = (f"{what} against {against}: chi-square {check.chi2:.3g} on {check.dof} "
+                      "degrees of freedom" + (
+                          "" if fit is not None else
+                          "; the reported std (the logs' own fits pooled) did not take this "
+                          "log in: it has no full own fit" if before is not None else
+                          "; the reported std is information-based (no log has a full own "
+                          "fit): it took this log in as if its residuals were independent, "
+                          "so it is too small by the residuals' correlation"))
     if check.probability < MISMATCH_PROBABILITY:
-        worst = names[check.worst]
-        unit = parameter_unit(worst)
+        worst = labels[check.worst]
+        unit = parameter_unit(worst) if fit is not None else ""
+        sd_mine = math.sqrt(mine_cov[check.worst][check.worst])
+        sd_theirs = math.sqrt(theirs_cov[check.worst][check.worst])
+        told = entry.get("prediction")
         entry["mismatch"] = (
-            f"this log's own estimate disagrees with the {len(session.history)} before it "
-            f"beyond both uncertainties (chi-square {check.chi2:.3g} on {check.dof} degrees "
-            f"of freedom, probability {check.probability:.2g}); most of all {worst}: "
-            f"{fit.mean[check.worst]:.4g} +- {fit.std[check.worst]:.2g} {unit} against "
-            f"{before.mean[check.worst]:.4g} +- {before.std[check.worst]:.2g} {unit} "
-            f"({check.worst_sigmas:.1f} standard deviations). The model does not explain "
-            "both (a friction law, a mode, a sensor, or a changed machine); the pooled "
-            "standard deviations are scaled by the logs' scatter")
+            f"this log's {what.removeprefix('its ')} disagrees with {against} beyond both "
+            f"uncertainties (chi-square {check.chi2:.3g} on {check.dof} degrees of freedom, "
+            f"probability {check.probability:.2g}); most of all {worst}: "
+            f"{mine[check.worst]:.4g} +- {sd_mine:.2g}{' ' + unit if unit else ''} against "
+            f"{theirs[check.worst]:.4g} +- {sd_theirs:.2g}{' ' + unit if unit else ''} "
+            f"({check.worst_sigmas:.1f} standard deviations)"
+            + (f"; the estimate before it predicts its force with a fit of "
+               f"{told['fit_percent']:.1f} % (its own least squares: "
+               f"{told['own_fit_percent']:.1f} %)" if told else "")
+            + ". The model does not explain both (a friction law, a mode, a sensor, a "
+            "scale, or a changed machine)" + ("; the pooled standard deviations are scaled "
+                                               "by the logs' scatter" if fit is not None else ""))
+
+
+def _combination(direction: np.ndarray, names: list[str]) -> str:
+    """A combination of parameters as text, its largest coefficient 1 (``coulomb + 1 offset``)."""
+    weights = direction / direction[np.argmax(np.abs(direction))]
+    terms = [(w, n) for w, n in zip(weights, names) if abs(w) > 1e-3]
+    if len(terms) == 1:
+        return terms[0][1]
+    return " ".join(f"{'+' if w >= 0 else '-'} {abs(w):.3g} {n}" for w, n in terms).lstrip("+ ")
 
 
 def robust_uncertainty(session: Session) -> PooledUncertainty | None:
