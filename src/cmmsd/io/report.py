@@ -160,8 +160,8 @@ def _claims_section(s: dict) -> list[str]:
         rows.append((claim_text, threshold, [_verdict(holds, value)] * len(names), why))
 
     claim_text, threshold = ("Masses converge in about 3 iterations (Fig. 5)",
-                             f"every mass within {CONVERGENCE_BAND:.0%} by iteration "
-                             f"{t['convergence_iterations']}")
+                             f"every mass within {CONVERGENCE_BAND:.0%} [C] by iteration "
+                             f"{t['convergence_iterations']} [P: 'about 3']")
     load_err = abs(tuned[-1] - true[-1]) / true[-1] * 100.0
     same(c5 is not None and c5 <= t["convergence_iterations"],
          f"iteration {c5}" if c5 is not None else "never",
@@ -169,8 +169,8 @@ def _claims_section(s: dict) -> list[str]:
          f"({', '.join(f'{m:.0f}' for m in true)}) kg (load {load_err:.1f} % off); no "
          "baseline enters this claim")
     claim_text, threshold = ("Jerk 65 -> 34 m/s^3 (Fig. 8)",
-                             f"{t['initial_jerk']:g} -> {t['learned_jerk']:g} m/s^3 "
-                             f"(within {JERK_BAND_PCT:g} %)")
+                             f"{t['initial_jerk']:g} -> {t['learned_jerk']:g} m/s^3 [P] "
+                             f"(within {JERK_BAND_PCT:g} % [C])")
     jerk_err = abs(s["tuned_jerk"] - t["learned_jerk"]) / t["learned_jerk"] * 100.0
     same(jerk_err <= JERK_BAND_PCT and abs(s["initial_jerk"] - t["initial_jerk"]) <= 0.5,
          f"{s['initial_jerk']:.2f} -> {s['tuned_jerk']:.2f} m/s^3",
@@ -184,7 +184,8 @@ def _claims_section(s: dict) -> list[str]:
 
     claim_text = "AF with the initial masses is faster than the conventional control but " \
                  "overshoots more (Fig. 6)"
-    threshold = "rise time below the baseline's and motor overshoot above it (bang-bang)"
+    threshold = ("rise time below the baseline's and motor overshoot above it [P: the "
+                 "paper's words] (bang-bang [C])")
     af_ov = s["af_initial_bang_bang_overshoot_mm"]
     for variant, key, rise_key in (
             ("PD gains scaled by the estimated m1 (the default)", "af_initial_rise_time_gain_pct",
@@ -204,7 +205,7 @@ def _claims_section(s: dict) -> list[str]:
                      "the gain and overshoot are measured against each baseline; the PD "
                      "design choice moves the verdict"))
     claim_text = "Tuned AF improves the rise time by 20 % (Fig. 6)"
-    threshold = f">= {t['rise_time_gain_pct']:g} %"
+    threshold = f">= {t['rise_time_gain_pct']:g} % [P]; rise into 0.2 mm [C]"
     cells = per_baseline("rise_time_gain_pct", lambda g: _verdict(
         None if g is None else g >= t["rise_time_gain_pct"], _pct(g)))
     late = {n: (b[n]["rise_time"] - s["runs"][f"{n}_bang_bang"]["move_duration"])
@@ -218,7 +219,7 @@ def _claims_section(s: dict) -> list[str]:
            + _feedforward_spread(b, "rise_time_gain_pct"))
     rows.append((claim_text, threshold, cells, why))
     claim_text = "Tuned AF meets the industrial 0.2 mm overshoot limit"
-    threshold = f"motor overshoot <= {t['overshoot_limit_mm']:g} mm"
+    threshold = f"motor overshoot <= {t['overshoot_limit_mm']:g} mm [P]"
     ov = s["overshoot_mm"]["af_tuned"]
     ov_bb = s["af_tuned_bang_bang_overshoot_mm"]
     same(ov <= t["overshoot_limit_mm"] and ov_bb <= t["overshoot_limit_mm"],
@@ -237,7 +238,8 @@ def _claims_section(s: dict) -> list[str]:
              f"{ov_low['pi-vff-aff_bang_bang']:.3f} mm (bang-bang)")
     runs = s["runs"]
     claim_text = "Tuned AF has the better vibratory behaviour (Section V)"
-    threshold = "load within 2 mm sooner than the baseline, bang-bang and eq. (6) moves"
+    threshold = ("load within 2 mm sooner than the baseline, bang-bang and eq. (6) moves [C: "
+                 "the paper states no measure]")
 
     def vibration(n: str) -> str:
         af_bb = runs["af_tuned_servo"]["settling"]["load_2mm"]["from_start"]
@@ -254,7 +256,7 @@ def _claims_section(s: dict) -> list[str]:
                  "own eq. (6) move, against each baseline on the same moves"))
     claim_text = ("Cycle time more than 10 % shorter than the industrial jerk-limited "
                   "cascade (Fig. 8)")
-    threshold = f"> {t['cycle_time_gain_pct']:g} %, load within 2 mm (the paper's band)"
+    threshold = f"> {t['cycle_time_gain_pct']:g} % [P], load within 2 mm [P: the paper's band]"
     cells = per_baseline("cycle_time_gain_pct", lambda g: _verdict(
         None if g is None else g > t["cycle_time_gain_pct"], _pct(g)))
     ends = ", ".join(f"{n} {b[n]['settle_after_move_end']['load_2mm'] * 1e3:+.0f} ms"
@@ -270,8 +272,8 @@ def _claims_section(s: dict) -> list[str]:
     if prior:
         claim_text = ("(added) the convergence claim with the load's prior spread varied "
                       "(the scenario's is hand-chosen)")
-        threshold = (f"every mass within {CONVERGENCE_BAND:.0%} by iteration "
-                     f"{t['convergence_iterations']}, at every spread")
+        threshold = (f"every mass within {CONVERGENCE_BAND:.0%} [C] by iteration "
+                     f"{t['convergence_iterations']} [P], at every spread [C]")
         holds = all(p["converged_iteration_5pct"] is not None
                     and p["converged_iteration_5pct"] <= t["convergence_iterations"]
                     for p in prior)
@@ -287,8 +289,8 @@ def _claims_section(s: dict) -> list[str]:
     u = s.get("underestimated_masses_stability")
     if u is not None:
         claim_text = "Under-estimated masses keep AF stable (Section V)"
-        threshold = (f"spectral radius < 1 for every estimate m_hat = ratio x m, ratios "
-                     f"{u['ratio_range'][0]:g}-{u['ratio_range'][1]:g}")
+        threshold = (f"spectral radius < 1 for every estimate m_hat = ratio x m [P], ratios "
+                     f"{u['ratio_range'][0]:g}-{u['ratio_range'][1]:g} [C]")
         same(u["stable"], f"largest {u['largest_spectral_radius']:.5f}",
              f"AF placed with each estimate of a {u['grid'][0]} x {u['grid'][1]} grid "
              f"({u['points']} points) on the true plant and the drive; the largest radius at "
@@ -296,7 +298,7 @@ def _claims_section(s: dict) -> list[str]:
              "this claim")
     claim_text = ("The jerk-limited cascade's cycle is shorter than the bang-bang one's "
                   "despite the slower move (Fig. 7)")
-    threshold = "load within 2 mm sooner with eq. (6)'s jerk than bang-bang"
+    threshold = "load within 2 mm [P] sooner with eq. (6)'s jerk than bang-bang [P: Fig. 7's words]"
 
     def fig7(n: str) -> str:
         bang, jerk = b[n].get("bang_bang_cycle_time_2mm"), b[n].get("cycle_time_2mm")
@@ -309,7 +311,7 @@ def _claims_section(s: dict) -> list[str]:
                  "baseline for which it fails does not behave as the paper's cascade, and "
                  "the timing claims against it are weighed accordingly"))
     claim_text = "(added) the same cycle time in a 0.2 mm load band"
-    threshold = f"> {t['cycle_time_gain_pct']:g} %, load within 0.2 mm"
+    threshold = f"> {t['cycle_time_gain_pct']:g} % [P], load within 0.2 mm [C]"
     cells = per_baseline("cycle_time_0p2mm_gain_pct", lambda g: _verdict(
         None if g is None else g > t["cycle_time_gain_pct"], _pct(g)))
     rows.append((claim_text, threshold, cells,
@@ -329,7 +331,10 @@ def _claims_section(s: dict) -> list[str]:
              "feed-forward only: " + "; ".join(
                  f"`{n}`: {b[n]['description']}" for n in names) + ". A claim holds when the "
              "run reaches the paper's number.", "",
-             "| claim (paper) | paper's threshold | " + " | ".join(f"against {n}" for n in names)
+             "The threshold column marks what is the paper's ([P]: its number or words) and "
+             "what is cmmsd's choice ([C]: a band or a measure the paper does not state).", "",
+             "| claim (paper) | threshold ([P] paper, [C] cmmsd) | "
+             + " | ".join(f"against {n}" for n in names)
              + " | what the runs show |",
              "|---|---|" + "---|" * len(names) + "---|"]
     lines += [f"| {c} | {th} | " + " | ".join(cells) + f" | {why} |"
