@@ -288,3 +288,18 @@ def test_vibratory_behaviour_and_misestimated_masses_are_rows(reproduction):
     ov = low["motor_overshoot_mm"]
     assert f"{ov['af_bang_bang']:.3f} mm bang-bang" in row
     assert ("| yes " in row) == (max(ov["af_bang_bang"], ov["af_jerk"]) <= 0.2)
+
+
+def test_the_three_mass_variant_s_second_mode_binds_the_tuning(reproduction):
+    """Issue 25, item 5: the second mode lies where it binds the cascade (K_v at least
+    10 % below the same rule with that mode made rigid), and the report says so from the
+    numbers in results.json."""
+    out, _ = reproduction
+    m = json.loads((out / "results.json").read_text())["second_mode"]
+    k_v = m["controllers"]["pi-paper"]["gains"]["velocity_gain_n_s_per_m"]
+    k_rigid = m["rigid_second_mode"]["gains"]["velocity_gain_n_s_per_m"]
+    assert k_v < 0.9 * k_rigid
+    assert 0.8 < m["modes_hz"][1] / m["rigid_second_mode"]["crossover_hz"] < 1.6
+    report = (out / "report.md").read_text()
+    assert (f"The second mode binds the tuning: the rule gives the baselines K_v = {k_v:,.0f}"
+            f" N s/m on this plant against {k_rigid:,.0f} N s/m") in report

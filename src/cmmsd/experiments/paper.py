@@ -79,8 +79,11 @@ class PaperScenario:
             its box holds loads of half the estimate, so it refuses every servo update
             (measured: the servo learning then never leaves the first guess). The prior
             above is what keeps the default run stable; the radii show it.
-        second_mode_chain: a three-mass variant of the axis (a second mode well above
-            the first, below the sampling limit) on which the same rules are run.
+        second_mode_chain: a three-mass variant of the axis on which the same rules
+            are run: its second mode (37 Hz) lies near the cascade's velocity crossover
+            (31 Hz on the two-mass axis), where it binds the margin rule (K_v 25.0k
+            against 37.5k with that mode made rigid); an earlier variant's 54 Hz mode,
+            on a 20 kg middle mass, bound nothing (K_v +3.5 %).
     """
 
     chain: Chain = field(default_factory=lambda: Chain((200.0, 40.0), (0.95e5,), (80.0,)))
@@ -107,7 +110,7 @@ class PaperScenario:
     fixed_gain_mass: float = 200.0
     stability_guard: bool = False
     second_mode_chain: Chain = field(default_factory=lambda: Chain(
-        (180.0, 20.0, 40.0), (2.0e6, 0.95e5), (400.0, 80.0)))
+        (150.0, 50.0, 40.0), (2.0e6, 0.95e5), (400.0, 80.0)))
 
     def __post_init__(self) -> None:
         if not isinstance(self.drive, Actuator):
@@ -218,11 +221,16 @@ class SecondModeCheck:
     jerk: dict  # name -> Run (eq. (6) of the first mode; AF with its learned masses)
     learning: tuple[IterationRecord, ...]
     trial_spectral_radius: tuple[float, ...]
+    rigid: ControllerFigures | None = None  # the baselines' tuning with the mode made rigid
 
     def summary(self) -> dict:
         return {
             "masses": list(self.chain.masses), "stiffnesses": list(self.chain.stiffnesses),
             "dampings": list(self.chain.dampings), "modes_hz": list(self.modes_hz),
+            "rigid_second_mode": None if self.rigid is None else {
+                "masses": [self.chain.masses[0] + self.chain.masses[1],
+                           *self.chain.masses[2:]],
+                **self.rigid.summary()},
             "controllers": {k: c.summary() for k, c in self.controllers.items()},
             "bang_bang": {k: _run_summary(r) for k, r in self.bang_bang.items()},
             "jerk": {k: _run_summary(r) for k, r in self.jerk.items()},
@@ -756,6 +764,11 @@ def run_second_mode(s: PaperScenario, streams) -> SecondModeCheck:
 
     true_jerk = jerk_from_masses(chain.masses, chain.stiffnesses, s.a_max)
     family = tune_baselines(s, chain)
+    # does the second mode bind? The same rule on the plant with it made rigid (the
+    # first two masses as one): the K_v the mode costs
+    rigid_chain = Chain((chain.masses[0] + chain.masses[1], *chain.masses[2:]),
+                        chain.stiffnesses[1:], chain.dampings[1:])
+    rigid = next(iter(tune_baselines(s, rigid_chain).values()))
     controllers, bang_bang, jerk = dict(family), {}, {}
     for name, figures in family.items():
         bang_bang[name] = measure(f"{name}_bang_bang", *trial(figures.controller, math.inf))
@@ -781,4 +794,4 @@ def run_second_mode(s: PaperScenario, streams) -> SecondModeCheck:
     radii = tuple(trial_radius(s, chain, r.masses) for r in learning)
     return SecondModeCheck(chain=chain, modes_hz=modes, controllers=controllers,
                            bang_bang=bang_bang, jerk=jerk, learning=learning,
-                           trial_spectral_radius=radii)
+                           trial_spectral_radius=radii, rigid=rigid)

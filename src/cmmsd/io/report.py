@@ -435,6 +435,25 @@ def _num(x: float | None, digits: int) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
+def _binding_text(m: dict) -> str:
+    """Whether the second mode binds the baselines' tuning: the rule's K_v on this plant
+    against the same rule with the mode made rigid."""
+    rigid = m.get("rigid_second_mode")
+    if not rigid:
+        return ""
+    k_v = next(iter(m["controllers"].values()))["gains"]["velocity_gain_n_s_per_m"]
+    k_rigid = rigid["gains"]["velocity_gain_n_s_per_m"]
+    change = 100.0 * (k_v - k_rigid) / k_rigid
+    verdict = ("binds the tuning" if abs(change) >= 10.0 else
+               "does not bind the tuning (within 10 %)")
+    return (f" The second mode {verdict}: the rule gives the baselines K_v = {k_v:,.0f} N s/m "
+            f"on this plant against {k_rigid:,.0f} N s/m with it made rigid (masses "
+            f"{', '.join(f'{x:g}' for x in rigid['masses'])} kg), {change:+.1f} %; their "
+            f"velocity crossover there is {rigid['crossover_hz']:.1f} Hz. AF's margins at the "
+            "force command are in the table: the rule is stated for the baselines, and "
+            "what AF gets that it would refuse is shown, not tuned away.")
+
+
 def _second_mode_section(m: dict, tuned_iteration: int) -> list[str]:
     lines = ["", "## A second mode: the three-mass axis", "",
              f"Masses {m['masses']} kg, stiffnesses {m['stiffnesses']} N/m, dampings "
@@ -449,7 +468,8 @@ def _second_mode_section(m: dict, tuned_iteration: int) -> list[str]:
              "it; largest trial spectral radius "
              f"{max(m['trial_spectral_radius']):.5f}. The crossover is the highest |L| = 1 "
              "crossing, which on this plant can be a resonance peak's; the frequency of "
-             "the least phase margin beside it is where the loop's bandwidth ends.", "",
+             "the least phase margin beside it is where the loop's bandwidth ends."
+             + _binding_text(m), "",
              "| controller | crossover [Hz] (highest) | least PM at [Hz] | PM [deg] | GM [dB] "
              "| modulus margin | rise, bang-bang [s] | load 2 mm, eq. (6) move [s] | load "
              "0.2 mm, eq. (6) move [s] |",
