@@ -296,6 +296,159 @@ def _identify(args: argparse.Namespace, records):
     return fit, spec, records, notes
 
 
+def _loop(args: argparse.Namespace) -> int:
+    """``cmmsd loop``: the loops of one axis (options or a session) with their margins,
+    Bode, Nyquist and step figures."""
+    import math
+
+    from rich.table import Table
+
+    from .control.baselines import MarginRule
+    from .control.loop_study import study_loops
+    from .boundary import ArgumentError
+    from .io.atomic import write_text
+    from .io.outputs import output_folder
+    from .io.results import json_text
+    from .model import Actuator, Chain
+    from .plotting import save_loop_figures
+
+    source = "the options"
+    masses, stiffness, damping, bandwidth = args.masses, args.stiffness, args.damping, \
+        None if args.bandwidth_hz is None else 2 * math.pi * args.bandwidth_hz
+    estimated = args.estimated_masses
+    if args.session is not None:
+        from .sessions import open_session
+
+        session = open_session(args.session, read_only=True)
+        settings = session.settings
+        applied = session.applied or {}
+        if not settings.stiffnesses:
+            raise ArgumentError("--session", args.session, "must be a session that knows its "
+                                "springs (created with --stiffness): a loop needs the plant")
+        learned = applied.get("masses") or list(session.estimator.state.mean[:settings.n_masses])
+        masses = masses or [float(m) for m in learned]
+        estimated = estimated or [float(m) for m in learned]
+        stiffness = stiffness or list(settings.stiffnesses)
+        damping = damping or list(settings.dampings or [0.0] * len(settings.stiffnesses))
+        bandwidth = bandwidth or settings.bandwidth
+        source = (f"session {args.session} (its applied masses {', '.join(f'{m:.4g}' for m in learned)}"
+                  " kg as the plant and for AF, its springs and bandwidth)")
+    if not masses:
+        raise ArgumentError("--masses", None, "give the chain's masses [kg] (or --session)")
+    bandwidth = 2 * math.pi * 10.0 if bandwidth is None else bandwidth
+    n = len(masses)
+    stiffness = list(stiffness or [])
+    if len(stiffness) != n - 1:
+        raise ArgumentError("--stiffness", stiffness, f"must give {n - 1} spring stiffnesses "
+                            f"[N/m] for {n} masses")
+    damping = list(damping) if damping else [0.0] * (n - 1)
+    if len(damping) != n - 1:
+        raise ArgumentError("--damping", damping, f"must give {n - 1} damper values [N s/m]")
+    chain = Chain(tuple(masses), tuple(stiffness), tuple(damping))
+    drive = Actuator.realistic() if args.drive == "realistic" else Actuator()
+    study = study_loops(chain, tuple(estimated or masses), bandwidth, args.period, drive,
+                        MarginRule(), args.viscous, cascades=not args.no_cascades)
+    summary = study.summary()
+    summary["source"] = source
+    summary["drive_name"] = args.drive
+    with output_folder(args.out, "loop", force=args.force, command=args.command_line) as out:
+        figures = save_loop_figures(study, out.path)
+        for path in figures.values():
+            out.file(path.name)
+        summary["figures"] = {k: str(v) for k, v in figures.items()}
+        write_text(out.file("loop.json"), json_text(summary))
+        write_text(out.file("report.md"), _loop_report(summary))
+    if args.json:
+        _print_json(summary)
+        return 0
+    console, _ = _consoles(args)
+    plant = summary["plant"]
+    console.print(_label(f"plant from {source}: masses {plant['masses_kg']} kg, springs "
+                         f"{plant['stiffnesses_n_per_m']} N/m, modes "
+                         + ", ".join(f"{f:.4g}" for f in plant["modes_hz"]) + " Hz; "
+                         f"sampled every {args.period:g} s on the {args.drive} drive"))
+    table = Table(title="Loops (margins: PM, GM at the least over the loop's crossings)")
+    for column in ("controller", "loop", "crossover [Hz]", "PM [deg]", "GM [dB]",
+                   "modulus margin [-]", "delay margin [ms]", "spectral radius [-]"):
+        table.add_column(_label(column), justify="right", overflow="fold")
+    for name, c in summary["controllers"].items():
+        for loop, m in c["loops"].items():
+            table.add_row(name, loop, _fmt(m["crossover_hz"], ".4g"),
+                          _fmt(m["phase_margin_deg"], ".1f"), _fmt(m["gain_margin_db"], ".1f"),
+                          f"{m['modulus_margin']:.3f}",
+                          _fmt(None if m["delay_margin_s"] is None else 1e3 * m["delay_margin_s"],
+                               ".2f"), f"{m['spectral_radius']:.5f}")
+    console.print(table)
+    for name, c in summary["controllers"].items():
+        if not c["stable"]:
+            console.print(f"[red]{name} is UNSTABLE[/red] on this plant and drive: spectral "
+                          f"radius {c['loops']['force']['spectral_radius']:.6f} >= 1 (its step "
+                          "below is a diverging transient)")
+    for name, c in summary["controllers"].items():
+        st = c["step"]
+        console.print(_label(f"{name}: {_gain_text(c['gains'])}; step: rise "
+                             f"{_fmt(1e3 * st['rise_time_s'], '.0f')} ms, overshoot "
+                             f"{st['overshoot_pct']:.1f} %, 2 % settling "
+                             f"{_fmt(1e3 * st['settling_time_s'], '.0f')} ms"))
+    for path in [*figures.values(), out.path / "loop.json", out.path / "report.md"]:
+        console.print(f"wrote {path}", markup=False)
+    return 0
+
+
+def _fmt(value, spec: str) -> str:
+    import math
+
+    return "-" if value is None or not math.isfinite(value) else format(value, spec)
+
+
+def _gain_text(gains: dict) -> str:
+    if "derivative_gain_n_s_per_m" in gains:
+        return (f"k1 = {gains['derivative_gain_n_s_per_m']:.6g} N s/m, k2 = "
+                f"{gains['proportional_gain_n_per_m']:.6g} N/m (masses "
+                f"{', '.join(f'{m:g}' for m in gains['masses_kg'])} kg)")
+    return (f"k_p = {gains['position_gain_per_s']:g} 1/s, K_v = "
+            f"{gains['velocity_gain_n_s_per_m']:.6g} N s/m, T_i = "
+            f"{1e3 * gains['integral_time_s']:.4g} ms, velocity filter "
+            f"{1e3 * gains['velocity_filter_s']:g} ms"
+            + (", velocity feed-forward" if gains["velocity_feedforward"] else "")
+            + (f", inertia feed-forward {gains['acceleration_feedforward_kg']:g} kg"
+               if gains["acceleration_feedforward_kg"] else ""))
+
+
+def _loop_report(summary: dict) -> str:
+    plant = summary["plant"]
+    lines = ["# Loops of the axis", "",
+             f"Plant from {summary['source']}: masses {plant['masses_kg']} kg, springs "
+             f"{plant['stiffnesses_n_per_m']} N/m, dampers {plant['dampings_n_s_per_m']} "
+             f"N s/m; modes {', '.join(f'{f:.4g}' for f in plant['modes_hz'])} Hz. Sampled "
+             f"every {summary['period_s']:g} s on the {summary['drive_name']} drive. The "
+             f"cascades are tuned by the rule: {summary['margin_rule']}.", "",
+             "| controller | loop | crossover [Hz] | PM [deg] | GM [dB] | modulus margin [-] "
+             "| delay margin [ms] | spectral radius [-] |", "|---|---|---|---|---|---|---|---|"]
+    for name, c in summary["controllers"].items():
+        for loop, m in c["loops"].items():
+            lines.append(f"| {name} | {loop} | {_fmt(m['crossover_hz'], '.4g')} | "
+                         f"{_fmt(m['phase_margin_deg'], '.1f')} | {_fmt(m['gain_margin_db'], '.1f')}"
+                         f" | {m['modulus_margin']:.3f} | "
+                         f"{_fmt(None if m['delay_margin_s'] is None else 1e3 * m['delay_margin_s'], '.2f')}"
+                         f" | {m['spectral_radius']:.5f} |")
+    lines += [""] + [f"**{name} is UNSTABLE** on this plant and drive: spectral radius "
+                     f"{c['loops']['force']['spectral_radius']:.6f} >= 1 (the closed sampled "
+                     "loop, linear part)." for name, c in summary["controllers"].items()
+                     if not c["stable"]]
+    lines += ["", "| controller | gains | step rise [ms] | overshoot [%] | 2 % settling [ms] |",
+              "|---|---|---|---|---|"]
+    for name, c in summary["controllers"].items():
+        st = c["step"]
+        lines.append(f"| {name} | {_gain_text(c['gains'])} | {_fmt(1e3 * st['rise_time_s'], '.0f')}"
+                     f" | {st['overshoot_pct']:.2f} | {_fmt(1e3 * st['settling_time_s'], '.0f')} |")
+    lines += ["", "The step is a 1 mm move at 1000 m/s^2 (over within 2 ms), simulated "
+              "frictionless and noiseless on the drive: rise 10-90 %, overshoot and 2 % "
+              "settling of the motor, as MATLAB's stepinfo.", "",
+              "![Bode](bode.png)", "", "![Nyquist](nyquist.png)", "", "![step](step.png)", ""]
+    return "\n".join(lines)
+
+
 def _resonance(args: argparse.Namespace) -> int:
     from rich.table import Table
 
@@ -1241,6 +1394,9 @@ EXAMPLES = {
     "sweep": ["cmmsd scenario show robustness > robustness.toml",
               "cmmsd sweep robustness.toml --workers 2",
               "cmmsd sweep robustness.toml --scheduler tcp://10.0.0.5:8786"],
+    "loop": ["cmmsd loop --masses 200 40 --stiffness 95000 --bandwidth-hz 10",
+             "cmmsd loop --masses 200 40 --stiffness 95000 --damping 80 --drive ideal --json",
+             "cmmsd loop --session axis2 --out axis2-loops"],
     "scenario": ["cmmsd scenario list", "cmmsd scenario show paper-axis",
                  "cmmsd scenario check my.toml"],
 }
@@ -1396,6 +1552,35 @@ def build_parser() -> argparse.ArgumentParser:
                         help="vibration tolerance of the EI shapers (default 0.05)")
     _output_options(shaper, "shapers", "folder of the sensitivity plots")
     shaper.set_defaults(handler=_shaper)
+    loop = _command(commands, "loop", "the loops of an axis: margins at every loop, Bode, "
+                    "Nyquist and step figures",
+                    "Analyse one axis's loops from options or a session: its modes, "
+                    "acceleration feedback placed with the masses and bandwidth, the three "
+                    "cascades tuned by the margin rule, each loop's crossover, phase, gain, "
+                    "modulus and delay margins and the closed loop's spectral radius, and "
+                    "Bode, Nyquist and step-response figures (the simulated loop).")
+    loop.add_argument("--masses", type=float, nargs="+", default=None,
+                      help="the chain's masses [kg], motor first")
+    loop.add_argument("--stiffness", type=float, nargs="+", default=None,
+                      help="the springs between them [N/m]")
+    loop.add_argument("--damping", type=float, nargs="+", default=None,
+                      help="the dampers beside the springs [N s/m] (default 0: undamped)")
+    loop.add_argument("--estimated-masses", type=float, nargs="+", default=None,
+                      help="the masses AF is placed with [kg] (default: --masses)")
+    loop.add_argument("--bandwidth-hz", type=float, default=None,
+                      help="AF's PD bandwidth [Hz] (default 10, or the session's)")
+    loop.add_argument("--period", type=float, default=1e-3, help="sampling period [s]")
+    loop.add_argument("--drive", choices=["realistic", "ideal"], default="realistic",
+                      help="realistic: one sample of delay and a 1500 Hz current loop "
+                           "(default); ideal: eq. (1) alone")
+    loop.add_argument("--viscous", type=float, default=0.0,
+                      help="the motor's viscous friction [N s/m] (default 0)")
+    loop.add_argument("--session", default=None,
+                      help="take the plant and AF's masses from a learning session")
+    loop.add_argument("--no-cascades", action="store_true",
+                      help="AF only (no cascade tuned)")
+    _output_options(loop, "loop", "folder of loop.json, report.md and the figures")
+    loop.set_defaults(handler=_loop)
     resonance = _command(
         commands, "resonance", "identify resonances (frequency, damping) in "
         "accelerometer records", "Identify the resonances of measured accelerations: "
@@ -1646,7 +1831,8 @@ _positive_int = _integer_at_least(1)
 
 
 # the commands whose first run on a fresh install compiles the kernels
-SIMULATING_COMMANDS = ("reproduce", "simulate", "sweep", "learn", "export", "calibrate")
+SIMULATING_COMMANDS = ("reproduce", "simulate", "sweep", "learn", "export", "calibrate",
+                       "loop")
 
 
 def main(argv: list[str] | None = None) -> int:

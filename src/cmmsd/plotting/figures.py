@@ -610,3 +610,85 @@ def save_verification_figure(before, after_power, gain, verification, target) ->
     ax.set_title("Shaping checked: before and after against the prediction "
                  f"(tolerance {verification.tolerance_db:g} dB)", fontsize=9)
     return _save(fig, Path(target))
+
+
+LOOP_STYLES = {"force": "-", "pd": "--", "velocity": "--", "position": ":"}
+
+
+def save_loop_figures(study, folder) -> dict[str, Path]:
+    """Bode and Nyquist plots of every loop of every controller of a
+    :class:`cmmsd.control.loop_study.LoopStudy`, and the closed loops' simulated steps:
+    ``bode.png``, ``nyquist.png``, ``step.png`` in ``folder``. Each loop's crossover and
+    phase margin are marked, and -1 on the Nyquist plot."""
+    folder = Path(folder)
+    names = list(study.controllers)
+    colours = {n: f"C{i}" for i, n in enumerate(names)}
+    # controllers that share a feedback (the cascades differ in feed-forward only) have
+    # the same loops: drawn once, labelled with every name
+    curves, owners = [], {}
+    for c in study.curves:
+        twin = next((k for k, d in enumerate(curves) if d.loop == c.loop
+                     and np.array_equal(d.response, c.response)), None)
+        if twin is None:
+            owners[len(curves)] = [c.controller]
+            curves.append(c)
+        else:
+            owners[twin].append(c.controller)
+    fig, (mag, phase) = plt.subplots(2, 1, figsize=(9, 7), sharex=True, layout="constrained")
+    for k, c in enumerate(curves):
+        label = f"{', '.join(owners[k])} {c.loop} (PM {c.margins.phase_margin_deg:.1f} deg, " \
+                f"GM {c.margins.gain_margin_db:.1f} dB)"
+        style = dict(color=colours[c.controller], ls=LOOP_STYLES.get(c.loop, "-"), lw=1)
+        mag.semilogx(c.frequencies_hz, 20 * np.log10(np.abs(c.response)), label=label, **style)
+        phase.semilogx(c.frequencies_hz, np.degrees(np.unwrap(np.angle(c.response))), **style)
+        if math.isfinite(c.margins.crossover_hz):
+            mag.plot(c.margins.crossover_hz, 0.0, "o", color=colours[c.controller], ms=3)
+    mag.axhline(0.0, color="0.3", lw=0.7)
+    for level in (-180.0, 180.0, -540.0):
+        phase.axhline(level, color="0.6", lw=0.5, ls=":")
+    mag.set_ylabel("|L| [dB]")
+    mag.set_ylim(-60, 60)
+    phase.set_ylabel("phase of L [deg]")
+    phase.set_xlabel("frequency [Hz]")
+    mag.legend(fontsize=6, ncol=2)
+    mag.set_title("Open loops L, each broken where the engineer breaks it (force command, "
+                  "PD, velocity, position)", fontsize=9)
+    for ax in (mag, phase):
+        ax.grid(alpha=0.3, which="both")
+    paths = {"bode": _save(fig, folder / "bode.png")}
+
+    fig, ax = plt.subplots(figsize=(7, 7), layout="constrained")
+    for k, c in enumerate(curves):
+        ax.plot(c.response.real, c.response.imag, color=colours[c.controller],
+                ls=LOOP_STYLES.get(c.loop, "-"), lw=1,
+                label=f"{', '.join(owners[k])} {c.loop} (modulus margin "
+                      f"{c.margins.modulus_margin:.2f})")
+    theta = np.linspace(0, 2 * np.pi, 200)
+    ax.plot(np.cos(theta), np.sin(theta), color="0.7", lw=0.5)
+    ax.plot([-1], [0], "r+", ms=12, mew=2)
+    ax.set_xlim(-3, 1.5)
+    ax.set_ylim(-2.5, 2.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re L")
+    ax.set_ylabel("Im L")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+    ax.set_title("Nyquist (positive frequencies; -1 marked)", fontsize=9)
+    paths["nyquist"] = _save(fig, folder / "nyquist.png")
+
+    fig, ax = plt.subplots(figsize=(9, 5), layout="constrained")
+    for s in study.steps:
+        ax.plot(s.time, 1e3 * s.motor, color=colours[s.controller], lw=1.2,
+                label=f"{s.controller} motor (rise {1e3 * s.rise_time:.0f} ms, overshoot "
+                      f"{s.overshoot_pct:.1f} %, 2 % settling {1e3 * s.settling_time:.0f} ms)")
+        ax.plot(s.time, 1e3 * s.load, color=colours[s.controller], lw=0.8, ls="--",
+                label=f"{s.controller} load")
+    ax.axhline(1e3 * study.steps[0].distance, color="0.3", lw=0.7)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("position [mm]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"A {1e3 * study.steps[0].distance:g} mm step (a move over within 2 ms), "
+                 "simulated: frictionless, noiseless, on the drive", fontsize=9)
+    paths["step"] = _save(fig, folder / "step.png")
+    return paths
