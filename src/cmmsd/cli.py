@@ -1840,6 +1840,8 @@ def main(argv: list[str] | None = None) -> int:
     exit status 2: the project's typed errors, and the operating system's (a folder
     that is a file, a read-only or full disk, a permission); Ctrl-C exits with 130 and
     SIGTERM with 143, without a traceback."""
+    import shlex
+
     args = build_parser().parse_args(argv)
     import shlex
 
@@ -1873,7 +1875,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as stop:
         signum = getattr(stop, "signum", signal.SIGINT)
         print(f"cmmsd: stopped by {signal.Signals(signum).name}; files written so far are "
-              "complete (every write is atomic)", file=sys.stderr)
+              "complete (every write is atomic), and the output folder is marked incomplete:"
+              f" run `{shlex.join(['cmmsd', *(argv if argv is not None else sys.argv[1:])])}` "
+              "again to write it anew (no --force needed)", file=sys.stderr)
         return 128 + signum
     finally:
         if previous is not None:

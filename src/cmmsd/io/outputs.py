@@ -9,7 +9,10 @@ With ``force``, the files the previous manifest lists are removed first (never a
 it does not list), so the folder never holds one run's report beside another's figure.
 
 The folder is locked for the whole write (``cmmsd.io.locking``): a second command into
-it is refused at once. The manifest is written atomically, after the outputs.
+it is refused at once. The manifest is written atomically before any output (``state``
+"incomplete"), again as each file is named, and once more at the end ("complete"): a run
+stopped halfway leaves a folder of its own kind, which the same command writes again
+without ``--force``.
 """
 
 from __future__ import annotations
@@ -44,11 +47,16 @@ class OutputFolder:
     path: Path
     kind: str
     files: list[str] = field(default_factory=list)
+    record: dict | None = None  # the manifest as written so far (state "incomplete")
 
     def file(self, name: str) -> Path:
-        """The path of an output file, recorded in the manifest."""
+        """The path of an output file, recorded in the manifest at once (so a run
+        stopped before its end leaves a folder its own command can write again)."""
         if name not in self.files:
             self.files.append(name)
+            if self.record is not None and name not in self.record["files"]:
+                self.record["files"] = sorted({*self.record["files"], name})
+                write_text(self.path / MANIFEST, json.dumps(self.record, indent=1) + "\n")
         return self.path / name
 
 
@@ -115,17 +123,22 @@ def output_folder(folder: str | os.PathLike[str], kind: str, *, force: bool = Fa
         if manifest is not None and manifest["kind"] != kind:
             for name in listed_files(manifest.get("files", []), f"{folder / MANIFEST}: files"):
                 remove_listed_file(folder, name)
-        out = OutputFolder(folder, kind)
-        yield out
         from .. import __version__
 
         now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         same = manifest is not None and manifest["kind"] == kind
-        files = sorted(set(out.files) | set(listed_files(manifest.get("files", []),
-                                                         f"{folder / MANIFEST}: files")
-                                            if same else []))
+        previous = (listed_files(manifest.get("files", []), f"{folder / MANIFEST}: files")
+                    if same else [])
+        # written before any output, marked incomplete, and updated as files land: a run
+        # stopped halfway leaves a folder of its kind, which the same command writes again
         record = {"kind": kind, "command": command or " ".join(["cmmsd", *sys.argv[1:]]),
                   "cmmsd_version": __version__,
                   "created": manifest.get("created", now) if same else now, "updated": now,
-                  "files": files}
+                  "state": "incomplete", "files": sorted(previous)}
+        write_text(folder / MANIFEST, json.dumps(record, indent=1) + "\n")
+        out = OutputFolder(folder, kind, record=record)
+        yield out
+        record["files"] = sorted(set(out.files) | set(previous))
+        record["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        record["state"] = "complete"
         write_text(folder / MANIFEST, json.dumps(record, indent=1) + "\n")

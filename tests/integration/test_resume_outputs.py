@@ -1,0 +1,55 @@
+"""Outputs that resume (issue 26, item 3): the manifest is written before any output
+(state "incomplete") and updated as files land, so a run stopped halfway leaves a
+folder its own command writes again without --force, and the stop message says so."""
+
+import json
+
+import pytest
+
+import cmmsd.experiments
+from cmmsd.cli import main
+from cmmsd.io.outputs import MANIFEST, output_folder
+
+
+class ReachedTheWork(Exception):
+    """Raised where the computation starts: the folder was accepted."""
+
+
+def test_an_interrupted_reproduce_reruns_into_its_folder(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "results"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cmmsd.experiments, "run_reproduction", interrupted)
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 130
+    stderr = capsys.readouterr().err
+    assert f"run `cmmsd reproduce --quick --out {out}` again" in stderr
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest["kind"] == "reproduce" and manifest["state"] == "incomplete"
+
+    def reached(*args, **kwargs):
+        raise ReachedTheWork
+
+    monkeypatch.setattr(cmmsd.experiments, "run_reproduction", reached)
+    with pytest.raises(ReachedTheWork):  # accepted: the same command, no --force
+        main(["reproduce", "--quick", "--out", str(out)])
+    # another kind is still refused
+    assert main(["loop", "--masses", "200", "40", "--stiffness", "95000", "--no-cascades",
+                 "--out", str(out)]) == 2
+    assert "kind 'reproduce'" in capsys.readouterr().err
+
+
+def test_the_manifest_lists_each_file_as_it_lands_and_ends_complete(tmp_path):
+    folder = tmp_path / "o"
+    with pytest.raises(KeyboardInterrupt):
+        with output_folder(folder, "demo") as out:
+            out.file("a.txt").write_text("a")
+            assert json.loads((folder / MANIFEST).read_text())["files"] == ["a.txt"]
+            raise KeyboardInterrupt
+    stopped = json.loads((folder / MANIFEST).read_text())
+    assert stopped["state"] == "incomplete" and stopped["files"] == ["a.txt"]
+    with output_folder(folder, "demo") as out:  # the same kind: written again
+        out.file("b.txt").write_text("b")
+    done = json.loads((folder / MANIFEST).read_text())
+    assert done["state"] == "complete" and done["files"] == ["a.txt", "b.txt"]
