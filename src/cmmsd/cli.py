@@ -154,8 +154,11 @@ def _simulate(args: argparse.Namespace) -> int:
                                                      "workspace"))
     if args.seed is None:
         args.seed = file_seed
-    # one folder per scenario: a robot's path.png must not sit beside the paper's report
-    output_kind = f"simulate {Path(args.scenario).stem if args.scenario.endswith('.toml') else name}"
+    # one folder per kind of scenario, taken from the scenario's content (its kind), never
+    # its file name: a robot's path.png must not sit beside the paper's report, and a
+    # robot scenario saved as paper-axis.toml is still a robot's
+    output_kind = "simulate " + {"simulate-paper": "paper-axis", "simulate-robot": "robot",
+                                 "workspace": "workspace"}[kind]
     if kind == "workspace":
         return _simulate_workspace(args, scenario, output_kind)
     console, progress_console = _consoles(args)

@@ -53,3 +53,19 @@ def test_the_manifest_lists_each_file_as_it_lands_and_ends_complete(tmp_path):
         out.file("b.txt").write_text("b")
     done = json.loads((folder / MANIFEST).read_text())
     assert done["state"] == "complete" and done["files"] == ["a.txt", "b.txt"]
+
+
+def test_the_output_kind_comes_from_the_scenario_s_content_not_its_name(tmp_path, capsys):
+    """A robot scenario saved as paper-axis.toml is a robot's output: refused beside a
+    paper-axis run, accepted beside a robot run (the help's own example)."""
+    assert main(["scenario", "show", "robot"]) == 0
+    disguised = tmp_path / "paper-axis.toml"
+    disguised.write_text(capsys.readouterr().out)
+    robot = tmp_path / "robot-out"
+    assert main(["simulate", "--scenario", "robot", "--out", str(robot)]) == 0
+    assert main(["simulate", "--scenario", str(disguised), "--out", str(robot)]) == 0
+    paper = tmp_path / "paper-out"
+    assert main(["simulate", "--scenario", "paper", "--out", str(paper)]) == 0
+    capsys.readouterr()
+    assert main(["simulate", "--scenario", str(disguised), "--out", str(paper)]) == 2
+    assert "kind 'simulate paper-axis'" in capsys.readouterr().err
