@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from .atomic import _fsync_directory, current_umask
-from .outputs import MANIFEST, read_manifest
+from .outputs import _BOOKKEEPING, MANIFEST, read_manifest
 
 EXPORT_KIND = "export"
 
@@ -149,8 +149,8 @@ def _check_target(target: Path, kind: str) -> dict | None:
     from .confined import listed_files
 
     listed = set(listed_files(manifest.get("files", []), f"{target / MANIFEST}: files")) \
-        | {MANIFEST}
-    extra = [e for e in entries if e not in listed]
+        | _BOOKKEEPING  # the manifest and the lock's files are not the user's
+    extra = [e for e in entries if e not in listed and not e.startswith(".cmmsd-probe-")]
     if extra:
         raise ExportError("--out", str(target), f"is an earlier export with files added to it "
                           f"({', '.join(extra[:5])}); they would be lost: export into a new "
