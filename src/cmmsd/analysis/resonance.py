@@ -84,7 +84,7 @@ def identify_record(signal: np.ndarray, period: float, excitation: np.ndarray | 
     check_band(x.size, ts, low, high, source)
     spectra = [estimate_spectrum(x, ts, excitation, int(math.ceil(8.0 / (low * ts))), source)]
     if f_max is None:
-        high = excited_band_top(spectra[0], high)
+        high = _excited_top_or_explain(spectra[0], high, low, f_min, x.size, ts)
     return _refine(spectra, ts, x.size, low, high, n_modes, kind, min_prominence,
                    lambda length: [estimate_spectrum(x, ts, excitation, length, source)])
 
@@ -101,6 +101,27 @@ def excited_band_top(spec: MeasuredSpectrum, high: float) -> float:
     inside = (f > 0) & (f <= high)
     strong = inside & (pxx >= EXCITED_BAND * float(np.max(pxx[inside])))
     return min(high, float(f[np.flatnonzero(strong)[-1]])) if np.any(strong) else high
+
+
+def _excited_top_or_explain(spec: MeasuredSpectrum, high: float, low: float,
+                            f_min: float | None, samples: int, period: float) -> float:
+    """The FRF's default top (:func:`excited_band_top`), or, where it leaves no band above
+    the lowest frequency the record resolves, an error that says why and what works."""
+    top = excited_band_top(spec, high)
+    if top > low:
+        return top
+    duration = samples * period
+    least = 16.0 / duration  # the lowest f_min check_band accepts for this record
+    raise ResonanceError(
+        "band", f"{low:.3g}-{top:.3g} Hz",
+        f"is empty: the record's input excites the axis only up to {top:.3g} Hz (its PSD "
+        f"above {EXCITED_BAND:g} of its peak), and "
+        + (f"the {duration:.3g} s record resolves modes from {low:.3g} Hz (32 / its length, "
+           "the default --fmin)" if f_min is None else f"--fmin is {low:.3g} Hz")
+        + ". A positioning move's log excites little above its own bandwidth, so it is no "
+        "resonance test: record a sweep or broadband excitation, or give --fmax for the "
+        f"FRF's band anyway, --fmin down to {least:.3g} Hz for this record, or --no-input "
+        "for the acceleration's PSD alone")
 
 
 def _refine(spectra, period, samples, low, high, n_modes, kind, min_prominence, recompute):
@@ -182,7 +203,7 @@ def identify_records(signals: list[np.ndarray], period: float,
         length = min(max(length, int(math.ceil(64.0 / ((high - low) * ts)))), shortest // 4)
     first = compute(length)
     if f_max is None:
-        high = excited_band_top(average_spectra(first), high)
+        high = _excited_top_or_explain(average_spectra(first), high, low, f_min, shortest, ts)
     fit, spec = _refine(first, ts, shortest, low, high, n_modes, kind, min_prominence, compute)
     return (fit if sweep is None else sweep.checked(fit)), spec
 
