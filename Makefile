@@ -3,7 +3,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test bench fuzz clean
+.PHONY: demo test test-all test-slow bench fuzz clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -23,7 +23,17 @@ demo: $(VENV)/.installed
 	$(BIN)/python -m cmmsd.sim.warmup
 	$(BIN)/cmmsd reproduce --out results/
 
+# `make test`: everything but the tests marked slow (budget: 10 min on an idle 2-core
+# machine, install included); `make test-all`: all of them; CI runs both halves
 test: $(VENV)/.installed-test
+	$(BIN)/python -m cmmsd.sim.warmup
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-slow: $(VENV)/.installed-test
+	$(BIN)/python -m cmmsd.sim.warmup
+	$(BIN)/python -m pytest -q -m slow
+
+test-all: $(VENV)/.installed-test
 	$(BIN)/python -m cmmsd.sim.warmup
 	$(BIN)/python -m pytest -q
 

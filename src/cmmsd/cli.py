@@ -732,7 +732,8 @@ def _print_calibration(console, result, fit, notes, paths) -> None:
 # cmmsd learn's options and the session settings they give (None: not given)
 LEARN_OPTIONS = {"schema": "log_schema", "masses": "n_masses", "no_friction": "friction",
                  "prior_masses": "prior_masses", "bandwidth_hz": "bandwidth",
-                 "a_max": "a_max", "stiffness": "stiffnesses", "damping": "dampings"}
+                 "a_max": "a_max", "stiffness": "stiffnesses", "damping": "dampings",
+                 "drive": "drive"}
 
 
 def _given_settings(args: argparse.Namespace) -> dict:
@@ -1184,15 +1185,64 @@ def _session_show(args: argparse.Namespace) -> int:
         _print_json(summary)
         return 0
     console, _ = _consoles(args)
-    settings = Table(title=f"Session {args.session}: settings (fixed at creation)")
-    settings.add_column("setting")
-    settings.add_column("value", justify="right")
+    settings = Table(title=_label(f"Session {args.session}: settings (fixed at creation), "
+                                  "in the units of the options"))
+    settings.add_column("setting", overflow="fold")
+    settings.add_column("value", justify="right", overflow="fold")
     for key, value in summary["settings"].items():
-        settings.add_row(key, _label(str(value)))
+        label, shown = _setting_display(key, value)
+        settings.add_row(_label(label), _label(shown))
     console.print(settings)
     _print_parameters(console, f"learned from {summary['logs']} logs", summary)
-    console.print(f"controller: {summary['controller']}", markup=False)
+    console.print(_label(f"controller: {_controller_text(summary['controller'])}"))
     return 0
+
+
+# a session's settings as the options that set them: the name, the unit the user typed,
+# and how the stored SI value reads in it (the bandwidth is stored in rad/s, typed in Hz)
+SETTING_DISPLAY = {
+    "bandwidth": ("bandwidth [Hz] (--bandwidth-hz)", lambda v: v / (2 * 3.141592653589793)),
+    "a_max": ("a_max [m/s^2] (--a-max)", None), "cutoff": ("cutoff [Hz]", None),
+    "prior_masses": ("prior_masses [kg] (--prior-masses)", None),
+    "prior_std": ("prior_std [kg]", None), "measurement_std": ("measurement_std [N]", None),
+    "stiffnesses": ("stiffnesses [N/m] (--stiffness)", None),
+    "dampings": ("dampings [N s/m] (--damping)", None),
+    "curvature_std": ("curvature_std [kg per grid step^2]", None),
+    "change_budget": ("change_budget [%]", lambda v: 100 * v),
+    "n_masses": ("masses (--masses)", None),
+}
+
+
+def _setting_display(key: str, value) -> tuple[str, str]:
+    label, convert = SETTING_DISPLAY.get(key, (key, None))
+    if convert is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = convert(value)
+    if isinstance(value, float):
+        return label, f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return label, ", ".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in value) \
+            or "-"
+    return label, "-" if value is None else str(value)
+
+
+def _controller_text(controller: dict | None) -> str:
+    """The applied controller as an engineer reads it (not a Python dict)."""
+    if not controller:
+        return "none applied yet"
+    parts = []
+    if controller.get("masses"):
+        parts.append("masses " + ", ".join(f"{m:.4g}" for m in controller["masses"]) + " kg")
+    if "derivative_gain" in controller:
+        parts.append(f"k1 = {controller['derivative_gain']:.6g} N s/m, k2 = "
+                     f"{controller['proportional_gain']:.6g} N/m")
+    if "jerk" in controller:
+        parts.append("jerk " + ("none" if controller["jerk"] is None
+                                else f"{controller['jerk']:.4g} m/s^3"))
+    if controller.get("stability"):
+        parts.append(f"stability: {controller['stability']}")
+    if controller.get("refused"):
+        parts.append(f"REFUSED the newest estimate: {controller['refused']}")
+    return "; ".join(parts) or str(controller)
 
 
 def _session_history(args: argparse.Namespace) -> int:
@@ -1351,16 +1401,22 @@ def _sweep(args: argparse.Namespace) -> int:
     shown = Table(title=f"sweep {sweep.name}: {outcome.computed} computed, {outcome.skipped} "
                         f"done before, {outcome.failed} failed, {outcome.seconds:.1f} s")
     metrics = list(sweep.spec.metrics)[:4]
-    from .sweep.summary import metric_unit
+    from .sweep.summary import SIGNED, metric_unit
+
+    def heading(m):
+        name = f"mean |{m}|" if m in SIGNED else m
+        return f"{name} [{metric_unit(m)}]" if metric_unit(m) else name
 
     shown.add_column(axes[0] if axes else "all")
     for m in metrics:
-        shown.add_column(_label(f"{m} [{metric_unit(m)}]" if metric_unit(m) else m),
-                         justify="right")
+        shown.add_column(_label(heading(m)), justify="right")
     for row in (summary["axes"][axes[0]] if axes else []):
-        shown.add_row(_label(str(row["value"])),
-                      *["-" if not row[m]["n"] else f"{row[m]['mean']:.4g}" for m in metrics])
+        shown.add_row(_label(str(row["value"])), *[
+            "-" if not row[m]["n"] else
+            f"{row[m]['mean_abs' if m in SIGNED else 'mean']:.4g}" for m in metrics])
     console.print(shown)
+    for reason, count in summary.get("failure_reasons", {}).items():
+        console.print(_label(f"failed: {count} point(s): {reason}"))
     for warning in outcome.warnings:
         progress_console.print(f"warning: {warning}", markup=False)
     console.print(f"wrote {out.path / 'results.parquet'}, summary.json, report.md and "
@@ -1759,6 +1815,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="change the stored settings to the options given (only how logs "
                             "are read and the controller written: --schema, --bandwidth-hz, "
                             "--a-max, --stiffness, --damping); recorded in the journal")
+    learn.add_argument("--drive", choices=["realistic", "ideal"], default=None,
+                       help="the drive each new controller's stability is checked on: "
+                            "realistic (default for a new session: one sample of delay, a "
+                            "1500 Hz current loop) or ideal (eq. (1) alone); --reconfigure "
+                            "changes it (recorded)")
     learn.add_argument("--settings", default=None,
                        help="session settings from a scenario file (.toml, kind learn) or "
                             "built-in name, instead of the options above (not with them)")
@@ -1843,8 +1904,6 @@ def main(argv: list[str] | None = None) -> int:
     exit status 2: the project's typed errors, and the operating system's (a folder
     that is a file, a read-only or full disk, a permission); Ctrl-C exits with 130 and
     SIGTERM with 143, without a traceback."""
-    import shlex
-
     args = build_parser().parse_args(argv)
     import shlex
 

@@ -122,6 +122,7 @@ def test_baselines_margins_drive_and_stability_of_every_trial(reproduction):
         assert f"{gain:+.1f} %" in cell
 
 
+@pytest.mark.slow
 def test_the_ideal_drive_still_runs(tmp_path):
     out = tmp_path / "ideal"
     completed = subprocess.run(cmmsd_command() + ["reproduce", "--quick", "--drive", "ideal",

@@ -245,7 +245,8 @@ def _structure(block: str) -> str:
     return re.sub(r"\[0(, 0)*\]", "[0]", text)  # a list of constants, whatever its length
 
 
-@pytest.mark.parametrize("which", ["paper", "three", "rigid"])
+@pytest.mark.parametrize("which", [pytest.param("paper", marks=pytest.mark.slow), "three",
+                                   "rigid"])
 def test_the_structured_text_is_parsed_by_an_iec_61131_3_grammar(paper_spec, which):
     blark = pytest.importorskip("blark.parse", reason="the ST grammar test needs blark")
     spec = {"paper": lambda: paper_spec, "three": lambda: three_mass_spec()[0],

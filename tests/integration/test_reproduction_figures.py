@@ -12,6 +12,9 @@ from cmmsd.experiments import PaperScenario, run_reproduction  # noqa: E402
 from cmmsd.plotting.figures import (plot_jerk_and_servo, plot_motor_position,  # noqa: E402
                                     plot_planner_sensitivity)
 
+# a reproduction of its own (in process, for the figures' objects): 21 s, in make test-all
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def result():

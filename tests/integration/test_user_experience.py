@@ -142,7 +142,11 @@ def test_session_show_and_reset(two_mass_session, tmp_path):
     assert shown["settings"]["n_masses"] == 2 and shown["logs"] == 1
     assert [p["unit"] for p in shown["parameters"]] == ["kg", "kg", "N s/m", "N", "N"]
     table = cmmsd("session", "show", folder)
-    assert "[kg]" not in table.stdout and "kg" in table.stdout  # a unit column
+    assert "kg" in table.stdout  # the parameters' unit column
+    # the settings in the units of the options: the bandwidth typed in Hz reads in Hz
+    # (stored in rad/s), and the controller as text, not a Python dict
+    assert "bandwidth [Hz] (--bandwidth-hz)" in table.stdout
+    assert "62.83" not in table.stdout and "{'" not in table.stdout
     reset = cmmsd("session", "reset", folder)
     assert reset.returncode == 0, reset.stderr
     archived = [p for p in folder.iterdir() if p.name.startswith("reset-")]

@@ -192,7 +192,8 @@ def simulated_printer_psd(seed: int):
     return f, psd, modes, dampings
 
 
-@pytest.mark.parametrize("seed", [0, 3, 6, 10])
+@pytest.mark.parametrize("seed", [0, *(pytest.param(s, marks=pytest.mark.slow)
+                                       for s in (3, 6, 10))])
 def test_the_scan_equals_the_oracle_on_simulated_printer_spectra(seed):
     f, psd, _, _ = simulated_printer_psd(seed)
     fits, chosen = kr.klipper_calibration(f, psd)

@@ -43,6 +43,7 @@ def test_hostile_command_lines_end_in_one_error_line(tmp_path, arguments):
     assert cli_outcome(arguments, tmp_path) == "typed"
 
 
+@pytest.mark.slow
 def test_a_corner_of_the_cli_corpus_ends_in_typed_errors_or_results(tmp_path):
     """Every 25th of the 546 hostile command lines `make fuzz` runs (each command's
     arguments in turn)."""

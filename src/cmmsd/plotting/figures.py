@@ -367,7 +367,7 @@ def _sweep_point(stats: dict, metric: str, points: int | None = None):
     the mean: every other axis and the replicates are pooled in a cell, so their
     spread (one axis's can swamp the rest) is not what the bar shows. ``points``: every
     run of the cell, failed ones included (a run that raised never got there either)."""
-    from ..sweep.summary import CENSORED, metric_unit
+    from ..sweep.summary import CENSORED, SIGNED, metric_unit
 
     if metric in CENSORED:
         total = points if points else stats["n"] + stats.get("missing", 0)
@@ -375,8 +375,11 @@ def _sweep_point(stats: dict, metric: str, points: int | None = None):
         return share, 0.0, f"runs reaching it [%]\n({metric.replace('_', ' ')})"
     if not stats["n"]:
         return np.nan, 0.0, metric
-    error = stats["std"] / math.sqrt(stats["n"]) if stats["n"] > 1 else 0.0
     unit = metric_unit(metric)
+    if metric in SIGNED and "mean_abs" in stats:  # signed errors cancel in a pooled mean
+        error = stats["std_abs"] / math.sqrt(stats["n"]) if stats["n"] > 1 else 0.0
+        return stats["mean_abs"], error, f"mean |{metric}| [{unit}]"
+    error = stats["std"] / math.sqrt(stats["n"]) if stats["n"] > 1 else 0.0
     return stats["mean"], error, f"{metric} [{unit}]" if unit else metric
 
 

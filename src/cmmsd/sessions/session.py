@@ -92,6 +92,11 @@ class SessionSettings:
             and reports each in the history) or "idim" (the EMPS authors' IDIM-LS
             preparation with ``decimation``, nothing left out). A session saved before
             this setting existed keeps "idim".
+        drive: the drive the new controller's stability is checked on: "realistic"
+            (the default: one sample of computation delay and a 1500 Hz current loop,
+            :meth:`cmmsd.model.Actuator.realistic`, as the cascades of ``cmmsd
+            reproduce`` assume) or "ideal" (eq. (1) alone). A session saved before this
+            setting existed keeps "ideal", how it was checked.
         change_budget: how far, relative, any mass may move from the session's anchor
             (its first trusted estimate, or the last change the user accepted) before a
             new controller needs ``accept_change``; a slow drift, a creeping sensor gain,
@@ -116,6 +121,7 @@ class SessionSettings:
     curvature_std: float = 150.0
     estimator: str = "robust"
     change_budget: float = 0.25
+    drive: str = "realistic"
     schema_document: dict | None = None  # the schema file's content, copied at creation
 
     def __post_init__(self) -> None:
@@ -124,6 +130,8 @@ class SessionSettings:
                 raise SessionError(f"settings.{name}", getattr(self, name), "must be text")
         if not isinstance(self.friction, bool):
             raise SessionError("settings.friction", self.friction, "must be true or false")
+        if self.drive not in DRIVES:
+            raise SessionError("settings.drive", self.drive, f"must be one of {sorted(DRIVES)}")
         if isinstance(self.decimation, bool) or not isinstance(self.decimation, int) \
                 or self.decimation < 1:
             raise SessionError("settings.decimation", self.decimation, "must be an integer >= 1")
@@ -200,7 +208,7 @@ class SessionSettings:
                 "map_grid": [list(g) for g in self.map_grid],
                 "own_coordinate": self.own_coordinate, "curvature_std": self.curvature_std,
                 "estimator": self.estimator, "change_budget": self.change_budget,
-                "schema_document": self.schema_document}
+                "drive": self.drive, "schema_document": self.schema_document}
 
     @classmethod
     def from_dict(cls, data: dict) -> "SessionSettings":
@@ -208,6 +216,7 @@ class SessionSettings:
             raise SessionError("settings", type(data).__name__, "must be an object")
         data = dict(data)
         data.setdefault("estimator", "idim")  # how a session saved before the setting learned
+        data.setdefault("drive", "ideal")  # and how it checked stability
         for key in ("prior_masses", "stiffnesses", "dampings", "map_coordinates", "map_grid"):
             if key in data and not isinstance(data[key], (list, tuple)):
                 raise SessionError(f"settings.{key}", data[key], "must be a list")
@@ -292,7 +301,16 @@ class SessionSettings:
 # the estimator's state means (its parameters and their prior); changing them needs a new
 # session (``cmmsd session reset``).
 RECONFIGURABLE = frozenset({"log_schema", "schema_document", "bandwidth", "a_max",
-                            "stiffnesses", "dampings", "change_budget"})
+                            "stiffnesses", "dampings", "change_budget", "drive"})
+DRIVES = {"realistic": "one sample of computation delay and a 1500 Hz current loop",
+          "ideal": "eq. (1) alone: no delay, no current loop"}
+
+
+def drive_actuator(name: str):
+    """The drive a session checks stability on (``SessionSettings.drive``)."""
+    from ..model import Actuator
+
+    return Actuator.realistic() if name == "realistic" else Actuator()
 
 
 def read_schema_document(path: str | os.PathLike[str]) -> dict:
@@ -1056,7 +1074,8 @@ def _controller(session: Session, accept_change: bool = False) -> dict:
     commissioned = _commissioned(anchor)
     if n == 1 or (settings.stiffnesses and settings.dampings):
         guard = StabilityGuard(settings.stiffnesses, settings.dampings, settings.bandwidth,
-                               session.history[-1]["period"])
+                               session.history[-1]["period"],
+                               actuator=drive_actuator(settings.drive))
         accepted = None if session.applied is None else session.applied.get("masses")
         # the anchor (unless this is the change accepted away from it), and always the
         # machine as commissioned: a chain of accepted changes cannot walk away from it
@@ -1085,6 +1104,7 @@ def _controller(session: Session, accept_change: bool = False) -> dict:
             checked.append(f"total change from the anchor {change:.1%}, within the budget "
                            f"of {settings.change_budget:.0%}")
         candidate["stability"] = "checked: " + "; ".join(checked)
+        candidate["drive"] = f"{settings.drive} ({DRIVES[settings.drive]})"
     elif change is not None:
         candidate["stability"] += (f"; total change from the anchor {change:.1%}, within the "
                                    f"budget of {settings.change_budget:.0%}")

@@ -33,6 +33,12 @@ def columns_of(table) -> dict[str, np.ndarray]:
     return out
 
 
+# signed errors: their mean over points on both sides cancels (-10 %, 0, +10 % average
+# to 0), so the figure and the console show the mean of their magnitude; the signed mean
+# stays in the summary beside it
+SIGNED = frozenset({"mass_error", "jerk_error"})
+
+
 # metrics that are NaN when a run never got there (not a failure): their mean over the
 # runs that got there flatters whatever often does not; figures show the share reached
 CENSORED = frozenset({"iterations_to_2pct"})
@@ -46,9 +52,12 @@ def _stats(values: np.ndarray) -> dict:
     if finite.size == 0:
         return {"n": 0, "missing": missing, "mean": None, "std": None, "min": None,
                 "max": None}
+    magnitude = np.abs(finite)
     return {"n": int(finite.size), "missing": missing, "mean": float(finite.mean()),
             "std": float(finite.std(ddof=1)) if finite.size > 1 else 0.0,
-            "min": float(finite.min()), "max": float(finite.max())}
+            "min": float(finite.min()), "max": float(finite.max()),
+            "mean_abs": float(magnitude.mean()),
+            "std_abs": float(magnitude.std(ddof=1)) if finite.size > 1 else 0.0}
 
 
 def summarize(columns: dict[str, np.ndarray], axes: list[str], metrics: list[str],
@@ -65,9 +74,15 @@ def summarize(columns: dict[str, np.ndarray], axes: list[str], metrics: list[str
     failures = [{"point": int(p), "status": str(s), "error": str(e)}
                 for p, s, e, good in zip(columns["point"], status, columns["error"], ok)
                 if not good]
+    reasons: dict[str, int] = {}
+    for f in failures:  # why points failed, the commonest first (the console names them)
+        reason = f["error"].split(":")[0][:120] or f["status"]
+        reasons[reason] = reasons.get(reason, 0) + 1
     out = {"points": int(status.size), "ok": int(ok.sum()),
            "errors": int((status == "error").sum()), "timeouts": int((status == "timeout").sum()),
-           "failures": failures[:50], "metrics": list(metrics), "axes": {}, "pairs": None}
+           "failures": failures[:50], "failure_reasons": dict(sorted(
+               reasons.items(), key=lambda kv: -kv[1])[:10]),
+           "metrics": list(metrics), "axes": {}, "pairs": None}
     for axis in axes:
         rows = []
         for value in _ordered(columns[axis]):
