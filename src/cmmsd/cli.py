@@ -359,6 +359,8 @@ def _loop(args: argparse.Namespace) -> int:
         for path in figures.values():
             out.file(path.name)
         summary["figures"] = {k: str(v) for k, v in figures.items()}
+        summary["state_space"] = str(_write_loop_mat(study, out.file("loops.mat"),
+                                                     args.viscous))
         write_text(out.file("loop.json"), json_text(summary))
         write_text(out.file("report.md"), _loop_report(summary))
     if args.json:
@@ -396,6 +398,33 @@ def _loop(args: argparse.Namespace) -> int:
     for path in [*figures.values(), out.path / "loop.json", out.path / "report.md"]:
         console.print(f"wrote {path}", markup=False)
     return 0
+
+
+def _write_loop_mat(study, target, viscous: float):
+    """Every loop's sampled system and the plant with its drive as MATLAB variables
+    (``<controller>_<loop>_A``, ``_B``, ``_C``, ``_D``, ``_Ts``; ``plant_*``: input the
+    force command, outputs the encoder and the accelerometers), for
+    ``ss(A, B, C, D, Ts)`` in MATLAB or Simulink; written atomically."""
+    import numpy as np
+    import scipy.io
+
+    from .control.loops import plant_with_drive
+    from .io.atomic import atomic_path
+
+    variables = {}
+
+    def put(name, system):
+        for part in ("a", "b", "c", "d"):
+            variables[f"{name}_{part.upper()}"] = np.asarray(getattr(system, part))
+        variables[f"{name}_Ts"] = np.array([[system.period]])
+
+    put("plant", plant_with_drive(study.chain, study.period, study.actuator, viscous))
+    for curve in study.curves:
+        put(f"{curve.controller}_{curve.loop}".replace("-", "_"), curve.system)
+    with atomic_path(target) as temporary:
+        scipy.io.savemat(temporary, variables, appendmat=False, do_compression=True,
+                         oned_as="column")
+    return target
 
 
 def _fmt(value, spec: str) -> str:

@@ -81,6 +81,19 @@ def test_the_command_writes_margins_equal_to_python_control_s(written):
     assert "**af is UNSTABLE**" in (out / "report.md").read_text()
     for figure in ("bode.png", "nyquist.png", "step.png"):
         assert (out / figure).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the loops as MATLAB state space: python-control's ss of the written matrices has
+    # the frequency response of python-control's own loop
+    import scipy.io
+
+    mat = scipy.io.loadmat(out / "loops.mat")
+    for name, entry in summary["controllers"].items():
+        key = f"{name}_force".replace("-", "_")
+        system = control.ss(mat[f"{key}_A"], mat[f"{key}_B"], mat[f"{key}_C"], mat[f"{key}_D"],
+                            float(mat[f"{key}_Ts"][0, 0]))
+        oracle = control_loop(chain, controller_of(entry), PERIOD, Actuator.realistic())
+        z = np.exp(1j * np.geomspace(1.0, 3000.0, 50) * PERIOD)
+        np.testing.assert_allclose(system(z).ravel(), np.asarray(oracle(z)).ravel(), rtol=1e-8)
+    assert mat["plant_A"].shape[0] == mat["plant_A"].shape[1] and "plant_Ts" in mat
 
 
 def test_the_step_figures_are_python_control_s_step_info(tmp_path):
