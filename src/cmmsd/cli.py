@@ -481,6 +481,69 @@ def _loop_report(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _schema_show(args: argparse.Namespace) -> int:
+    """Print a built-in log schema, or the schema of cmmsd's own CSV logs, as JSON."""
+    import json
+
+    from .io.bounded import read_text
+    from .io.export_files import log_schema_document
+    from .io.logs import LogFormatError
+
+    if args.name == "cmmsd-csv":
+        document = log_schema_document(args.masses, args.period)
+    else:
+        path = Path(__file__).parent / "io" / "schemas" / f"{args.name}.json"
+        if not path.is_file():
+            available = sorted(p.stem for p in path.parent.glob("*.json")) + ["cmmsd-csv"]
+            raise LogFormatError("schema", args.name, f"is not a built-in schema {available}")
+        document = json.loads(read_text(path, "schema"))
+    print(json.dumps(document, indent=2))
+    return 0
+
+
+def _schema_check(args: argparse.Namespace) -> int:
+    """Check a schema (a file or a built-in name) and, given logs, read each with it."""
+    import numpy as np
+
+    from .io.logs import LogSchema, builtin_schema, read_log
+
+    schema = (LogSchema.from_file(args.schema) if Path(args.schema).suffix == ".json"
+              else builtin_schema(args.schema))
+    report = {"schema": args.schema, "signals": {
+        k: {"column": v.name, "scale": v.scale, "scale_by": v.scale_by}
+        for k, v in schema.signals.items()},
+        "period_s": schema.period, "time": schema.time, "logs": []}
+    units = {"encoder": "m", "force": "N", "reference": "m"}
+    for log in args.logs:
+        trial = read_log(log, schema)
+        signals = {"encoder": trial.encoder, "force": trial.force_measured,
+                   "reference": trial.reference_position,
+                   **{f"accelerometer_{i + 2}": trial.accelerometers[:, i]
+                      for i in range(trial.accelerometers.shape[1])}}
+        report["logs"].append({
+            "log": str(log), "samples": int(trial.encoder.size), "period_s": trial.period,
+            "duration_s": trial.encoder.size * trial.period,
+            "signals": {k: {"min": float(np.min(v)), "max": float(np.max(v)),
+                            "unit": units.get(k, "m/s^2")}
+                        for k, v in signals.items() if v is not None and np.size(v)}})
+    if args.json:
+        _print_json(report)
+        return 0
+    console, _ = _consoles(args)
+    console.print(_label(f"schema {args.schema}: valid; " + ", ".join(
+        f"{k} <- {v['column']}" + (f" x {v['scale']:g}" if v["scale"] != 1 else "")
+        + (f" x {v['scale_by']}" if v["scale_by"] else "")
+        for k, v in report["signals"].items())
+        + (f"; period {schema.period:g} s" if schema.period else "")
+        + (f"; time column {schema.time}" if schema.time else "")))
+    for entry in report["logs"]:
+        console.print(_label(f"{entry['log']}: {entry['samples']} samples every "
+                             f"{entry['period_s']:g} s ({entry['duration_s']:.3g} s): " + "; ".join(
+                                 f"{k} {v['min']:.4g} .. {v['max']:.4g} {v['unit']}"
+                                 for k, v in entry["signals"].items())))
+    return 0
+
+
 def _resonance(args: argparse.Namespace) -> int:
     from rich.table import Table
 
@@ -1482,6 +1545,9 @@ EXAMPLES = {
     "sweep": ["cmmsd scenario show robustness > robustness.toml",
               "cmmsd sweep robustness.toml --workers 2",
               "cmmsd sweep robustness.toml --scheduler tcp://10.0.0.5:8786"],
+    "schema": ["cmmsd schema show cmmsd-csv > my-schema.json",
+               "cmmsd schema show emps",
+               "cmmsd schema check my-schema.json trace.csv"],
     "loop": ["cmmsd loop --masses 200 40 --stiffness 95000 --bandwidth-hz 10",
              "cmmsd loop --masses 200 40 --stiffness 95000 --damping 80 --drive ideal --json",
              "cmmsd loop --session axis2 --out axis2-loops"],
@@ -1640,6 +1706,28 @@ def build_parser() -> argparse.ArgumentParser:
                         help="vibration tolerance of the EI shapers (default 0.05)")
     _output_options(shaper, "shapers", "folder of the sensitivity plots")
     shaper.set_defaults(handler=_shaper)
+    schema = _command(commands, "schema", "print or check a log schema (how cmmsd reads "
+                      "your machine's logs)",
+                      "Print a built-in log schema (emps; cmmsd-csv: the schema of cmmsd's "
+                      "own CSV logs) as JSON to start your own from, or check a schema file "
+                      "and read logs with it: each log's samples, period and the range of "
+                      "every signal in SI units. See docs/log-schema.md.")
+    schema_commands = schema.add_subparsers(dest="action", required=True, metavar="ACTION")
+    show = schema_commands.add_parser("show", help="print a built-in schema as JSON",
+                                      description="print a built-in schema as JSON")
+    show.add_argument("name", nargs="?", default="cmmsd-csv",
+                      help="emps or cmmsd-csv (default)")
+    show.add_argument("--masses", type=_integer_at_least(1), default=2,
+                      help="masses of the chain, for cmmsd-csv's accelerometers (default 2)")
+    show.add_argument("--period", type=float, default=1e-3,
+                      help="sampling period [s] for cmmsd-csv (default 0.001)")
+    show.set_defaults(handler=_schema_show)
+    check = schema_commands.add_parser("check", help="check a schema and read logs with it",
+                                       description="check a schema and read logs with it")
+    check.add_argument("schema", help="a schema file (.json) or a built-in name")
+    check.add_argument("logs", nargs="*", help="logs to read with it (.csv, .mat, .h5)")
+    _json_option(check)
+    check.set_defaults(handler=_schema_check)
     loop = _command(commands, "loop", "the loops of an axis: margins at every loop, Bode, "
                     "Nyquist and step figures",
                     "Analyse one axis's loops from options or a session: its modes, "
