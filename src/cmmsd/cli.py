@@ -28,8 +28,12 @@ def _consoles(args: argparse.Namespace):
 
 
 def _print_json(data: dict) -> None:
-    from .io.results import json_text
+    """``data`` as JSON on stdout, with ``software`` (the versions that computed it, as
+    every results file has) unless it carries them already."""
+    from .io.results import json_text, software_versions
 
+    if isinstance(data, dict) and "software" not in data:
+        data = {**data, "software": software_versions()}
     sys.stdout.write(json_text(data))
     sys.stdout.flush()
 

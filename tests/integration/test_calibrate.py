@@ -90,6 +90,7 @@ def _machine_rule(candidates, tolerance):
     return min(feasible, key=lambda c: (c["reference_move_time_s"], c["smoothing_m"]))
 
 
+@pytest.mark.slow  # 14 s: an independent time-domain simulation of the printer
 def test_a_printer_like_axis_gets_a_shaper_that_an_independent_simulation_confirms(
         printer_files, tmp_path):
     out = tmp_path / "cal"

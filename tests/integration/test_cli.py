@@ -245,9 +245,14 @@ def test_the_timing_claims_are_shown_with_the_tuning_varied(reproduction):
     report = (out / "report.md").read_text()
     assert "## The timing claims with the baselines' tuning varied" in report
     for row in study:
-        assert f"| {1e6 * row['period_s']:g} | {row['position_gain_per_s']:g} | " \
-               f"{1e3 * row['velocity_filter_s']:g} | " \
+        assert f"| {1e6 * row['period_s']:g} | {1e6 * row['af_period_s']:g} | " \
+               f"{row['position_gain_per_s']:g} | {1e3 * row['velocity_filter_s']:g} | " \
                f"{row['integral_ratio']:g} | {row['velocity_gain_n_s_per_m']:.4g} |" in report
+    # one rule for every contender: where the cascade's loop rate changes, AF's does too
+    # (issue 25, item 3)
+    for row in study:
+        assert row["af_period_s"] == (row["period_s"] if row["varied"] in
+                                      ("period", "fast drive") else 1e-3)
     for claim in ("The rise-time claim: ", "The 2 mm cycle claim: "):
         line = next(x for x in report.splitlines() if x.startswith(claim))
         assert "holds at" in line or "turns on the tuning" in line

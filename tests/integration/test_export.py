@@ -332,7 +332,8 @@ def test_a_shaped_move_from_calibrate_runs_in_the_loop_as_simulated(tmp_path, sh
         read_shaping(tmp_path / "bad.toml")
 
 
-@pytest.mark.parametrize("which", ["paper", "three", "rigid"])
+@pytest.mark.parametrize("which", [pytest.param("paper", marks=pytest.mark.slow), "three",
+                                   "rigid"])
 def test_the_twincat_pou_files_hold_the_st_blocks_and_parse(tmp_path, paper_spec, which):
     """Beside the .st: one TwinCAT 3 .TcPOU per function block (its declaration and
     implementation), which blark reads as TwinCAT's own files; together they are the

@@ -99,6 +99,7 @@ def test_failing_and_timed_out_points_are_recorded_and_the_rest_complete(tmp_pat
     assert statuses == ["timeout"] * 8 and outcome.failed == 8
 
 
+@pytest.mark.slow  # a sweep killed and resumed twice: 10 s
 def test_a_killed_sweep_resumes_without_recomputing_or_duplicating(tmp_path):
     data = small_sweep(points_per_task=1)
     data["sweep"]["replicates"] = 6  # 24 points, one per task

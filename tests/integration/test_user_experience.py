@@ -401,8 +401,8 @@ def test_simulate_json_is_the_results_file(tmp_path):
     assert shown.returncode == 0, shown.stderr
     printed = json.loads(shown.stdout)
     written = json.loads((out / "results.json").read_text())
-    written.pop("software")
-    assert printed == written
+    assert printed == written  # the software versions included, as in the file
+    assert printed["software"]["cmmsd"]
 
 
 def test_the_license_file_matches_the_metadata():

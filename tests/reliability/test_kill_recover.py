@@ -9,6 +9,7 @@ import subprocess
 import time
 
 import numpy as np
+import pytest
 
 from cmmsd.sessions import open_session
 
@@ -16,6 +17,7 @@ from ..integration.test_cli import cmmsd_command
 from ..integration.test_sessions import section_v_log, two_mass_schema
 
 
+@pytest.mark.slow  # 20 s of kills at random moments: in make test-slow
 def test_kills_at_random_moments_lose_nothing_and_leave_nothing(tmp_path):
     schema = two_mass_schema(tmp_path, unit_checks=False)
     logs = [str(section_v_log(tmp_path, f"log{i}.csv", i)) for i in range(6)]

@@ -397,15 +397,21 @@ class Reproduction:
                  "velocity_filter_s": rule.velocity_filter,
                  "period_s": period,
                  "velocity_gain_n_s_per_m": k_v,
+                 # AF at the same loop rate where the variant changes it (else AF's
+                 # default runs): one rule for every contender (issue 25, item 3)
+                 "af_period_s": period if "af" in runs else self.scenario.period,
                  "baselines": {
                      name: {"rise_time_gain_pct": _gain(bang.rise_time,
-                                                        self.af_tuned_servo.rise_time),
+                                                        runs.get("af", (self.af_tuned_servo,))[0]
+                                                        .rise_time),
                             "cycle_time_gain_pct": _gain(jerk.cycle_time,
-                                                         self.af_tuned.cycle_time),
+                                                         (runs["af"][1] if "af" in runs
+                                                          else self.af_tuned).cycle_time),
                             "cycle_time_0p2mm_gain_pct": _gain(
                                 jerk.settling["load_0p2mm"]["from_start"],
-                                self.af_tuned.settling["load_0p2mm"]["from_start"])}
-                     for name, (bang, jerk) in runs.items()}}
+                                (runs["af"][1] if "af" in runs else self.af_tuned)
+                                .settling["load_0p2mm"]["from_start"])}
+                     for name, (bang, jerk) in runs.items() if name != "af"}}
                 for choice, value, rule, period, k_v, runs in self.tuning_study],
             "misestimated_masses": None if not self.misestimate else {
                 "factor": MISESTIMATE,
@@ -717,6 +723,14 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
             label = f"{name}_{choice}_{value:g}"
             runs[name] = (measure(f"{label}_bang_bang", *trial_at(controller, math.inf, period)),
                           measure(f"{label}_jerk", *trial_at(controller, s.true_jerk, period)))
+        if period != s.period:  # one rule for every contender: AF at the same loop rate
+            servo_record, jerk_record = servo[s.tuned_iteration], combined[s.tuned_iteration]
+            label = f"af_{choice}_{value:g}"
+            runs["af"] = (
+                measure(f"{label}_bang_bang", *trial_at(AccelerationFeedback.from_bandwidth(
+                    servo_record.masses, s.bandwidth), math.inf, period)),
+                measure(f"{label}_jerk", *trial_at(AccelerationFeedback.from_bandwidth(
+                    jerk_record.masses, s.bandwidth), jerk_record.jerk, period)))
         tuning_study.append((choice, value, rule, period, tuned_k.controller.velocity_gain,
                              runs))
     step("masses 15 % under the truth")

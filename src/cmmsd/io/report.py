@@ -105,14 +105,16 @@ def _tuning_section(s: dict) -> list[str]:
              "integral ratio, and retunes K_v; other choices meet the same rule. Each row "
              "varies one choice, retunes K_v by the rule and runs the baselines again (new "
              "noise; the first row is the scenario's rule), against the same tuned AF. "
-             "The last rows close the cascade's loops at a drive's rate (250 and 125 us; "
-             "drives close the speed loop at 62.5-250 us) while AF stays at the paper's "
-             "1 ms. Cells: AF's gain in rise time / 2 mm cycle / 0.2 mm cycle; the claims need "
+             "The last rows close the loops at a drive's rate (250 and 125 us; drives close "
+             "the speed loop at 62.5-250 us), the cascade's and AF's alike: one rule for "
+             "every contender, AF with its tuned masses (and learned jerk) at that rate "
+             "(the AF column says at which). Cells: AF's gain in rise time / 2 mm cycle / "
+             "0.2 mm cycle; the claims need "
              f">= {t['rise_time_gain_pct']:g} % / > {t['cycle_time_gain_pct']:g} % / > "
              f"{t['cycle_time_gain_pct']:g} %.", "",
-             "| choice varied | loop period [us] | k_p [1/s] | velocity filter [ms] | T_i "
-             "ratio | K_v [N s/m] | " + " | ".join(names) + " |",
-             "|---|---|---|---|---|---|" + "---|" * len(names)]
+             "| choice varied | loop period [us] | AF's period [us] | k_p [1/s] | velocity "
+             "filter [ms] | T_i ratio | K_v [N s/m] | " + " | ".join(names) + " |",
+             "|---|---|---|---|---|---|---|" + "---|" * len(names)]
     for row in study:
         cells = []
         for n in names:
@@ -122,10 +124,12 @@ def _tuning_section(s: dict) -> list[str]:
                                                           "cycle_time_0p2mm_gain_pct")))
         choice = {"default": "none (the scenario's rule)", "position_gain": "k_p",
                   "velocity_filter": "velocity filter", "integral_ratio": "T_i ratio",
-                  "period": "the cascade's loop period",
+                  "period": "the loop period (AF and cascade)",
                   "fast drive": "loop period and velocity filter"}.get(row["varied"],
                                                                        row["varied"])
-        lines.append(f"| {choice} | {1e6 * row['period_s']:g} | {row['position_gain_per_s']:g} | "
+        af_period = row.get("af_period_s") or s.get("period_s") or row["period_s"]
+        lines.append(f"| {choice} | {1e6 * row['period_s']:g} | {1e6 * af_period:g} | "
+                     f"{row['position_gain_per_s']:g} | "
                      f"{1e3 * row['velocity_filter_s']:g} | {row['integral_ratio']:g} | "
                      f"{row['velocity_gain_n_s_per_m']:.4g} | " + " | ".join(cells) + " |")
     def verdicts(key: str, threshold: float, strict: bool) -> str:
