@@ -4,7 +4,7 @@ One default ``LearningRun`` point (the robustness sweep's), timed whole. Timed w
 it, in the same run: the compiled kernel of its trials (``kernels.run_trial``), the
 ``simulate()`` calls around them, and the stability check
 (``StabilityGuard.refusal``). Prints each share and the ratio of the point to its
-trials' kernel time. The target is at most 2x.
+trials' kernel time. The target is at most 3x (issue 24, item 7; it was 2x).
 
 Run: python bench/learning_point.py [REPEATS]
 """
@@ -66,7 +66,7 @@ def main() -> int:
           f"{shares['simulate'] * 1e3:.2f} ms, the stability check {shares['guard'] * 1e3:.2f}"
           f" ms, the rest (the learner's updates, planning) "
           f"{(total - shares['simulate'] - shares['guard']) * 1e3:.2f} ms")
-    print(f"ratio point / trials' kernel: {total / shares['kernel']:.1f}x (target <= 2x); "
+    print(f"ratio point / trials' kernel: {total / shares['kernel']:.1f}x (target <= 3x, issue 24); "
           f"point / simulate() calls: {total / shares['simulate']:.1f}x")
     return 0
 

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from cmmsd import AccelerationFeedback, Chain, LearningError, plan_move, simulate
 from cmmsd.learning import (ModalMassEstimator, regression_signals, run_jerk_tuning,
@@ -101,3 +102,18 @@ def test_pooled_learner_recovers_the_simulated_friction():
     assert parameters["coulomb"] == pytest.approx(15.0, rel=0.1)
     assert abs(parameters["offset"]) < 1.0
     np.testing.assert_allclose(records[-1].learned_masses, CHAIN.masses, rtol=0.01)
+
+
+@given(st.integers(2, 8).flatmap(lambda n: st.tuples(
+    st.lists(st.floats(0.5, 500.0), min_size=n, max_size=n),
+    st.lists(st.floats(1e3, 1e7), min_size=n - 1, max_size=n - 1))))
+@settings(max_examples=60, deadline=None, derandomize=True)
+def test_the_first_mode_of_the_jerk_rule_is_the_chain_s(chain_values):
+    """jerk_from_masses's tridiagonal first mode equals Chain.natural_frequencies()[1]
+    (scipy's generalised eigh of the full matrices), to 1e-9 relative."""
+    from cmmsd.learning.jerk_tuning import first_mode
+
+    masses, stiffnesses = (tuple(v) for v in chain_values)
+    chain = Chain(masses, stiffnesses, (0.0,) * len(stiffnesses))
+    assert first_mode(masses, stiffnesses) == pytest.approx(chain.natural_frequencies()[1],
+                                                            rel=1e-9)

@@ -19,9 +19,8 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from ..errors import LearningError, ParameterError
+from ..errors import LearningError
 from ..validation import float_tuple, positive
-from ..model import Chain
 from ..sim import Trial
 from ..trajectory import Move, jerk_for_mode
 from .kalman import ModalMassEstimator
@@ -67,14 +66,28 @@ def jerk_from_masses(masses: tuple[float, ...] | np.ndarray, stiffnesses: tuple[
     stiffnesses = float_tuple("stiffnesses", stiffnesses, LearningError,
                               length=len(masses) - 1)
     positive("a_max", a_max, LearningError)
-    try:
-        chain = Chain(masses, stiffnesses, (0.0,) * len(stiffnesses))
-    except ParameterError as error:
-        raise LearningError(error.name, error.value, error.allowed) from None
-    flexible = chain.natural_frequencies()[1:]
-    if flexible.size == 0:
-        raise LearningError("masses", masses, "need at least two masses to have a mode")
-    return jerk_for_mode(a_max, float(flexible[0]))
+    for name, values in (("masses", masses), ("stiffnesses", stiffnesses)):
+        bad = next((i for i, v in enumerate(values) if not (math.isfinite(v) and v > 0)), None)
+        if bad is not None:
+            raise LearningError(f"{name}[{bad}]", values[bad], "must be a finite number > 0")
+    return jerk_for_mode(a_max, first_mode(masses, stiffnesses))
+
+
+def first_mode(masses: tuple[float, ...], stiffnesses: tuple[float, ...]) -> float:
+    """The chain's first flexible natural frequency [rad/s]: the second eigenvalue of the
+    mass-scaled stiffness ``M^-1/2 K M^-1/2``, which is tridiagonal for a chain (scipy's
+    tridiagonal solver; the same as :meth:`Chain.natural_frequencies`, tested, without
+    building a Chain and a dense generalised eigenproblem on every learning step)."""
+    import scipy.linalg
+
+    m = np.asarray(masses, dtype=float)
+    k = np.asarray(stiffnesses, dtype=float)
+    if m.size == 2:  # the paper's two-mass formula
+        return math.sqrt(k[0] * (1.0 / m[0] + 1.0 / m[1]))
+    diagonal = (np.concatenate(([0.0], k)) + np.concatenate((k, [0.0]))) / m
+    off = -k / np.sqrt(m[:-1] * m[1:])
+    w2 = scipy.linalg.eigvalsh_tridiagonal(diagonal, off, select="i", select_range=(1, 1))
+    return math.sqrt(max(float(w2[0]), 0.0))
 
 
 @checked(LearningError)
