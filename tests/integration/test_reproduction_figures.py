@@ -59,3 +59,21 @@ def test_fig8_axes_carry_units_and_its_band_shows(result):
     assert "[mm]" in ax.get_ylabel() and "[s]" in ax.get_xlabel()
     assert ax.get_ylim()[1] <= 20 * 2.0  # the 2 mm band, not the approach, sets the scale
     plt.close(fig)
+
+
+def test_fig7_has_a_panel_per_baseline_with_the_statement_s_verdict(result):
+    """Issue 25, item 6: Fig. 7 draws every baseline, each panel titled with the 2 mm
+    entries it shows and whether the paper's statement holds for it, as the claims row."""
+    from cmmsd.plotting.figures import plot_cascade_load_per_baseline
+
+    fig, axes = plt.subplots(1, len(result.baselines))
+    plot_cascade_load_per_baseline(result.baselines, axes)
+    for ax, (name, (_, bang, jerk)) in zip(axes, result.baselines.items()):
+        title = ax.get_title()
+        bang_t = bang.settling["load_2mm"]["from_start"]
+        jerk_t = jerk.settling["load_2mm"]["from_start"]
+        assert title.startswith(f"{name}: load within 2 mm at {bang_t:.3f} s -> {jerk_t:.3f} s")
+        assert ("holds" in title) == (jerk_t < bang_t)
+        low, high = ax.get_ylim()
+        assert low <= -2.0 and high >= 2.0  # the band is inside the frame
+    plt.close(fig)

@@ -123,6 +123,22 @@ def plot_cascade_load(bang_bang: Run, jerk: Run, ax=None):
     return ax
 
 
+def plot_cascade_load_per_baseline(baselines: dict, axes) -> None:
+    """Fig. 7 for every baseline, one panel each (the paper's statement, the jerk-limited
+    cascade settling sooner than the bang-bang one, is a row per baseline): the load
+    under the bang-bang move and under eq. (6)'s jerk, with the 2 mm band, and in the
+    title each move's entry into the band from the move's start."""
+    for ax, (name, (_, bang, jerk)) in zip(axes, baselines.items()):
+        _plot_positions([(bang, f"{name}, bang-bang", ":"),
+                         (jerk, f"{name}, {_jerk_label(jerk.move.j_max)}", "-")],
+                        -1, CYCLE_TOLERANCE, ax)
+        times = [r.settling["load_2mm"]["from_start"] for r in (bang, jerk)]
+        shown = " -> ".join("never" if not math.isfinite(t) else f"{t:.3f} s" for t in times)
+        sooner = math.isfinite(times[1]) and times[1] < times[0]
+        ax.set_title(f"{name}: load within 2 mm at {shown}\n(Fig. 7's statement "
+                     f"{'holds' if sooner else 'fails'})", fontsize=9)
+
+
 def plot_jerk_and_servo(initial: Run, tuned: Run, ax=None):
     """Fig. 8: load position under AF, initial guess against learned jerk and servo."""
     ax = _axes(ax)
@@ -157,8 +173,15 @@ def save_reproduction_figures(result: Reproduction, folder: str | os.PathLike[st
     plot_motor_position(result.cascade_bang_bang, result.af_initial, result.af_tuned_servo,
                         s.tuned_iteration, ax)
     written.append(_save(fig, folder / "fig6_motor_position.png"))
-    fig, ax = plt.subplots(figsize=(7, 4))
-    plot_cascade_load(result.cascade_bang_bang, result.cascade_jerk, ax)
+    if result.baselines:  # every baseline, one panel each (issue 25, item 6)
+        fig, axes = plt.subplots(1, len(result.baselines), figsize=(5 * len(result.baselines),
+                                                                  4), sharey=True,
+                                 layout="constrained", squeeze=False)
+        plot_cascade_load_per_baseline(result.baselines, axes[0])
+        fig.suptitle("Load position, cascaded loops (Fig. 7), per baseline", fontsize=10)
+    else:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        plot_cascade_load(result.cascade_bang_bang, result.cascade_jerk, ax)
     written.append(_save(fig, folder / "fig7_cascade_load.png"))
     fig, ax = plt.subplots(figsize=(7, 4))
     plot_jerk_and_servo(result.af_initial_jerk, result.af_tuned, ax)
