@@ -841,6 +841,11 @@ def _given_settings(args: argparse.Namespace) -> dict:
         value = getattr(args, option)
         if value is None:
             continue
+        if option == "bandwidth_hz" and not (math.isfinite(value) and value > 0):
+            # refused in the unit the user typed, not as the rad/s it is stored in
+            from .sessions import SessionError
+
+            raise SessionError("--bandwidth-hz", value, "must be a finite frequency > 0 Hz")
         given[setting] = {"no_friction": lambda v: not v,
                           "bandwidth_hz": lambda v: 2 * math.pi * v,
                           "prior_masses": tuple, "stiffness": tuple,

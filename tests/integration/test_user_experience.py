@@ -422,3 +422,14 @@ def test_to_statespace_without_python_control_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "control", None)  # import control -> ImportError
     with pytest.raises(MissingDependencyError, match=r"pip install 'cmmsd\[control\]'"):
         Chain((1.0, 2.0), (100.0,), (0.0,)).to_statespace()
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "nan"])
+def test_a_bad_bandwidth_is_refused_in_hz_as_typed(tmp_path, value):
+    """Issue 26, item 8: the refusal quotes the option and unit the user typed (Hz), not
+    the rad/s the setting is stored in; no session folder is created."""
+    refused = cmmsd("learn", tmp_path / "s", section_v_log(tmp_path, "a.csv", 1),
+                    "--bandwidth-hz", value)
+    assert refused.returncode == 2
+    assert "--bandwidth-hz" in refused.stderr and "> 0 Hz" in refused.stderr
+    assert "rad/s" not in refused.stderr and not (tmp_path / "s").exists()
