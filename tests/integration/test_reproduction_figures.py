@@ -23,14 +23,20 @@ def result():
 
 def test_fig6_shows_the_overshoot_it_exists_to_show(result):
     fig, ax = plt.subplots()
-    plot_motor_position(result.cascade_bang_bang, result.af_initial, result.af_tuned_servo, 3, ax)
+    plot_motor_position(result.cascade_bang_bang, result.af_initial, result.af_tuned_servo, 3, ax,
+                        others={n: bang for n, (_, bang, _) in result.baselines.items()
+                                if n != "pi-vff"})  # as the reproduction draws it
+    assert {"pi-paper baseline", "pi-vff-aff baseline"} <= {
+        line.get_label() for line in ax.get_lines()}
     low, high = ax.get_ylim()
     assert high >= 1e3 * result.af_initial.motor_overshoot > 1.2  # the 1.3 mm of AF initial
     assert low <= -high + 1e-9
     # scaled to the stop: the 0.2 mm band is at least a twentieth of the frame (the
     # approach once set it to about +-270 mm, issue 25, item 9)
     assert high <= 20 * 0.2
-    for line in ax.get_lines():  # everything after the move's end is inside the frame
+    # everything after the move's end is inside the frame, but for the other baselines,
+    # whose slower approach may enter it from below (they do not set the frame)
+    for line in (x for x in ax.get_lines() if not x.get_label().endswith(" baseline")):
         t, y = line.get_xdata(), line.get_ydata()
         settled = np.asarray(y)[np.asarray(t) >= result.af_initial.move.duration + 0.05]
         assert settled.size == 0 or np.max(np.abs(settled)) < high

@@ -71,10 +71,17 @@ def plot_masses(records: list[IterationRecord], true_masses: tuple[float, ...], 
 
 
 def _plot_positions(runs: list[tuple[Run, str, str]], mass: int, tolerance: float, ax,
-                    window: float = 0.35):
+                    window: float = 0.35, frame_runs: int | None = None):
+    """``frame_runs``: the first that many runs set the frame (default all); the others
+    are drawn into it and may enter it from outside (a slower baseline's approach)."""
     for run, label, style in runs:
         t = run.trial.time
-        ax.plot(t, (run.trial.positions[:, mass] - run.move.target) * 1e3, style, label=label)
+        y = (run.trial.positions[:, mass] - run.move.target) * 1e3
+        if isinstance(style, str):
+            ax.plot(t, y, style, label=label)
+        else:  # a dash pattern
+            ax.plot(t, y, ls=style, lw=1, label=label)
+    runs = runs[:frame_runs] if frame_runs else runs  # those that set the frame
     end = max(run.move.duration for run, _, _ in runs)
     ax.axhspan(-tolerance * 1e3, tolerance * 1e3, color="0.85", zorder=0,
                label=f"$\\pm${tolerance * 1e3:g} mm")
@@ -102,13 +109,17 @@ def run_overshoot(run: Run, mass: int) -> float:
 
 
 def plot_motor_position(conventional: Run, initial: Run, tuned: Run, tuned_iteration: int,
-                        ax=None):
-    """Fig. 6: motor position at the stop: conventional, AF initial, AF tuned."""
+                        ax=None, others: dict | None = None):
+    """Fig. 6: motor position at the stop: conventional, AF initial, AF tuned; with
+    ``others`` (name -> bang-bang Run), every other baseline too (issue 25, item 6)."""
     ax = _axes(ax)
-    _plot_positions([(conventional, "conventional (pi-vff baseline)", ":"),
-                     (initial, "AF, initial parameters", "--"),
-                     (tuned, f"AF tuned after {tuned_iteration} iterations", "-")],
-                    0, RISE_TOLERANCE, ax)
+    runs = [(conventional, "conventional (pi-vff baseline)", ":"),
+            (initial, "AF, initial parameters", "--"),
+            (tuned, f"AF tuned after {tuned_iteration} iterations", "-")]
+    # the other baselines are drawn into the frame the paper's three curves set (a slower
+    # baseline's approach enters it from below, as the approach does)
+    runs += [(run, f"{name} baseline", (0, (3, 1, 1, 1))) for name, run in (others or {}).items()]
+    _plot_positions(runs, 0, RISE_TOLERANCE, ax, frame_runs=3)
     ax.set_title("Motor position (Fig. 6)")
     return ax
 
@@ -171,7 +182,9 @@ def save_reproduction_figures(result: Reproduction, folder: str | os.PathLike[st
     written.append(_save(fig, folder / "fig5_masses.png"))
     fig, ax = plt.subplots(figsize=(7, 4))
     plot_motor_position(result.cascade_bang_bang, result.af_initial, result.af_tuned_servo,
-                        s.tuned_iteration, ax)
+                        s.tuned_iteration, ax,
+                        others={n: bang for n, (_, bang, _) in result.baselines.items()
+                                if n != "pi-vff"})
     written.append(_save(fig, folder / "fig6_motor_position.png"))
     if result.baselines:  # every baseline, one panel each (issue 25, item 6)
         fig, axes = plt.subplots(1, len(result.baselines), figsize=(5 * len(result.baselines),
