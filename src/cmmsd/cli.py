@@ -438,17 +438,9 @@ def _fmt(value, spec: str) -> str:
 
 
 def _gain_text(gains: dict) -> str:
-    if "derivative_gain_n_s_per_m" in gains:
-        return (f"k1 = {gains['derivative_gain_n_s_per_m']:.6g} N s/m, k2 = "
-                f"{gains['proportional_gain_n_per_m']:.6g} N/m (masses "
-                f"{', '.join(f'{m:g}' for m in gains['masses_kg'])} kg)")
-    return (f"k_p = {gains['position_gain_per_s']:g} 1/s, K_v = "
-            f"{gains['velocity_gain_n_s_per_m']:.6g} N s/m, T_i = "
-            f"{1e3 * gains['integral_time_s']:.4g} ms, velocity filter "
-            f"{1e3 * gains['velocity_filter_s']:g} ms"
-            + (", velocity feed-forward" if gains["velocity_feedforward"] else "")
-            + (f", inertia feed-forward {gains['acceleration_feedforward_kg']:g} kg"
-               if gains["acceleration_feedforward_kg"] else ""))
+    from .io.report import gains_text
+
+    return gains_text(gains)
 
 
 def _loop_report(summary: dict) -> str:

@@ -98,7 +98,7 @@ class LoopStudy:
             "controllers": {
                 name: {"description": self.descriptions[name],
                        "stable": self.stable(name),
-                       "gains": _gains(controller),
+                       "gains": controller_gains(controller),
                        "loops": {c.loop: c.margins.summary() for c in self.curves
                                  if c.controller == name},
                        "step": next({"rise_time_s": s.rise_time,
@@ -109,7 +109,8 @@ class LoopStudy:
         }
 
 
-def _gains(controller) -> dict:
+def controller_gains(controller) -> dict:
+    """A controller's gains in SI (the form results.json and loop.json carry)."""
     if isinstance(controller, AccelerationFeedback):
         return {"masses_kg": list(controller.masses),
                 "derivative_gain_n_s_per_m": controller.derivative_gain,

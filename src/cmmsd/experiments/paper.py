@@ -198,16 +198,9 @@ class ControllerFigures:
 
 def _gains(controller: AccelerationFeedback | CascadeController) -> dict:
     """The tuned gains a referee needs to rebuild the loop (issue 25, item 10), SI."""
-    if isinstance(controller, AccelerationFeedback):
-        return {"masses_kg": list(controller.masses),
-                "derivative_gain_n_s_per_m": controller.derivative_gain,
-                "proportional_gain_n_per_m": controller.proportional_gain}
-    return {"position_gain_per_s": controller.position_gain,
-            "velocity_gain_n_s_per_m": controller.velocity_gain,
-            "integral_time_s": controller.integral_time,
-            "velocity_feedforward": controller.velocity_feedforward,
-            "acceleration_feedforward_kg": controller.acceleration_feedforward,
-            "velocity_filter_s": controller.velocity_filter}
+    from ..control.loop_study import controller_gains
+
+    return controller_gains(controller)
 
 
 @dataclass(frozen=True, eq=False)

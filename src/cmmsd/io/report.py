@@ -368,16 +368,6 @@ def _claims_section(s: dict) -> list[str]:
                      f"| {_num(row['gain_margin_db'], 1)} | "
                      f"{'-' if delay is None else f'{1e3 * delay:.1f}'} | "
                      f"{row['modulus_margin']:.3f} | {row['spectral_radius']:.5f} |")
-    def gains_text(g: dict) -> str:
-        if "masses_kg" in g:
-            return (f"masses {', '.join(f'{m:.4g}' for m in g['masses_kg'])} kg, k_1 "
-                    f"{g['derivative_gain_n_s_per_m']:.6g} N s/m, k_2 "
-                    f"{g['proportional_gain_n_per_m']:.6g} N/m")
-        return (f"k_p {g['position_gain_per_s']:.6g} 1/s, K_v {g['velocity_gain_n_s_per_m']:.6g}"
-                f" N s/m, T_i {1e3 * g['integral_time_s']:.4g} ms, velocity filter "
-                f"{1e3 * g['velocity_filter_s']:.4g} ms, velocity feed-forward "
-                f"{'on' if g['velocity_feedforward'] else 'off'}, m_ff "
-                f"{g['acceleration_feedforward_kg']:.4g} kg")
     lines += ["", "Tuned gains: " + "; ".join(f"{n}: {gains_text(row['gains'])}"
                                               for n, row in table if row.get("gains")) + "."]
     rule = s["margin_rule"]
@@ -456,6 +446,20 @@ def _binding_text(m: dict) -> str:
             f"velocity crossover there is {rigid['crossover_hz']:.1f} Hz. AF's margins at the "
             "force command are in the table: the rule is stated for the baselines, and "
             "what AF gets that it would refuse is shown, not tuned away.")
+
+
+def gains_text(g: dict) -> str:
+    """A controller's gains (``cmmsd.experiments.paper`` / ``cmmsd.control.loop_study``
+    form) as an engineer reads them, SI with ms for times."""
+    if "masses_kg" in g:
+        return (f"masses {', '.join(f'{m:.4g}' for m in g['masses_kg'])} kg, k_1 "
+                f"{g['derivative_gain_n_s_per_m']:.6g} N s/m, k_2 "
+                f"{g['proportional_gain_n_per_m']:.6g} N/m")
+    return (f"k_p {g['position_gain_per_s']:.6g} 1/s, K_v {g['velocity_gain_n_s_per_m']:.6g}"
+            f" N s/m, T_i {1e3 * g['integral_time_s']:.4g} ms, velocity filter "
+            f"{1e3 * g['velocity_filter_s']:.4g} ms, velocity feed-forward "
+            f"{'on' if g['velocity_feedforward'] else 'off'}, m_ff "
+            f"{g['acceleration_feedforward_kg']:.4g} kg")
 
 
 def _second_mode_section(m: dict, tuned_iteration: int) -> list[str]:
