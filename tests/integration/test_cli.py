@@ -7,10 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 import pytest
 
 FIGURES = ["fig4_reference.png", "fig5_masses.png", "fig6_motor_position.png",
-           "fig7_cascade_load.png", "fig8_jerk_and_servo.png", "fig9_planners.png"]
+           "fig7_cascade_load.png", "fig8_jerk_and_servo.png", "fig9_planners.png",
+           "fig_stability_region.png"]
 
 
 def cmmsd_command():
@@ -38,7 +41,7 @@ def test_writes_figures_results_and_report(reproduction):
     assert "jerk initial -> learned [m/s^3]" in completed.stdout
     assert "masses at iteration 3 [kg]" in completed.stdout
     written = [p for p in out.iterdir() if p.suffix == ".png"]
-    assert f"and {len(written)} figures" in completed.stdout and len(written) == 6
+    assert f"and {len(written)} figures" in completed.stdout and len(written) == len(FIGURES)
     report = (out / "report.md").read_text()
     for claim in ("about 3 iterations", "Jerk 65 -> 34", "rise time by 20 %",
                   "Cycle time more than 10 %", "0.2 mm overshoot"):
@@ -206,6 +209,11 @@ def test_under_estimated_masses_keep_af_stable_is_a_row(reproduction):
     row = next(line for line in report.splitlines()
                if line.startswith("| Under-estimated masses keep AF stable"))
     assert f"largest {u['largest_spectral_radius']:.5f}" in row
+    # the region is drawn from the whole grid, whose worst point is the row's (item 3)
+    radii = np.asarray(u["spectral_radii"])
+    assert radii.shape == (len(u["m1_ratios"]), len(u["m2_ratios"])) == (20, 25)
+    assert radii.max() == u["largest_spectral_radius"]
+    assert (out / "fig_stability_region.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_the_prior_spread_is_varied_and_its_verdict_stated(reproduction):

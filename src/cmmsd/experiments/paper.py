@@ -542,16 +542,23 @@ def underestimate_check(s: PaperScenario, chain: Chain) -> dict:
     [0.1, 1]) on the true plant and the drive; the largest spectral radius and where."""
     worst, at = -1.0, None
     low, high = 0.1, 1.0
-    for a in np.linspace(low, high, UNDERESTIMATE_GRID[0]):
-        for b in np.linspace(low, high, UNDERESTIMATE_GRID[1]):
+    m1_ratios = np.linspace(low, high, UNDERESTIMATE_GRID[0])
+    m2_ratios = np.linspace(low, high, UNDERESTIMATE_GRID[1])
+    radii = np.empty((m1_ratios.size, m2_ratios.size))
+    for i, a in enumerate(m1_ratios):
+        for j, b in enumerate(m2_ratios):
             ratios = (float(a), float(b)) + (float(b),) * (chain.n_masses - 2)
             radius = trial_radius(s, chain, tuple(r * m for r, m in zip(ratios,
                                                                         chain.masses)))
+            radii[i, j] = radius
             if radius > worst:
                 worst, at = radius, ratios
     return {"ratio_range": [low, high], "grid": list(UNDERESTIMATE_GRID),
             "points": UNDERESTIMATE_GRID[0] * UNDERESTIMATE_GRID[1],
-            "largest_spectral_radius": worst, "at_ratios": list(at), "stable": worst < 1.0}
+            "largest_spectral_radius": worst, "at_ratios": list(at), "stable": worst < 1.0,
+            # the whole grid (rows: m1_hat / m1, columns: m2_hat / m2), for the figure
+            "m1_ratios": m1_ratios.tolist(), "m2_ratios": m2_ratios.tolist(),
+            "spectral_radii": radii.tolist()}
 
 
 def tune_baselines(s: PaperScenario, chain: Chain) -> dict:

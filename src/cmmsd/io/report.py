@@ -63,6 +63,8 @@ FIGURES = (
     ("fig7_cascade_load.png", "Fig. 7: load position, cascade with and without jerk"),
     ("fig8_jerk_and_servo.png", "Fig. 8: load position, AF after jerk and servo learning"),
     ("fig9_planners.png", "Planners against the frequency error of the mode that rings"),
+    ("fig_stability_region.png", "AF's spectral radius over under-estimated masses "
+     "(Section V's statement, on the grid of its row)"),
 )
 
 

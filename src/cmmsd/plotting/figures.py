@@ -199,11 +199,39 @@ def save_reproduction_figures(result: Reproduction, folder: str | os.PathLike[st
     fig, ax = plt.subplots(figsize=(7, 4))
     plot_jerk_and_servo(result.af_initial_jerk, result.af_tuned, ax)
     written.append(_save(fig, folder / "fig8_jerk_and_servo.png"))
+    if result.underestimate is not None and "spectral_radii" in result.underestimate:
+        written.append(save_stability_region_figure(result.underestimate,
+                                                    folder / "fig_stability_region.png"))
     if result.planners is not None:
         fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
         plot_planner_sensitivity(result.planners, result.scenario.a_max, ax)
         written.append(_save(fig, folder / "fig9_planners.png"))
     return written
+
+
+def save_stability_region_figure(check: dict, target) -> Path:
+    """Section V's "under-estimated masses keep AF stable", drawn: the spectral radius of
+    AF placed with m_hat = ratio x m on the true plant and the drive, over the grid of
+    ratios, with the contour where it reaches 1 (none where every point is stable) and
+    the worst point marked."""
+    a = np.asarray(check["m1_ratios"])
+    b = np.asarray(check["m2_ratios"])
+    radii = np.asarray(check["spectral_radii"])
+    fig, ax = plt.subplots(figsize=(6.5, 5), layout="constrained")
+    mesh = ax.pcolormesh(b, a, radii, shading="nearest", cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label="spectral radius of the sampled loop [-]")
+    if radii.min() < 1.0 < radii.max():
+        ax.contour(b, a, radii, levels=[1.0], colors="r", linewidths=1.5)
+    at = check["at_ratios"]
+    ax.plot(at[1], at[0], "r+", ms=12, mew=2,
+            label=f"largest {check['largest_spectral_radius']:.5f}")
+    ax.set_xlabel(r"$\hat m_2 / m_2$ [-]")
+    ax.set_ylabel(r"$\hat m_1 / m_1$ [-]")
+    verdict = "stable everywhere" if check["stable"] else "UNSTABLE inside the red contour"
+    ax.set_title(f"AF with under-estimated masses on the true plant and drive: {verdict}",
+                 fontsize=9)
+    ax.legend(fontsize=8, loc="lower right")
+    return _save(fig, Path(target))
 
 
 def plot_planner_sensitivity(comparison, a_max: float, ax=None):
