@@ -317,3 +317,20 @@ def test_the_three_mass_variant_s_second_mode_binds_the_tuning(reproduction):
     report = (out / "report.md").read_text()
     assert (f"The second mode binds the tuning: the rule gives the baselines K_v = {k_v:,.0f}"
             f" N s/m on this plant against {k_rigid:,.0f} N s/m") in report
+
+
+def test_the_jerk_sweep_is_a_section_with_its_best_jerk_per_band(reproduction):
+    """Issue 25, item 3: settling against the jerk in both bands, for tuned AF and
+    pi-vff-aff; the report's "best" per band is the sweep's minimum in results.json."""
+    out, _ = reproduction
+    sweep = json.loads((out / "results.json").read_text())["jerk_sweep"]
+    assert [r["factor_of_eq6"] for r in sweep] == [0.5, 0.75, 1.0, 1.5, 2.0, None]
+    report = (out / "report.md").read_text()
+    assert "## The jerk swept" in report
+    line = next(x for x in report.splitlines() if x.startswith("Best jerk per band: "))
+    for name in ("af", "pi-vff-aff"):
+        for band, key in (("2 mm", "load_2mm_s"), ("0.2 mm", "load_0p2mm_s")):
+            times = [r[name][key] if r[name][key] is not None else float("inf") for r in sweep]
+            best = sweep[int(np.argmin(times))]
+            label = "bang-bang" if best["factor_of_eq6"] is None else f"x{best['factor_of_eq6']:g}"
+            assert f"{name}, {band}: best {label} ({min(times):.3f} s)" in line

@@ -266,6 +266,7 @@ class Reproduction:
     # every mass of AF, and pi-vff-aff's feed-forward mass, 15 % under the truth (issue
     # 25, item 8): label -> Run
     misestimate: dict = field(default_factory=dict)
+    jerk_sweep: tuple = ()  # (factor of eq. (6)'s jerk or None: bang-bang, jerk, runs)
     planners: "PlannerComparison | None" = None
     shaper_learning: tuple[IterationRecord, ...] = ()
     estimator_study: tuple[dict, ...] = ()
@@ -383,6 +384,12 @@ class Reproduction:
                                 for i, r in enumerate(v) if r >= 1.0],
             "refusals": {k: list(v) for k, v in self.refusals.items()},
             "underestimated_masses_stability": self.underestimate,
+            "jerk_sweep": [
+                {"factor_of_eq6": factor, "jerk_m_s3": None if math.isinf(jerk) else jerk,
+                 **{name: {"load_2mm_s": run.settling["load_2mm"]["from_start"],
+                           "load_0p2mm_s": run.settling["load_0p2mm"]["from_start"]}
+                    for name, run in runs.items()}}
+                for factor, jerk, runs in self.jerk_sweep],
             "tuning_sensitivity": [
                 {"varied": choice, "value": value,
                  "position_gain_per_s": rule.position_gain,
@@ -532,6 +539,7 @@ TUNING_VARIANTS = (("default", 0.0), ("position_gain", 20.0), ("position_gain", 
                    ("velocity_filter", 2e-3), ("integral_ratio", 8.0),
                    # drives close the speed loop at 62.5-250 us (issue 25, item 3)
                    ("period", 250e-6), ("period", 125e-6), ("fast drive", 125e-6))
+JERK_SWEEP = (0.5, 0.75, 1.0, 1.5, 2.0, None)  # x eq. (6)'s jerk of the true masses; None: bang-bang
 PRIOR_SPREADS = (30.0, 50.0, 70.0, 100.0)  # the load's sqrt(P0) [kg]: the default first
 UNDERESTIMATE_GRID = (20, 25)  # points of m1_hat / m1 and m2_hat / m2 over [0.1, 1]
 
@@ -745,6 +753,18 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         "pi-vff-aff_bang_bang": measure("aff_low_bang_bang", *trial(aff_low, math.inf)),
         "pi-vff-aff_jerk": measure("aff_low_jerk", *trial(aff_low, s.true_jerk)),
     }
+    step("the jerk swept")
+    # the jerk of the move varied around eq. (6)'s (issue 25, item 3): the load's entry
+    # into both bands for tuned AF and the strongest baseline (last: every run above
+    # keeps its noise)
+    tuned_af = AccelerationFeedback.from_bandwidth(combined[s.tuned_iteration].masses,
+                                                   s.bandwidth)
+    jerk_sweep = []
+    for factor in JERK_SWEEP:
+        jerk = math.inf if factor is None else factor * s.true_jerk
+        jerk_sweep.append((factor, jerk, {
+            "af": measure(f"af_jerk_sweep_{factor}", *trial(tuned_af, jerk)),
+            "pi-vff-aff": measure(f"aff_jerk_sweep_{factor}", *trial(aff, jerk))}))
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,
@@ -759,6 +779,7 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         trial_spectral_radius=radii, refusals=refusals, second_mode=second,
         underestimate=underestimate, prior_study=tuple(prior_study),
         tuning_study=tuple(tuning_study), misestimate=misestimate,
+        jerk_sweep=tuple(jerk_sweep),
     )
 
 

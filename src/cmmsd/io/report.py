@@ -5,6 +5,9 @@ Every number comes from the same summary dict that is written to results.json.
 
 from __future__ import annotations
 
+import math
+
+
 def _planner_section(p: dict) -> list[str]:
     rows = {r["name"]: r for r in p["planners"]}
     lines = [
@@ -450,6 +453,45 @@ def _binding_text(m: dict) -> str:
             "what AF gets that it would refuse is shown, not tuned away.")
 
 
+def _jerk_sweep_section(s: dict) -> list[str]:
+    """The jerk swept around eq. (6)'s (issue 25, item 3): the load's entry into both
+    bands from the move's start, for tuned AF and pi-vff-aff, and which jerk is best."""
+    sweep = s.get("jerk_sweep") or []
+    if not sweep:
+        return []
+
+    def shown(x):
+        return "never" if x is None or not math.isfinite(x) else f"{x:.3f}"
+
+    lines = ["", "## The jerk swept", "",
+             "The move's jerk varied around eq. (6)'s of the true masses (bang-bang last), "
+             "the same distance, speed and acceleration; the load's entry into each band "
+             "from the move's start [s], tuned AF (its learned masses) and pi-vff-aff.", "",
+             "| jerk [m/s^3] (x eq. (6)) | AF, 2 mm | AF, 0.2 mm | pi-vff-aff, 2 mm | "
+             "pi-vff-aff, 0.2 mm |", "|---|---|---|---|---|"]
+    for row in sweep:
+        jerk = "bang-bang" if row["jerk_m_s3"] is None else (
+            f"{row['jerk_m_s3']:.1f} (x{row['factor_of_eq6']:g})")
+        lines.append(f"| {jerk} | {shown(row['af']['load_2mm_s'])} | "
+                     f"{shown(row['af']['load_0p2mm_s'])} | "
+                     f"{shown(row['pi-vff-aff']['load_2mm_s'])} | "
+                     f"{shown(row['pi-vff-aff']['load_0p2mm_s'])} |")
+    verdicts = []
+    for name in ("af", "pi-vff-aff"):
+        for band, key in (("2 mm", "load_2mm_s"), ("0.2 mm", "load_0p2mm_s")):
+            times = [(r[name][key] if r[name][key] is not None else math.inf, r)
+                     for r in sweep]
+            best_time, best = min(times, key=lambda x: x[0])
+            eq6 = next((t for t, r in times if r["factor_of_eq6"] == 1.0), math.inf)
+            label = ("bang-bang" if best["factor_of_eq6"] is None
+                     else f"x{best['factor_of_eq6']:g}")
+            verdicts.append(f"{name}, {band}: best {label} ({shown(best_time)} s); eq. (6)'s "
+                            f"{shown(eq6)} s" + ("" if best["factor_of_eq6"] == 1.0 else
+                                                 f", {1e3 * (eq6 - best_time):+.0f} ms"))
+    lines += ["", "Best jerk per band: " + "; ".join(verdicts) + "."]
+    return lines
+
+
 def gains_text(g: dict) -> str:
     """A controller's gains (``cmmsd.experiments.paper`` / ``cmmsd.control.loop_study``
     form) as an engineer reads them, SI with ms for times."""
@@ -522,6 +564,7 @@ def render_report(summary: dict) -> str:
     ]
     lines += _claims_section(s)
     lines += _tuning_section(s)
+    lines += _jerk_sweep_section(s)
     lines += [
         "",
         "## Runs",
