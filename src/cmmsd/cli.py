@@ -1070,7 +1070,8 @@ def _export(args: argparse.Namespace) -> int:
         files["README.md"] = target_readme(spec, args.target, __version__,
                                            settings_file=SETTINGS_FILE in files)
     out = write_export(args.out, files, command=args.command_line,
-                       kind=f"export {args.target}" + (" params" if args.params_only else ""))
+                       kind=f"export {args.target}" + (" params" if args.params_only else ""),
+                       force=args.force)
     if args.json:
         _print_json({**document, "folder": str(out), "files": sorted(files)})
         return 0
@@ -1844,6 +1845,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="c: C99; st: IEC 61131-3 Structured Text")
     export.add_argument("--out", required=True, help="the folder to write (new, or an "
                                                      "earlier export)")
+    export.add_argument("--force", action="store_true",
+                        help="replace an earlier export of another kind, or one with files "
+                             "added (those are kept beside the new export); a folder no "
+                             "cmmsd export wrote is never taken over")
     export.add_argument("--precision", choices=["double", "float"], default="double",
                         help="the code's real type (C: the default of CMMSD_REAL)")
     export.add_argument("--distance", type=float, default=None,

@@ -69,3 +69,29 @@ def test_the_output_kind_comes_from_the_scenario_s_content_not_its_name(tmp_path
     capsys.readouterr()
     assert main(["simulate", "--scenario", str(disguised), "--out", str(paper)]) == 2
     assert "kind 'simulate paper-axis'" in capsys.readouterr().err
+
+
+def test_export_force_replaces_another_kind_and_keeps_the_user_s_files(tmp_path, capsys):
+    """Issue 26, item 3: `export --force` replaces an export of another kind, and an
+    export with files added keeps them beside the new one; a folder no export wrote is
+    refused even with --force."""
+    out = tmp_path / "axis-code"
+    assert main(["export", "paper-axis", "--target", "c", "--out", str(out)]) == 0
+    assert main(["export", "paper-axis", "--target", "st", "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    (out / "my-notes.txt").write_text("commissioning notes")
+    assert main(["export", "paper-axis", "--target", "st", "--out", str(out),
+                 "--force"]) == 0
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest["kind"] == "export st"
+    assert (out / "my-notes.txt").read_text() == "commissioning notes"  # kept
+    assert "my-notes.txt" not in manifest["files"] and not any(
+        name.endswith(".c") for name in manifest["files"])
+    assert not any(p.suffix in (".c", ".h") for p in out.iterdir())  # the C export is gone
+    own = tmp_path / "mine"
+    own.mkdir()
+    (own / "data.csv").write_text("1,2\n")
+    capsys.readouterr()
+    assert main(["export", "paper-axis", "--target", "c", "--out", str(own), "--force"]) == 2
+    assert "no cmmsd export wrote" in capsys.readouterr().err
+    assert sorted(p.name for p in own.iterdir()) == ["data.csv"]

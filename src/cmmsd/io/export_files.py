@@ -127,39 +127,46 @@ def read_session_for_export(folder: str | os.PathLike[str]):
     return parameters, session.settings, float(period), session.anchor
 
 
-def _check_target(target: Path, kind: str) -> dict | None:
+def _check_target(target: Path, kind: str, force: bool = False) -> tuple[dict | None, list[str]]:
+    """The target's earlier export manifest (None when new or empty) and, with
+    ``force``, the files in it that no manifest lists (the user's: carried over into the
+    new export, never deleted); without ``force`` a folder of another export kind, or
+    with files added, is refused. A folder no cmmsd export wrote is refused either way."""
     from ..export.spec import ExportError
 
     if not target.exists():
-        return None
+        return None, []
     if not target.is_dir():
         raise ExportError("--out", str(target), "is a file: give a folder to export into")
     entries = sorted(e.name for e in target.iterdir())
     if not entries:
-        return None
+        return None, []
     manifest = read_manifest(target)
     if manifest is None or not str(manifest.get("kind")).startswith(EXPORT_KIND):
         shown = ", ".join(entries[:5]) + (", ..." if len(entries) > 5 else "")
         raise ExportError("--out", str(target), f"exists and holds other files ({shown}): "
-                          "export into a new folder (nothing was written)")
-    if manifest["kind"] != kind:
+                          "export into a new folder (nothing was written; --force does not "
+                          "take over a folder no cmmsd export wrote)")
+    if manifest["kind"] != kind and not force:
         raise ExportError("--out", str(target), f"holds an {manifest['kind']!r} (of "
                           f"`{manifest.get('command', '?')}`), not {kind!r}: the two would "
-                          "mix; export into another folder (nothing was written)")
+                          "mix; export into another folder, or pass --force to replace it "
+                          "(nothing was written)")
     from .confined import listed_files
 
     listed = set(listed_files(manifest.get("files", []), f"{target / MANIFEST}: files")) \
         | _BOOKKEEPING  # the manifest and the lock's files are not the user's
     extra = [e for e in entries if e not in listed and not e.startswith(".cmmsd-probe-")]
-    if extra:
+    if extra and not force:
         raise ExportError("--out", str(target), f"is an earlier export with files added to it "
                           f"({', '.join(extra[:5])}); they would be lost: export into a new "
-                          "folder, or move them out (nothing was written)")
-    return manifest
+                          "folder, move them out, or pass --force (they are then kept beside "
+                          "the new export; nothing was written)")
+    return manifest, extra
 
 
 def write_export(target: str | os.PathLike[str], files: dict[str, str | bytes], *,
-                 command: str, kind: str = EXPORT_KIND) -> Path:
+                 command: str, kind: str = EXPORT_KIND, force: bool = False) -> Path:
     """Write ``files`` (name -> text, or bytes for a parameter block) as the folder
     ``target``, whole or not at all;
     ``kind`` (``export c``, ``export st``) keeps one target's code from replacing the
@@ -179,7 +186,9 @@ def write_export(target: str | os.PathLike[str], files: dict[str, str | bytes], 
         raise ExportError("--out", str(target), "is being written by another cmmsd export; "
                           "wait for it to finish") from None
     try:
-        previous = _check_target(target, kind)
+        previous, kept = _check_target(target, kind, force)
+        if previous is not None and previous.get("kind") != kind:
+            previous = None  # another kind replaced (--force): a new export's dates
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent))
         try:
             os.chmod(staging, 0o777 & ~current_umask())
@@ -196,6 +205,9 @@ def write_export(target: str | os.PathLike[str], files: dict[str, str | bytes], 
                     handle.flush()
                     os.fsync(handle.fileno())
                 os.chmod(path, 0o666 & ~current_umask())
+            for name in kept:  # the user's files of a forced export: moved over, not lost
+                if name not in files and name != MANIFEST:
+                    os.replace(target / name, staging / name)
             _fsync_directory(staging)
             if target.exists():
                 aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old",
