@@ -222,7 +222,7 @@ def test_the_prior_spread_is_varied_and_its_verdict_stated(reproduction):
     out, _ = reproduction
     results = json.loads((out / "results.json").read_text())
     study = results["prior_sensitivity"]
-    assert [p["load_prior_std_kg"] for p in study] == [30.0, 50.0, 70.0, 100.0]
+    assert [p["load_prior_std_kg"] for p in study] == [30.0, 50.0, 70.0, 100.0, 150.0]
     report = (out / "report.md").read_text()
     row = next(line for line in report.splitlines()
                if line.startswith("| (added) the convergence claim with the load's prior"))

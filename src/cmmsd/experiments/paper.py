@@ -540,7 +540,7 @@ TUNING_VARIANTS = (("default", 0.0), ("position_gain", 20.0), ("position_gain", 
                    # drives close the speed loop at 62.5-250 us (issue 25, item 3)
                    ("period", 250e-6), ("period", 125e-6), ("fast drive", 125e-6))
 JERK_SWEEP = (0.5, 0.75, 1.0, 1.5, 2.0, None)  # x eq. (6)'s jerk of the true masses; None: bang-bang
-PRIOR_SPREADS = (30.0, 50.0, 70.0, 100.0)  # the load's sqrt(P0) [kg]: the default first
+PRIOR_SPREADS = (30.0, 50.0, 70.0, 100.0, 150.0)  # the load's sqrt(P0) [kg]: the default first
 UNDERESTIMATE_GRID = (20, 25)  # points of m1_hat / m1 and m2_hat / m2 over [0.1, 1]
 
 
