@@ -306,8 +306,6 @@ def _identify(args: argparse.Namespace, records):
 def _loop(args: argparse.Namespace) -> int:
     """``cmmsd loop``: the loops of one axis (options or a session) with their margins,
     Bode, Nyquist and step figures."""
-    import math
-
     from rich.table import Table
 
     from .control.baselines import MarginRule
@@ -317,6 +315,7 @@ def _loop(args: argparse.Namespace) -> int:
     from .io.outputs import output_folder
     from .io.results import json_text
     from .model import Actuator, Chain
+    from .io.report import gains_text
     from .plotting import save_loop_figures
 
     source = "the options"
@@ -382,11 +381,7 @@ def _loop(args: argparse.Namespace) -> int:
         table.add_column(_label(column), justify="right", overflow="fold")
     for name, c in summary["controllers"].items():
         for loop, m in c["loops"].items():
-            table.add_row(name, loop, _fmt(m["crossover_hz"], ".4g"),
-                          _fmt(m["phase_margin_deg"], ".1f"), _fmt(m["gain_margin_db"], ".1f"),
-                          f"{m['modulus_margin']:.3f}",
-                          _fmt(None if m["delay_margin_s"] is None else 1e3 * m["delay_margin_s"],
-                               ".2f"), f"{m['spectral_radius']:.5f}")
+            table.add_row(name, loop, *_margin_cells(m))
     console.print(table)
     for name, c in summary["controllers"].items():
         if not c["stable"]:
@@ -395,7 +390,7 @@ def _loop(args: argparse.Namespace) -> int:
                           "below is a diverging transient)")
     for name, c in summary["controllers"].items():
         st = c["step"]
-        console.print(_label(f"{name}: {_gain_text(c['gains'])}; step: rise "
+        console.print(_label(f"{name}: {gains_text(c['gains'])}; step: rise "
                              f"{_fmt(1e3 * st['rise_time_s'], '.0f')} ms, overshoot "
                              f"{st['overshoot_pct']:.1f} %, 2 % settling "
                              f"{_fmt(1e3 * st['settling_time_s'], '.0f')} ms"))
@@ -432,18 +427,21 @@ def _write_loop_mat(study, target, viscous: float):
 
 
 def _fmt(value, spec: str) -> str:
-    import math
-
     return "-" if value is None or not math.isfinite(value) else format(value, spec)
 
 
-def _gain_text(gains: dict) -> str:
-    from .io.report import gains_text
-
-    return gains_text(gains)
+def _margin_cells(m: dict) -> list[str]:
+    """A loop's margins (``LoopMargins.summary()``) as the cells of the console table and
+    the report: crossover, PM, GM, modulus margin, delay margin [ms], spectral radius."""
+    delay = m["delay_margin_s"]
+    return [_fmt(m["crossover_hz"], ".4g"), _fmt(m["phase_margin_deg"], ".1f"),
+            _fmt(m["gain_margin_db"], ".1f"), f"{m['modulus_margin']:.3f}",
+            _fmt(None if delay is None else 1e3 * delay, ".2f"), f"{m['spectral_radius']:.5f}"]
 
 
 def _loop_report(summary: dict) -> str:
+    from .io.report import gains_text
+
     plant = summary["plant"]
     lines = ["# Loops of the axis", "",
              f"Plant from {summary['source']}: masses {plant['masses_kg']} kg, springs "
@@ -455,11 +453,7 @@ def _loop_report(summary: dict) -> str:
              "| delay margin [ms] | spectral radius [-] |", "|---|---|---|---|---|---|---|---|"]
     for name, c in summary["controllers"].items():
         for loop, m in c["loops"].items():
-            lines.append(f"| {name} | {loop} | {_fmt(m['crossover_hz'], '.4g')} | "
-                         f"{_fmt(m['phase_margin_deg'], '.1f')} | {_fmt(m['gain_margin_db'], '.1f')}"
-                         f" | {m['modulus_margin']:.3f} | "
-                         f"{_fmt(None if m['delay_margin_s'] is None else 1e3 * m['delay_margin_s'], '.2f')}"
-                         f" | {m['spectral_radius']:.5f} |")
+            lines.append(f"| {name} | {loop} | " + " | ".join(_margin_cells(m)) + " |")
     lines += [""] + [f"**{name} is UNSTABLE** on this plant and drive: spectral radius "
                      f"{c['loops']['force']['spectral_radius']:.6f} >= 1 (the closed sampled "
                      "loop, linear part)." for name, c in summary["controllers"].items()
@@ -468,7 +462,7 @@ def _loop_report(summary: dict) -> str:
               "|---|---|---|---|---|"]
     for name, c in summary["controllers"].items():
         st = c["step"]
-        lines.append(f"| {name} | {_gain_text(c['gains'])} | {_fmt(1e3 * st['rise_time_s'], '.0f')}"
+        lines.append(f"| {name} | {gains_text(c['gains'])} | {_fmt(1e3 * st['rise_time_s'], '.0f')}"
                      f" | {st['overshoot_pct']:.2f} | {_fmt(1e3 * st['settling_time_s'], '.0f')} |")
     lines += ["", "The step is a 1 mm move at 1000 m/s^2 (over within 2 ms), simulated "
               "frictionless and noiseless on the drive: rise 10-90 %, overshoot and 2 % "
@@ -1295,7 +1289,7 @@ def _session_show(args: argparse.Namespace) -> int:
 # a session's settings as the options that set them: the name, the unit the user typed,
 # and how the stored SI value reads in it (the bandwidth is stored in rad/s, typed in Hz)
 SETTING_DISPLAY = {
-    "bandwidth": ("bandwidth [Hz] (--bandwidth-hz)", lambda v: v / (2 * 3.141592653589793)),
+    "bandwidth": ("bandwidth [Hz] (--bandwidth-hz)", lambda v: v / (2 * math.pi)),
     "a_max": ("a_max [m/s^2] (--a-max)", None), "cutoff": ("cutoff [Hz]", None),
     "prior_masses": ("prior_masses [kg] (--prior-masses)", None),
     "prior_std": ("prior_std [kg]", None), "measurement_std": ("measurement_std [N]", None),

@@ -76,6 +76,20 @@ def test_the_command_writes_margins_equal_to_python_control_s(written):
         poles = control.feedback(oracle, 1).poles()
         assert entry["stable"] == bool(np.all(np.abs(poles) < 1)), name
         assert ours["spectral_radius"] == pytest.approx(np.max(np.abs(poles)), rel=1e-9)
+        if name != "af":  # the velocity loop: the position loop open (k_p = 0 in the law)
+            cascade = controller_of(entry)
+
+            class OpenPosition:  # the oracle's law reads the kernel's parameters only
+                @staticmethod
+                def kernel_parameters():
+                    return (0.0, *cascade.kernel_parameters()[1:])
+
+            oracle = control_loop(chain, OpenPosition(), PERIOD, Actuator.realistic())
+            pm, gm, crossover = exact_margins(oracle, PERIOD)
+            ours = entry["loops"]["velocity"]
+            assert ours["phase_margin_deg"] == pytest.approx(pm, abs=1e-6), name
+            assert ours["gain_margin_db"] == pytest.approx(gm, abs=1e-6), name
+            assert ours["crossover_hz"] == pytest.approx(crossover, rel=1e-6), name
     # undamped springs on the realistic drive: AF is unstable (radius 1.00005), and it says
     assert not summary["controllers"]["af"]["stable"]
     assert "**af is UNSTABLE**" in (out / "report.md").read_text()

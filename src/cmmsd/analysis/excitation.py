@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..boundary import checked_fields
+from ..validation import positive
 from .modes import MeasuredSpectrum, ModeFit, ResonanceError
 
 # Klipper's documented defaults for [resonance_tester] (Config_Reference, as of 2025-08)
@@ -65,10 +66,7 @@ class SweepInput:
 
     def __post_init__(self) -> None:
         for name in ("accel_per_hz", "hz_per_sec", "min_freq", "max_freq"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value) or value <= 0:
-                raise ResonanceError(name, value, "must be a finite number > 0")
+            object.__setattr__(self, name, positive(name, getattr(self, name), ResonanceError))
         if not self.min_freq < self.max_freq:
             raise ResonanceError("min_freq", self.min_freq,
                                  f"must be below max_freq = {self.max_freq:g} Hz")

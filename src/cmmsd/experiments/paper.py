@@ -24,6 +24,7 @@ from ..analysis import CYCLE_TOLERANCE, RISE_TOLERANCE, overshoot, settling_time
 from ..control import AccelerationFeedback, CascadeController, closed_loop_matrix, loop_figures
 from ..control.baselines import (BASELINE_DESCRIPTIONS, BASELINES, MarginRule, baseline,
                                  tune_for_margins)
+from ..control.loop_study import controller_gains
 from ..control.loops import spectral_radius
 from ..errors import ControlError, ExperimentError
 from ..learning import (IterationRecord, ModalMassEstimator, StabilityGuard, jerk_from_masses,
@@ -191,16 +192,10 @@ class ControllerFigures:
             "delay_margin_s": _json_float(min(m.delay_margin_s for m in margins_of)),
             "modulus_margin": whole.modulus_margin,
             "spectral_radius": whole.spectral_radius,
-            "gains": _gains(self.controller),
+            # the tuned gains a referee needs to rebuild the loop (issue 25, item 10), SI
+            "gains": controller_gains(self.controller),
             "loops": {k: m.summary() for k, m in self.loops.items()},
         }
-
-
-def _gains(controller: AccelerationFeedback | CascadeController) -> dict:
-    """The tuned gains a referee needs to rebuild the loop (issue 25, item 10), SI."""
-    from ..control.loop_study import controller_gains
-
-    return controller_gains(controller)
 
 
 @dataclass(frozen=True, eq=False)

@@ -459,8 +459,4 @@ def _describe_move(move: Move | ShapedMove) -> str:
 
 
 def _describe_drive(drive: Actuator) -> str:
-    if drive.is_ideal:
-        return "the ideal drive of eq. (1)"
-    return (f"a drive with {'one sample of' if drive.computation_delay else 'no'} computation "
-            f"delay, a current loop of time constant {drive.current_loop_time_constant:.4g} s "
-            f"and a force limit of {drive.force_limit:g} N")
+    return drive.describe()

@@ -174,15 +174,9 @@ class StabilityGuard:
     def describe(self, n_masses: int) -> str:
         """What :meth:`refusal` checks, in words."""
         n_box = len(self.box_plants(np.ones(n_masses), np.ones(n_masses)))
-        a = self.actuator
-        drive = ("the ideal drive (eq. (1) alone)" if a.is_ideal else "a drive with " + ", ".join(
-            part for part in (
-                "one sample of computation delay" if a.computation_delay else "",
-                f"a {1.0 / (2 * math.pi * a.current_loop_time_constant):.0f} Hz current loop"
-                if a.current_loop_time_constant > 0 else "",
-                f"a {a.force_limit:g} N force limit (left out of the linear loop)"
-                if a.force_limit is not None and math.isfinite(a.force_limit) else "")
-            if part))
+        drive = self.actuator.describe() + (
+            " (its force limit left out of the linear loop)"
+            if math.isfinite(self.actuator.force_limit) else "")
         return (f"spectral radius < {1.0 - self.margin:g} of the sampled loop (period "
                 f"{self.period:g} s, bandwidth {self.bandwidth / (2 * math.pi):.4g} Hz, "
                 f"stiffnesses {list(self.stiffnesses)} N/m, dampings {list(self.dampings)} "

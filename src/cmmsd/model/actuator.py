@@ -46,6 +46,17 @@ class Actuator:
                    current_loop_time_constant=1.0 / (2.0 * math.pi * bandwidth),
                    computation_delay=True)
 
+    def describe(self) -> str:
+        """The drive in words, for reports and stability checks."""
+        if self.is_ideal:
+            return "the ideal drive of eq. (1)"
+        parts = (["one sample of computation delay"] if self.computation_delay else []) + (
+            [f"a {1.0 / (2 * math.pi * self.current_loop_time_constant):.0f} Hz current loop"]
+            if self.current_loop_time_constant > 0 else []) + (
+            [f"a {self.force_limit:g} N force limit"] if math.isfinite(self.force_limit)
+            else [])
+        return "a drive with " + ", ".join(parts)
+
     @property
     def is_ideal(self) -> bool:
         return (math.isinf(self.force_limit) and self.current_loop_time_constant == 0.0

@@ -302,8 +302,7 @@ class SessionSettings:
 # session (``cmmsd session reset``).
 RECONFIGURABLE = frozenset({"log_schema", "schema_document", "bandwidth", "a_max",
                             "stiffnesses", "dampings", "change_budget", "drive"})
-DRIVES = {"realistic": "one sample of computation delay and a 1500 Hz current loop",
-          "ideal": "eq. (1) alone: no delay, no current loop"}
+DRIVES = ("realistic", "ideal")  # what each one is: drive_actuator(name).describe()
 
 
 def drive_actuator(name: str):
@@ -1104,7 +1103,7 @@ def _controller(session: Session, accept_change: bool = False) -> dict:
             checked.append(f"total change from the anchor {change:.1%}, within the budget "
                            f"of {settings.change_budget:.0%}")
         candidate["stability"] = "checked: " + "; ".join(checked)
-        candidate["drive"] = f"{settings.drive} ({DRIVES[settings.drive]})"
+        candidate["drive"] = f"{settings.drive} ({guard.actuator.describe()})"
     elif change is not None:
         candidate["stability"] += (f"; total change from the anchor {change:.1%}, within the "
                                    f"budget of {settings.change_budget:.0%}")
