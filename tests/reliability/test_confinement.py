@@ -17,7 +17,7 @@ import pytest
 
 from cmmsd.errors import CmmsdError
 from cmmsd.io.confined import ConfinementError, listed_files, plain_name
-from cmmsd.io.locking import OWNER, _owner, exclusive
+from cmmsd.io.locking import LOCK, OWNER, _owner, exclusive
 from cmmsd.io.outputs import MANIFEST, output_folder
 
 
@@ -102,27 +102,33 @@ def test_plain_names():
     assert listed_files(["a", "b"], "files") == ["a", "b"]
 
 
-def test_the_lock_note_never_follows_a_planted_link(tmp_path):
+def test_the_lock_never_follows_a_planted_link(tmp_path):
+    """Links planted at the lock's name and at an earlier cmmsd's owner note are
+    removed, never followed, and the lock and its note are gone after the hold."""
     folder = tmp_path / "f"
     folder.mkdir()
     outside = tmp_path / "precious.txt"
     outside.write_text("precious")
     (folder / f"{OWNER}.{os.getpid()}").symlink_to(outside)
     (folder / OWNER).symlink_to(outside)
+    (folder / LOCK).symlink_to(outside)
     with exclusive(folder, "test"):
-        pass
+        assert not (folder / LOCK).is_symlink()
+        assert json.loads((folder / LOCK).read_text())["pid"] == os.getpid()
     assert outside.read_text() == "precious"
-    assert not (folder / OWNER).is_symlink()
-    assert json.loads((folder / OWNER).read_text())["pid"] == os.getpid()
+    assert sorted(p.name for p in folder.iterdir()) == []
 
 
 def test_reading_the_lock_note_does_not_hang_on_a_fifo(tmp_path):
     folder = tmp_path / "f"
     folder.mkdir()
-    os.mkfifo(folder / OWNER)
+    os.mkfifo(folder / LOCK)
     started = time.monotonic()
     assert "no note" in _owner(folder, patience=0.2)
     assert time.monotonic() - started < 2.0
+    with pytest.raises(CmmsdError, match="is not a regular file"):
+        with exclusive(folder, "test"):
+            pass
 
 
 @pytest.fixture(scope="module")

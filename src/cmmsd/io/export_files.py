@@ -171,21 +171,16 @@ def write_export(target: str | os.PathLike[str], files: dict[str, str | bytes], 
     ``target``, whole or not at all;
     ``kind`` (``export c``, ``export st``) keeps one target's code from replacing the
     other's."""
-    from filelock import FileLock, Timeout
-
     from .. import __version__
     from ..export.spec import ExportError
+    from .locking import held
 
     target = Path(target)
     parent = target.parent if str(target.parent) else Path(".")
     parent.mkdir(parents=True, exist_ok=True)
-    lock = FileLock(str(parent / f".{target.name}.export.lock"))
-    try:
-        lock.acquire(timeout=0)
-    except Timeout:
-        raise ExportError("--out", str(target), "is being written by another cmmsd export; "
-                          "wait for it to finish") from None
-    try:
+    with held(parent / f".{target.name}.export.lock", lambda holder: ExportError(
+            "--out", str(target), f"is being written by {holder} (another cmmsd export); "
+            "wait for it to finish")):
         previous, kept = _check_target(target, kind, force)
         if previous is not None and previous.get("kind") != kind:
             previous = None  # another kind replaced (--force): a new export's dates
@@ -221,6 +216,4 @@ def write_export(target: str | os.PathLike[str], files: dict[str, str | bytes], 
         except BaseException:
             shutil.rmtree(staging, ignore_errors=True)
             raise
-    finally:
-        lock.release()  # the lock file stays: unlinking it would let two writers in
     return target
