@@ -188,8 +188,12 @@ def test_klipper_psd_tables_are_averaged_and_calibrated(tmp_path):
         np.savetxt(z_paths[-1], table, delimiter=",", header="freq,psd_x,psd_y,psd_z,psd_xyz",
                    comments="")
     result = cmmsd("calibrate", *z_paths, "--out", tmp_path / "z", "--ei-definition",
-                   "klipper")
+                   "klipper", "--json")
     assert result.returncode == 0, result.stderr
+    # the table's zero bins below Klipper's band hold no data: before they were fitted,
+    # the z modes came out at 13.8, 28.1 and 77.9 Hz (+- 240-1,200 Hz)
+    found = sorted(m["frequency_hz"] for m in json.loads(result.stdout)["modes"])
+    np.testing.assert_allclose(found, PRINTER["frequencies"], rtol=0.03)
     config = (tmp_path / "z" / "klipper.cfg").read_text()
     assert "z axis" in config and "shaper_type" not in config
 

@@ -85,15 +85,23 @@ def test_modes_of_a_simulated_sweep_are_read_within_one_percent_and_two_std(mode
 
 
 def test_read_as_white_the_sweep_biases_the_mode():
-    """Why the division is needed: without it, the f^2 tilt moves a 42 Hz mode by more
-    than its own stated uncertainty and adds modes the axis does not have."""
+    """Why the division is needed: without it, the f^2 tilt moves the 42 and 87 Hz modes
+    by more than their own stated uncertainty. (The broad rise it adds above them, fitted
+    as very damped "modes" the fit cannot place within 10 %, is dropped as the
+    spectrum's shape, not reported.)"""
     sweep = SweepInput(min_freq=20.0, max_freq=120.0)
     signal = toolhead_acceleration([(42.0, 0.05, 0.6), (87.0, 0.08, 0.4)], sweep)
     white, _ = identify_records([signal], 1 / RATE, kind="transmissibility")
     divided, _ = identify_records([signal], 1 / RATE, kind="transmissibility", sweep=sweep)
-    nearest = min(white.modes, key=lambda m: abs(m.frequency - 42.0))
-    assert abs(nearest.frequency - 42.0) > 2 * nearest.frequency_std
-    assert len(white.modes) > 2 and len(divided.modes) == 2
+    for true in (42.0, 87.0):
+        nearest = min(white.modes, key=lambda m: abs(m.frequency - true))
+        assert abs(nearest.frequency - true) > 2 * nearest.frequency_std
+    # the broad rise (before the placement rule: 238 +- 32 Hz and 190 +- 15,000 Hz) is
+    # not reported as modes
+    assert all(m.frequency_std <= 0.1 * m.frequency for m in white.modes)
+    assert len(divided.modes) == 2
+    assert all(abs(m.frequency - true) <= 2 * m.frequency_std + 0.002 * true
+               for m, true in zip(divided.modes, (42.0, 87.0)))
 
 
 def test_no_mode_is_read_from_a_sweep_of_a_rigid_axis():

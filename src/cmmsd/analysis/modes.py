@@ -56,6 +56,7 @@ import scipy.ndimage
 import scipy.optimize
 import scipy.signal
 import scipy.special
+import scipy.stats
 
 from ..errors import ParameterError
 from ..validation import finite_array, positive
@@ -73,6 +74,9 @@ UNRESOLVED_FREQUENCY_STD_BINS = 0.25  # the least frequency std of an unresolved
 FLOOR_SLOPE_BOUND = 8.0  # the floor's power-law exponent, at most this steep
 MIN_PEAK_OVER_FLOOR = 3.0  # a mode's own peak power over the fitted noise floor
 MIN_LOCAL_SIGNIFICANCE = 5.0  # a peak's prominence over the scatter of the bins around it
+MAX_RELATIVE_FREQUENCY_STD = 0.1  # a mode is placed to +-10 % (1 std), or it is no mode
+NOISE_FALSE_ALARM = 0.01  # the chance that noise alone puts one peak over the threshold
+WELCH_DOF_PER_AVERAGE = 1.89  # chi-square dof per Hann segment at 50 % overlap (Welch 1967)
 KINDS = ("accelerance", "transmissibility")
 
 
@@ -372,6 +376,36 @@ def _half_power(f: np.ndarray, p: np.ndarray, i: int) -> float | None:
     return float((f2 - f1) / (2.0 * f[i]))
 
 
+def peak_over_noise(spectrum: MeasuredSpectrum, band: np.ndarray, frequency: float,
+                    damping: float) -> tuple[float, float] | None:
+    """A PSD peak's mean power over its half-power band against the local noise floor,
+    and the ratio noise alone reaches there with chance ``NOISE_FALSE_ALARM`` over the
+    band (each Welch bin is the floor times chi-square with 1.89 dof per average, over
+    its dof; the floor is the median of the bins 3 to 3 + max(5, 16 bins) half-widths
+    away, corrected for the chi-square median). None where it cannot be said: an FRF
+    (its scatter is the coherence's; it has its own test), unknown averages, too few
+    bins around the peak."""
+    if spectrum.kind != "psd" or spectrum.averages is None:
+        return None
+    f, p, df = spectrum.frequencies, spectrum.power, spectrum.bin_width
+    half = max(damping * frequency, df / 2.0)
+    distance = np.abs(f - frequency)
+    near = band & (distance <= half)
+    if not np.any(near):
+        near = band & (distance <= df)
+    ring = band & (distance >= 3.0 * half) & (distance <= 3.0 * half + max(5.0 * half,
+                                                                          16.0 * df))
+    if np.count_nonzero(near) == 0 or np.count_nonzero(ring) < 6:
+        return None
+    dof = WELCH_DOF_PER_AVERAGE * spectrum.averages
+    width = int(np.count_nonzero(near))
+    dof_mean = dof * (width / HANN_BIN_CORRELATION if width > 1 else 1.0)
+    floor = float(np.median(p[ring])) / (float(scipy.stats.chi2.median(dof)) / dof)
+    positions = max(1.0, np.count_nonzero(band) / width)
+    threshold = float(scipy.stats.chi2.isf(NOISE_FALSE_ALARM / positions, dof_mean)) / dof_mean
+    return float(np.mean(p[near])) / max(floor, 1e-300), threshold
+
+
 def log_scatter(spectrum: MeasuredSpectrum, band: np.ndarray) -> float:
     """The standard deviation of the log of one bin: from the Welch averages when known
     (trigamma of their number), and from the bin-to-bin differences of the spectrum
@@ -484,8 +518,11 @@ def identify_modes(spectrum: MeasuredSpectrum, *, f_min: float | None = None,
         raise ResonanceError("n_modes", n_modes, "must be an integer in [1, 50]")
     f, p = spectrum.frequencies, spectrum.power
     df = spectrum.bin_width
-    low = float(f[f > 0][0]) if f_min is None else positive("f_min", f_min, ResonanceError)
-    high = float(f[-1]) if f_max is None else positive("f_max", f_max, ResonanceError)
+    # by default the bins that hold data: a table's bins of exactly zero power (Klipper's
+    # below its test band) are no measurement, and their log would swamp the fit
+    held = f[(f > 0) & (p > 0)] if np.any((f > 0) & (p > 0)) else f[f > 0]
+    low = float(held[0]) if f_min is None else positive("f_min", f_min, ResonanceError)
+    high = float(held[-1]) if f_max is None else positive("f_max", f_max, ResonanceError)
     if low >= high:
         raise ResonanceError("f_min", low, f"must be below f_max = {high:g} Hz")
     chosen = peaks if peaks is not None else find_peaks(spectrum, low, high, n_modes,
@@ -692,6 +729,33 @@ def identify_modes(spectrum: MeasuredSpectrum, *, f_min: float | None = None,
                           half_power_damping=_half_power(f, p, i), peak_frequency=float(f[i]),
                           bandwidth_bins=float(bandwidth), residue=float(r[j] * math.sqrt(scale)),
                           fitted_damping=float(z[j])))
+    # a "mode" the fit cannot place within MAX_RELATIVE_FREQUENCY_STD is a broad bump of
+    # the spectrum's shape (a knee, the noise's ripple) that a very damped term absorbed,
+    # not a resonance: it is dropped, and the rest fitted again
+    # and a PSD peak must stand above the noise floor around it by more than the Welch
+    # estimate's own chi-square scatter reaches by chance over the band
+    unplaced, why = [], []
+    for j, m in enumerate(modes):
+        standing = peak_over_noise(spectrum, band, m.frequency, m.fitted_damping)
+        if m.frequency_std > MAX_RELATIVE_FREQUENCY_STD * m.frequency:
+            unplaced.append(j)
+            why.append(f"{m.frequency:.4g} +- {m.frequency_std:.2g} Hz: not placed within "
+                       f"{100 * MAX_RELATIVE_FREQUENCY_STD:.0f} % of its frequency")
+        elif standing is not None and standing[0] < standing[1]:
+            unplaced.append(j)
+            why.append(f"{m.frequency:.4g} Hz: {standing[0]:.3g} times the noise floor "
+                       f"around it, where the noise alone reaches {standing[1]:.3g} times "
+                       f"(false alarm {NOISE_FALSE_ALARM:g})")
+    if unplaced and len(unplaced) == k:
+        raise ResonanceError(f"{spectrum.source}: spectrum", "no peak above the noise",
+                             f"between {low:g} and {high:g} Hz the peaks found are the "
+                             f"spectrum's shape or its noise, not resonances ({'; '.join(why)}); "
+                             "record with a stronger excitation or a longer record, or "
+                             "change --fmin/--fmax")
+    if unplaced:
+        kept = [i for j, i in enumerate(chosen) if j not in unplaced]
+        return identify_modes(spectrum, f_min=low, f_max=high, n_modes=n_modes, kind=kind,
+                              min_prominence=min_prominence, peaks=kept)
     order = np.argsort([m.frequency for m in modes])
     residual_std = float(np.sqrt(np.mean(best.fun ** 2)))
     return ModeFit(tuple(modes[i] for i in order), kind, (low, high), fitted, model_all,

@@ -111,7 +111,10 @@ def _excited_top_or_explain(spec: MeasuredSpectrum, high: float, low: float,
     if top > low:
         return top
     duration = samples * period
-    least = 16.0 / duration  # the lowest f_min check_band accepts for this record
+    # no --fmin helps here: the lowest the record allows (16 / T) leaves below this top
+    # fewer than the 8 bins a fit needs even at the finest bins (a quarter record's,
+    # 4 / T wide), since the top is at most 32 / T
+    longer = 48.0 / max(top, 1e-12)  # the record whose 32 / T falls a third below it
     raise ResonanceError(
         "band", f"{low:.3g}-{top:.3g} Hz",
         f"is empty: the record's input excites the axis only up to {top:.3g} Hz (its PSD "
@@ -119,9 +122,10 @@ def _excited_top_or_explain(spec: MeasuredSpectrum, high: float, low: float,
         + (f"the {duration:.3g} s record resolves modes from {low:.3g} Hz (32 / its length, "
            "the default --fmin)" if f_min is None else f"--fmin is {low:.3g} Hz")
         + ". A positioning move's log excites little above its own bandwidth, so it is no "
-        "resonance test: record a sweep or broadband excitation, or give --fmax for the "
-        f"FRF's band anyway, --fmin down to {least:.3g} Hz for this record, or --no-input "
-        "for the acceleration's PSD alone")
+        "resonance test: record a sweep or broadband excitation, or a record of at least "
+        f"{longer:.3g} s for modes below {top:.3g} Hz; give --fmax for the FRF's band "
+        "anyway, or --no-input for the acceleration's PSD alone (its peaks are reported "
+        "only where they stand above the noise)")
 
 
 def _refine(spectra, period, samples, low, high, n_modes, kind, min_prominence, recompute):
