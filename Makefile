@@ -3,7 +3,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test test-all test-slow bench fuzz clean
+.PHONY: demo test test-all test-slow bench fuzz docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -48,8 +48,19 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/long_chains.py
 	$(BIN)/python bench/calibration_objectives.py
 
+$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[docs]'
+	touch $@ $(VENV)/.installed
+
+# the API reference, generated from the docstrings into build/docs/ (open index.html);
+# every warning is an error, and CI runs it
+docs: $(VENV)/.installed-docs
+	rm -rf docs/api/generated build/docs
+	$(BIN)/python -m sphinx -W --keep-going -q -b html docs/api build/docs
+	@echo "wrote build/docs/index.html"
+
 fuzz: $(VENV)/.installed-test
 	$(BIN)/python bench/fuzz.py
 
 clean:
-	rm -rf $(VENV) results build src/*.egg-info
+	rm -rf $(VENV) results build docs/api/generated src/*.egg-info

@@ -9,7 +9,7 @@ frequencies and its flank towards lower ones: a 42 Hz mode read at 31.8 Hz on a 
 sweep.
 
 The input's power spectral density, for a sweep that is slow next to the frequency
-(a few hundred cycles per hertz):
+(a few hundred cycles per hertz)::
 
     S_in(f) = A(f)^2 / (2 r T),   A(f) = (4 / pi) accel_per_hz f,
 
@@ -17,7 +17,7 @@ for f in [min_freq, max_freq]. Here A is the amplitude of the square wave's fund
 r = hz_per_sec, and T is the record's length, over which Welch averages. The odd
 harmonics add sum 1/k^5 - 1 = 0.45 % and are left out. Outside the sweep's band the input
 is not known, so the spectrum is cut to the band. Dividing by S_in turns the acceleration
-PSD into the squared transmissibility |T(f)|^2 (toolhead acceleration over commanded
+PSD into the squared transmissibility ``|T(f)|^2`` (toolhead acceleration over commanded
 acceleration, 1 at low frequency). The modal fit's ``transmissibility`` kind fits exactly
 this. The division leaves the estimate's statistics alone: every bin is scaled by a
 smooth known factor, so the scatter of its logarithm is the Welch estimate's.

@@ -414,7 +414,7 @@ class LoopMargins:
         gain_margin_hz: where [Hz].
         gain_reduction_margin_db: at phase crossovers with ``|L| > 1``: how far the gain
             may fall [dB, negative] (-inf: no such crossover).
-        modulus_margin: ``min |1 + L|`` (= 1 / max |S|).
+        modulus_margin: ``min |1 + L|`` (``= 1 / max |S|``).
         spectral_radius: of the closed loop; < 1 is asymptotically stable.
     """
 

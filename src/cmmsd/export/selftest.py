@@ -59,7 +59,7 @@ def float_bound(law, trial, command: np.ndarray, period: float, v_max: float,
                 friction_feedforward=None) -> float:
     """The float error model of the module's text, for one recorded trial [N]; with the
     acceleration feedback's ``friction_feedforward`` (b, c, f_0): its terms' rounding,
-    b times the reference velocity's, and 2 |c| where the velocity's sign near zero can
+    b times the reference velocity's, and ``2 |c|`` where the velocity's sign near zero can
     differ between float and double."""
     eps = EPS_FLOAT
     n = command.shape[0]

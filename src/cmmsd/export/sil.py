@@ -222,7 +222,7 @@ def load_parameter_block(compiled: CompiledController, block: bytes, kind: str,
 
 
 def relative_deviation(a: np.ndarray, b: np.ndarray) -> float:
-    """max |a - b| / max |b| (0 when both are 0)."""
+    """``max |a - b| / max |b|`` (0 when both are 0)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     scale = float(np.max(np.abs(b))) if b.size else 0.0
     difference = float(np.max(np.abs(a - b))) if a.size else 0.0

@@ -1,15 +1,15 @@
 """The built-in scenarios, and scenario files read into the objects each command runs.
 
-``kind`` says which command a file is for and what ``[scenario]`` holds:
+``kind`` says which command a file is for and what ``[scenario]`` holds::
 
-| kind | command | ``[scenario]`` holds |
-|---|---|---|
-| reproduce | ``cmmsd reproduce --scenario F`` | ``PaperScenario`` |
-| simulate-paper | ``cmmsd simulate --scenario F`` | ``PaperScenario`` |
-| simulate-robot | ``cmmsd simulate --scenario F`` | ``RobotScenario`` |
-| workspace | ``cmmsd simulate --scenario F`` | ``WorkspaceStudy`` |
-| learn | ``cmmsd learn --settings F`` | ``SessionSettings`` |
-| sweep | ``cmmsd sweep F`` | ``LearningRun`` (the base point; ``[sweep]`` the axes) |
+    | kind | command | ``[scenario]`` holds |
+    |---|---|---|
+    | reproduce | ``cmmsd reproduce --scenario F`` | ``PaperScenario`` |
+    | simulate-paper | ``cmmsd simulate --scenario F`` | ``PaperScenario`` |
+    | simulate-robot | ``cmmsd simulate --scenario F`` | ``RobotScenario`` |
+    | workspace | ``cmmsd simulate --scenario F`` | ``WorkspaceStudy`` |
+    | learn | ``cmmsd learn --settings F`` | ``SessionSettings`` |
+    | sweep | ``cmmsd sweep F`` | ``LearningRun`` (the base point; ``[sweep]`` the axes) |
 """
 
 from __future__ import annotations

@@ -52,7 +52,7 @@ class FrictionTerms:
 @checked(LearningError)
 def observation_matrix(accelerations: np.ndarray, velocity: np.ndarray,
                        terms: FrictionTerms | None = None) -> tuple[np.ndarray, list[str]]:
-    """``[a_1 .. a_N, (v_1), (sign v_1), (1)]`` and the names of its columns."""
+    """``[a_1 to a_N, (v_1), (sign v_1), (1)]`` and the names of its columns."""
     a = np.asarray(accelerations, dtype=float)
     if a.ndim == 1:
         a = a[:, None]

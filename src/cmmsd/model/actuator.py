@@ -21,7 +21,9 @@ from ..validation import non_negative, positive, positive_or_inf
 @checked_fields(ModelError)
 @dataclass(frozen=True)
 class Actuator:
-    """Attributes:
+    """The drive between the controller's force command and the motor mass.
+
+    Attributes:
         force_limit: the command is clipped to +-force_limit [N]; inf = no saturation.
         current_loop_time_constant: the force follows the command through a first-order
             lag of this time constant [s] (simulated exactly, as a state of the plant);

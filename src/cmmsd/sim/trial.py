@@ -16,31 +16,34 @@ class Trial:
     """Signals of one run, row k at ``t_k = k * period``.
 
     Measured (what a real machine logs):
-        reference_position, reference_velocity, reference_acceleration: ``x_1^d`` and its
-            derivatives [m, m/s, m/s^2], shape ``(n_samples,)``.
-        encoder: motor position from the encoder [m], ``(n_samples,)``.
-        accelerometers: accelerations of masses 2..N [m/s^2], ``(n_samples, N-1)``.
-        force_measured: motor force measured from the drive current [N], ``(n_samples,)``.
+
+    - reference_position, reference_velocity, reference_acceleration: ``x_1^d`` and its
+      derivatives [m, m/s, m/s^2], shape ``(n_samples,)``.
+    - encoder: motor position from the encoder [m], ``(n_samples,)``.
+    - accelerometers: accelerations of masses 2..N [m/s^2], ``(n_samples, N-1)``.
+    - force_measured: motor force measured from the drive current [N], ``(n_samples,)``.
 
     Known in simulation only (None for a log):
-        positions, velocities, accelerations: true states of all masses,
-            ``(n_samples, N)`` [m, m/s, m/s^2]; the motor acceleration of row k is the
-            one just after ``t_k`` (with the force of row k applied).
-        force: force command held over ``[t_k, t_k+1)`` [N] (after saturation and delay).
-        motor_force: the drive's force on mass 1 at ``t_k`` [N] (the command, or the
-            current loop's output when it lags).
-        stuck: whether the motor mass was stuck by static friction at ``t_k``.
-        metrics: the simulator's streaming metrics of the trial (see
-            ``cmmsd.sim.METRIC_NAMES``), the same numbers a batch reports.
-        spectral_radius: of the sampled linear loop the trial ran
-            (:mod:`cmmsd.sim.loop_stability`); None where there is no single linear
-            loop (an open-loop force, hardening springs, a workspace map). 1 or more:
-            the trial is ``diverging``, its numbers a transient, at any length.
+
+    - positions, velocities, accelerations: true states of all masses,
+      ``(n_samples, N)`` [m, m/s, m/s^2]; the motor acceleration of row k is the
+      one just after ``t_k`` (with the force of row k applied).
+    - force: force command held over ``[t_k, t_k+1)`` [N] (after saturation and delay).
+    - motor_force: the drive's force on mass 1 at ``t_k`` [N] (the command, or the
+      current loop's output when it lags).
+    - stuck: whether the motor mass was stuck by static friction at ``t_k``.
+    - metrics: the simulator's streaming metrics of the trial (see
+      ``cmmsd.sim.METRIC_NAMES``), the same numbers a batch reports.
+    - spectral_radius: of the sampled linear loop the trial ran
+      (:mod:`cmmsd.sim.loop_stability`); None where there is no single linear
+      loop (an open-loop force, hardening springs, a workspace map). 1 or more:
+      the trial is ``diverging``, its numbers a transient, at any length.
 
     Optional in either:
-        workspace_positions: positions of the other axes logged with the trial, by
-            workspace coordinate name, each ``(n_samples,)`` [m] (where in the workspace
-            each sample was taken, for learning a map of the masses).
+
+    - workspace_positions: positions of the other axes logged with the trial, by
+      workspace coordinate name, each ``(n_samples,)`` [m] (where in the workspace
+      each sample was taken, for learning a map of the masses).
     """
 
     period: float

@@ -72,7 +72,7 @@ def _conditions(times, distance, a, w, z):
 @checked(PlanningError)
 def minimum_time_move(distance: float, acceleration: float, omega: float,
                       damping: float = 0.0) -> MinimumTimeMove:
-    """The shortest rest-to-rest move over ``distance`` [m] with |acceleration| <= A
+    """The shortest rest-to-rest move over ``distance`` [m] with ``|acceleration| <= A``
     [m/s^2] that leaves a mode of ``omega`` [rad/s] and ``damping`` at rest."""
     d = abs(positive("distance", abs(distance), PlanningError)) if distance != 0 else 0.0
     if d == 0.0:

@@ -2,7 +2,7 @@
 
 A shaper is data: amplitudes that sum to 1 and increasing times, checked once. For a mode
 of angular frequency w and damping ratio z, an impulse sequence leaves the percentage
-residual vibration (Singer and Seering 1990)
+residual vibration (Singer and Seering 1990)::
 
     V(w, z) = exp(-z w t_n) |sum_i A_i exp((z w + j w_d) t_i)|,   w_d = w sqrt(1 - z^2),
 
