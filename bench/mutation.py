@@ -210,6 +210,10 @@ MUTANTS = (
            "    held = f[(f > 0) & (p > 0)] if np.any((f > 0) & (p > 0)) else f[f > 0]",
            "    held = f[f > 0]", ("tests/integration/test_calibrate.py::"
                                    "test_klipper_psd_tables_are_averaged_and_calibrated",)),
+    Mutant("the prior study's unstable trials left out of the report", "io/report.py",
+           '        unstable = [p for p in prior if p["unstable_trials"]]',
+           "        unstable = []", ("tests/integration/test_cli.py::"
+                                     "test_the_prior_spread_is_varied_and_its_verdict_stated",)),
     Mutant("the output manifest written only at the end", "io/outputs.py",
            "        out = OutputFolder(folder, kind, record=record)",
            "        out = OutputFolder(folder, kind, record=None)\n"

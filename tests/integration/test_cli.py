@@ -221,17 +221,28 @@ def test_the_prior_spread_is_varied_and_its_verdict_stated(reproduction):
     varies it and says at which spreads the claim holds."""
     out, _ = reproduction
     results = json.loads((out / "results.json").read_text())
-    study = results["prior_sensitivity"]
-    assert [p["load_prior_std_kg"] for p in study] == [30.0, 50.0, 70.0, 100.0, 150.0]
     report = (out / "report.md").read_text()
-    row = next(line for line in report.splitlines()
-               if line.startswith("| (added) the convergence claim with the load's prior"))
-    for p in study:
-        c = p["converged_iteration_5pct"]
-        assert (f"{p['load_prior_std_kg']:g} kg: " + (f"iteration {c}" if c is not None
-                                                      else "never")) in row
-        assert (p["unstable_trials"] > 0) == (p["max_trial_spectral_radius"] >= 1.0)
-    assert f"{study[-1]['max_trial_spectral_radius']:.5f}" in row
+    # issue 25, item 4: the paper's filter and the pooled learner, each at every spread
+    for learner, start in (("paper filter", "| (added) the convergence claim with the "
+                                            "load's prior"),
+                           ("pooled, with friction terms", "| (added) the same, learned "
+                                                           "by the pooled learner with "
+                                                           "friction terms")):
+        study = [p for p in results["prior_sensitivity"] if p["learner"] == learner]
+        assert [p["load_prior_std_kg"] for p in study] == [30.0, 50.0, 70.0, 100.0, 150.0]
+        row = next(line for line in report.splitlines() if line.startswith(start))
+        for p in study:
+            c = p["converged_iteration_5pct"]
+            assert (f"{p['load_prior_std_kg']:g} kg: " + (f"iteration {c}" if c is not None
+                                                          else "never")) in row
+            assert (p["unstable_trials"] > 0) == (p["max_trial_spectral_radius"] >= 1.0)
+            assert f"{p['max_trial_spectral_radius']:.5f}" in row
+            if p["unstable_trials"]:  # every unstable trial reported (item 4)
+                assert f"{p['load_prior_std_kg']:g} kg ({p['unstable_trials']})" in row
+        verdicts = row.split("|")[3:-2]  # one cell per baseline
+        holds = all(p["converged_iteration_5pct"] is not None
+                    and p["converged_iteration_5pct"] <= 3 for p in study)
+        assert all(v.strip().startswith("yes" if holds else "no") for v in verdicts), row
 
 
 def test_the_timing_claims_are_shown_with_the_tuning_varied(reproduction):

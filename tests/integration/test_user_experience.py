@@ -308,6 +308,12 @@ def test_a_signal_stops_the_sweep_at_once(tmp_path, signum, status, group):
     data["sweep"]["replicates"] = 30  # 120 points: minutes of work
     spec = tmp_path / "spec.toml"
     spec.write_text(tomli_w.dumps(data))
+    # the machine's speed now, measured just before the sweep: a fresh interpreter importing
+    # the sweep's runner (about 0.3 s idle; 3-7x that under load, where the stop slows as
+    # much); "at once" is within 2 s or 5 of those, whichever is longer (issue 26, item 7)
+    started = time.monotonic()
+    subprocess.run([sys.executable, "-c", "import cmmsd.sweep.runner"], check=True)
+    bound = max(2.0, 5.0 * (time.monotonic() - started))
     out = tmp_path / "out"
     # SIGINT restored to its default in the child: a test run started in the background
     # of a non-interactive shell inherits SIGINT ignored, and so would the sweep
@@ -329,7 +335,8 @@ def test_a_signal_stops_the_sweep_at_once(tmp_path, signum, status, group):
     _, stderr = process.communicate(timeout=60)
     stopped_after = time.monotonic() - sent
     assert process.returncode == status, stderr
-    assert stopped_after < 2.0, f"stopped {stopped_after:.2f} s after {signum!r}"
+    assert stopped_after < bound, f"stopped {stopped_after:.2f} s after {signum!r} " \
+        f"(bound {bound:.2f} s)"
     assert "Traceback" not in stderr
     assert "again to resume" in stderr and signal.Signals(signum).name in stderr
     kept = len(list(out.glob("points/part-*.parquet")))

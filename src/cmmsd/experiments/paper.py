@@ -251,8 +251,8 @@ class Reproduction:
     refusals: dict = field(default_factory=dict)  # learning run -> refusals
     second_mode: SecondModeCheck | None = None
     underestimate: dict | None = None  # underestimate_check
-    # the load's prior spread varied (issue 25, item 7): spread [kg] -> the combined
-    # learning's records and each trial's spectral radius
+    # the load's prior spread varied (issue 25, items 4 and 7): (learner, spread [kg], the
+    # combined learning's records, each trial's spectral radius)
     prior_study: tuple = ()
     # the baselines' tuning choices varied one at a time, K_v retuned by the same rule
     # (issue 25, items 1, 3 and 5): (choice, value, MarginRule, period, K_v, {baseline:
@@ -414,14 +414,14 @@ class Reproduction:
                                        for k, r in self.misestimate.items()},
                 "jerk": {k: _json_float(r.move.j_max) for k, r in self.misestimate.items()}},
             "prior_sensitivity": [
-                {"load_prior_std_kg": spread,
+                {"learner": learner, "load_prior_std_kg": spread,
                  "converged_iteration_5pct": converged_at(records, 0.05),
                  "final_masses": list(records[-1].masses),
                  "masses_at_tuned_iteration": list(records[min(s.tuned_iteration,
                                                                len(records) - 1)].masses),
                  "max_trial_spectral_radius": max(radii),
                  "unstable_trials": sum(r >= 1.0 for r in radii)}
-                for spread, records, radii in self.prior_study],
+                for learner, spread, records, radii in self.prior_study],
             "second_mode": None if self.second_mode is None else self.second_mode.summary(),
             "planners": None if self.planners is None else self.planners.summary(),
             "estimator_study": list(self.estimator_study),
@@ -536,6 +536,9 @@ TUNING_VARIANTS = (("default", 0.0), ("position_gain", 20.0), ("position_gain", 
                    ("period", 250e-6), ("period", 125e-6), ("fast drive", 125e-6))
 JERK_SWEEP = (0.5, 0.75, 1.0, 1.5, 2.0, None)  # x eq. (6)'s jerk of the true masses; None: bang-bang
 PRIOR_SPREADS = (30.0, 50.0, 70.0, 100.0, 150.0)  # the load's sqrt(P0) [kg]: the default first
+# the learners of the prior study (issue 25, item 4): the paper's filter, and the pooled
+# learner (with friction terms, the one cmmsd learn uses) with the same prior
+PRIOR_LEARNERS = ("paper filter", "pooled, with friction terms")
 UNDERESTIMATE_GRID = (20, 25)  # points of m1_hat / m1 and m2_hat / m2 over [0.1, 1]
 
 
@@ -695,7 +698,7 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         records = tuple(run_jerk_tuning(af_trial, estimator(prior=prior), s.n_iterations,
                                         stiffnesses=s.chain.stiffnesses, a_max=s.a_max,
                                         tune_jerk=True, guard=guard))
-        prior_study.append((spread, records,
+        prior_study.append((PRIOR_LEARNERS[0], spread, records,
                             tuple(trial_radius(s, s.chain, r.masses) for r in records)))
     step("the baselines' tuning choices varied")
     tuning_study = []
@@ -760,6 +763,17 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
         jerk_sweep.append((factor, jerk, {
             "af": measure(f"af_jerk_sweep_{factor}", *trial(tuned_af, jerk)),
             "pi-vff-aff": measure(f"aff_jerk_sweep_{factor}", *trial(aff, jerk))}))
+    step("the pooled learner's prior varied")
+    from ..learning import PooledLearner
+
+    for spread in PRIOR_SPREADS:  # last: every run above keeps its noise
+        prior = tuple(s.prior_std[:-1]) + (spread,)
+        records = tuple(run_jerk_tuning(
+            af_trial, PooledLearner(s.initial_masses, prior, s.measurement_std),
+            s.n_iterations, stiffnesses=s.chain.stiffnesses, a_max=s.a_max, tune_jerk=True,
+            guard=guard))
+        prior_study.append((PRIOR_LEARNERS[1], spread, records,
+                            tuple(trial_radius(s, s.chain, r.masses) for r in records)))
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,

@@ -277,15 +277,20 @@ def _claims_section(s: dict) -> list[str]:
                  f"{s['runs']['af_tuned']['settling']['load_2mm']['after_move_end'] * 1e3:+.0f} "
                  "ms. A negative time is inside the band before the move ends: the 2 mm band "
                  "cannot tell servos with feed-forward apart"))
-    prior = s.get("prior_sensitivity") or []
-    if prior:
+    study = s.get("prior_sensitivity") or []
+    for learner in dict.fromkeys(p.get("learner", "paper filter") for p in study):
+        prior = [p for p in study if p.get("learner", "paper filter") == learner]
         claim_text = ("(added) the convergence claim with the load's prior spread varied "
-                      "(the scenario's is hand-chosen)")
+                      "(the scenario's is hand-chosen)" if learner == "paper filter" else
+                      "(added) the same, learned by the "
+                      + learner.replace("pooled, with", "pooled learner with")
+                      + " (the same priors)")
         threshold = (f"every mass within {CONVERGENCE_BAND:.0%} [C] by iteration "
                      f"{t['convergence_iterations']} [P], at every spread [C]")
         holds = all(p["converged_iteration_5pct"] is not None
                     and p["converged_iteration_5pct"] <= t["convergence_iterations"]
                     for p in prior)
+        unstable = [p for p in prior if p["unstable_trials"]]
         same(holds, ", ".join(
             f"{p['load_prior_std_kg']:g} kg: "
             + (f"iteration {p['converged_iteration_5pct']}"
@@ -294,7 +299,10 @@ def _claims_section(s: dict) -> list[str]:
             "the same combined learning with the load's sqrt(P0) set to each spread; the "
             "largest trial spectral radius per spread: " + ", ".join(
                 f"{p['load_prior_std_kg']:g} kg {p['max_trial_spectral_radius']:.5f}"
-                for p in prior))
+                for p in prior)
+            + ("; unstable trials (radius >= 1) at " + ", ".join(
+                f"{p['load_prior_std_kg']:g} kg ({p['unstable_trials']})" for p in unstable)
+               if unstable else "; no trial unstable"))
     u = s.get("underestimated_masses_stability")
     if u is not None:
         claim_text = "Under-estimated masses keep AF stable (Section V)"
