@@ -1,7 +1,7 @@
 """Every `cmmsd ...` line in a command block of README.md and docs/*.md is a command the
-CLI accepts as written (issue 26, item 3): its subcommand and options parse. What it
-then does on the user's files is tested where that command is; running each block end
-to end (reproduce in full, sweeps on a cluster) is beyond this suite's budget."""
+CLI accepts as written (issue 26, item 3): its subcommand and options parse, in the
+fast suite. tests/integration/test_documented_blocks.py (slow) runs every block end to
+end, in order, with the files a user would have."""
 
 import re
 import shlex
