@@ -214,6 +214,9 @@ MUTANTS = (
            '        unstable = [p for p in prior if p["unstable_trials"]]',
            "        unstable = []", ("tests/integration/test_cli.py::"
                                      "test_the_prior_spread_is_varied_and_its_verdict_stated",)),
+    Mutant("Klipper's files read up to 0.8 of Nyquist (harmonics become modes)", "cli.py",
+           "        f_max = MAX_FREQUENCY if f_max is None else f_max",
+           "        f_max = f_max", ("tests/integration/test_resonance_band.py",)),
     Mutant("the output manifest written only at the end", "io/outputs.py",
            "        out = OutputFolder(folder, kind, record=record)",
            "        out = OutputFolder(folder, kind, record=None)\n"

@@ -261,6 +261,43 @@ def _measured_psd(records, spec):
                                               r.source) for r in records])
 
 
+def _default_band(args: argparse.Namespace, records, notes: list[str]):
+    """The band modes are looked for in, where the user gave none: Klipper's own
+    analysis band (5-200 Hz) for Klipper's files, a printer's modes lie there and above
+    it its accelerometer's noise and the motors' harmonics would be read as "modes"; the
+    record's own default (32 / its length to 0.8 of Nyquist, below the anti-alias
+    filter's roll-off) otherwise; never above ``--sensor-bandwidth``, the accelerometer's
+    own -3 dB roll-off. Each choice is stated in ``notes``."""
+    from .calibration.klipper_rule import MAX_FREQUENCY, MIN_FREQUENCY
+
+    f_min, f_max = args.fmin, args.fmax
+    swept = getattr(args, "sweep_input", "none") != "none"  # then the sweep's band is used
+    if all(r.motion_driven for r in records) and (f_min is None or f_max is None) \
+            and not swept:
+        f_min = MIN_FREQUENCY if f_min is None else f_min
+        f_max = MAX_FREQUENCY if f_max is None else f_max
+        notes.append(f"band {f_min:g}-{f_max:g} Hz: Klipper's own analysis band (--fmin, "
+                     "--fmax change it)")
+    elif f_max is None and records[0].period is not None and records[0].excitation is None:
+        notes.append(f"band up to {0.4 / records[0].period:g} Hz: 0.8 of the Nyquist "
+                     "frequency, below the anti-alias filter's roll-off (--fmax changes it)")
+    bandwidth = getattr(args, "sensor_bandwidth", None)
+    if bandwidth is not None:
+        if not (math.isfinite(bandwidth) and bandwidth > 0):
+            from .analysis.modes import ResonanceError
+
+            raise ResonanceError("--sensor-bandwidth", bandwidth,
+                                 "must be the accelerometer's -3 dB bandwidth in Hz, > 0")
+        top = f_max if f_max is not None else (
+            0.4 / records[0].period if records[0].period is not None else math.inf)
+        if bandwidth < top:
+            f_max = bandwidth
+            notes.append(f"band up to {bandwidth:g} Hz: the accelerometer's roll-off "
+                         "(--sensor-bandwidth); above it the sensor, not the axis, shapes "
+                         "the spectrum")
+    return f_min, f_max
+
+
 def _identify(args: argparse.Namespace, records):
     """The records' spectra averaged and the modes fitted: (fit, spectrum, records, notes)."""
     from .analysis.modes import average_spectra, identify_modes
@@ -272,6 +309,7 @@ def _identify(args: argparse.Namespace, records):
     notes.append(f"modal model: {kind}" + ("" if args.model else
                  " (motion-driven Klipper sweep)" if kind == "transmissibility" else
                  " (force-driven or broadband; --model changes it)"))
+    f_min, f_max = _default_band(args, records, notes)
     sweep = _sweep_input(args)
     if sweep is not None:
         notes.append(sweep.describe())
@@ -282,8 +320,7 @@ def _identify(args: argparse.Namespace, records):
         spec = average_spectra([r.spectrum for r in records])
         if sweep is not None:
             spec = sweep.divide(spec)
-        fit = identify_modes(spec, f_min=args.fmin, f_max=args.fmax, n_modes=args.modes,
-                             kind=kind)
+        fit = identify_modes(spec, f_min=f_min, f_max=f_max, n_modes=args.modes, kind=kind)
         if sweep is not None:
             fit = sweep.checked(fit)
     else:
@@ -295,8 +332,8 @@ def _identify(args: argparse.Namespace, records):
                                        "some have an input and some not: an FRF and a PSD "
                                        "cannot be averaged (--no-input ignores the inputs)")
         fit, spec = identify_records([r.signal for r in records], records[0].period,
-                                     [r.excitation for r in records], f_min=args.fmin,
-                                     f_max=args.fmax, n_modes=args.modes, kind=kind,
+                                     [r.excitation for r in records], f_min=f_min,
+                                     f_max=f_max, n_modes=args.modes, kind=kind,
                                      sources=[r.source for r in records], sweep=sweep)
     if len(records) > 1:
         notes.append(f"{len(records)} files averaged")
@@ -1595,10 +1632,15 @@ def _vibration_options(parser, logs_required: bool = True) -> None:
                         help="factor from the file's acceleration unit to m/s^2 (overrides "
                              "the layout's assumption)")
     parser.add_argument("--fmin", type=float, default=None,
-                        help="lowest frequency [Hz] (default: 32 / the record's length)")
+                        help="lowest frequency [Hz] (default: 5 for Klipper's files; else 32 / "
+                             "the record's length)")
     parser.add_argument("--fmax", type=float, default=None,
-                        help="highest frequency [Hz] (default: 0.8 of Nyquist, or the top of "
-                             "the input's band for an FRF)")
+                        help="highest frequency [Hz] (default: 200 for Klipper's files, its "
+                             "own analysis band; else 0.8 of Nyquist, or the top of the "
+                             "input's band for an FRF)")
+    parser.add_argument("--sensor-bandwidth", type=float, default=None,
+                        help="the accelerometer's -3 dB bandwidth [Hz]: modes are looked "
+                             "for below it (default: not known, not used)")
     parser.add_argument("--modes", type=_integer_at_least(1), default=3,
                         help="modes to fit at most (default 3)")
     parser.add_argument("--sweep-input", choices=["none", "klipper"], default="none",
