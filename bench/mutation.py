@@ -217,6 +217,12 @@ MUTANTS = (
     Mutant("Klipper's files read up to 0.8 of Nyquist (harmonics become modes)", "cli.py",
            "        f_max = MAX_FREQUENCY if f_max is None else f_max",
            "        f_max = f_max", ("tests/integration/test_resonance_band.py",)),
+    Mutant("the Welch lag window left in the impulse response", "analysis/realization.py",
+           "    return (h[:usable] / lag[:usable])[::step], step",
+           "    return h[:usable][::step], step", ("tests/reference/test_realization.py",)),
+    Mutant("ERA's damping taken from a response cut before it decays",
+           "analysis/realization.py", "        if constants < MIN_TIME_CONSTANTS:",
+           "        if constants < 0.0:", ("tests/reference/test_realization.py",)),
     Mutant("the output manifest written only at the end", "io/outputs.py",
            "        out = OutputFolder(folder, kind, record=record)",
            "        out = OutputFolder(folder, kind, record=None)\n"

@@ -603,7 +603,8 @@ def _resonance(args: argparse.Namespace) -> int:
                       "-" if mode.damping is None else f"{mode.damping:.4f}",
                       "-" if mode.damping_std is None else f"{mode.damping_std:.2g}",
                       "-" if mode.half_power_damping is None else f"{mode.half_power_damping:.4f}",
-                      "resolved" if mode.damping is not None else
+                      ("resolved" + (" (time domain)" if mode.damping_source.startswith(
+                          "time domain") else "")) if mode.damping is not None else
                       f"unresolved (<= {mode.damping_bound:.3g})")
     console.print(table)
     for mode in fit.modes:

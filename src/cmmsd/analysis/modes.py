@@ -159,6 +159,8 @@ class Mode:
         residue: the fitted modal residue (signed; in the spectrum's amplitude unit).
         fitted_damping: the fit's damping value even when not resolved (for plotting the
             fitted model; not a measurement then).
+        damping_source: what resolved the damping: the spectrum's modal fit, or, from a
+            force-driven record, ERA in the time domain (:mod:`cmmsd.analysis.realization`).
     """
 
     frequency: float
@@ -172,6 +174,7 @@ class Mode:
     bandwidth_bins: float
     residue: float = 0.0
     fitted_damping: float = 0.0
+    damping_source: str = "frequency-domain fit"
 
     @property
     def resolved(self) -> bool:
@@ -185,7 +188,7 @@ class Mode:
                 "damping_upper_bound": self.damping_bound,
                 "half_power_damping": self.half_power_damping,
                 "peak_frequency_hz": self.peak_frequency,
-                "bandwidth_bins": self.bandwidth_bins}
+                "bandwidth_bins": self.bandwidth_bins, "damping_source": self.damping_source}
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,7 +13,7 @@ such (``Mode.damping is None``, with the reason).
 
 from __future__ import annotations
 
-from ..boundary import checked, checked_fields
+from ..boundary import checked
 
 import math
 
@@ -85,8 +85,39 @@ def identify_record(signal: np.ndarray, period: float, excitation: np.ndarray | 
     spectra = [estimate_spectrum(x, ts, excitation, int(math.ceil(8.0 / (low * ts))), source)]
     if f_max is None:
         high = _excited_top_or_explain(spectra[0], high, low, f_min, x.size, ts)
-    return _refine(spectra, ts, x.size, low, high, n_modes, kind, min_prominence,
-                   lambda length: [estimate_spectrum(x, ts, excitation, length, source)])
+    fit, spec = _refine(spectra, ts, x.size, low, high, n_modes, kind, min_prominence,
+                        lambda length: [estimate_spectrum(x, ts, excitation, length, source)])
+    if excitation is None:
+        return fit, spec
+    return with_time_domain_dampings(fit, [x], [np.asarray(excitation, float)], ts), spec
+
+
+def with_time_domain_dampings(fit: ModeFit, signals, excitations, period: float) -> ModeFit:
+    """``fit`` with each damping the spectrum left unresolved read by ERA from the
+    force-driven records (:mod:`cmmsd.analysis.realization`): resolved where ERA resolves
+    it, else unresolved with ERA's reason added to the spectrum's."""
+    from dataclasses import replace
+
+    from .realization import time_domain_dampings
+
+    open_modes = [m for m in fit.modes if not m.resolved]
+    if not open_modes:
+        return fit
+    readings = time_domain_dampings(signals, excitations, period,
+                                    [m.frequency for m in fit.modes], fit.band[1])
+    modes = []
+    for mode, reading in zip(fit.modes, readings):
+        if mode.resolved:
+            modes.append(mode)
+        elif reading.reason is None:
+            modes.append(replace(mode, damping=reading.damping, damping_std=reading.damping_std,
+                                 damping_reason=None, damping_bound=None,
+                                 damping_source="time domain (ERA on the force and "
+                                                "acceleration)"))
+        else:
+            modes.append(replace(mode, damping_reason=f"{mode.damping_reason}; in the time "
+                                 f"domain: {reading.reason}"))
+    return replace(fit, modes=tuple(modes))
 
 
 EXCITED_BAND = 1e-3  # an FRF is read where the input's PSD is above this share of its peak
@@ -209,6 +240,9 @@ def identify_records(signals: list[np.ndarray], period: float,
     if f_max is None:
         high = _excited_top_or_explain(average_spectra(first), high, low, f_min, shortest, ts)
     fit, spec = _refine(first, ts, shortest, low, high, n_modes, kind, min_prominence, compute)
+    if all(u is not None for u in excitations):  # force-driven: ERA for what is open
+        fit = with_time_domain_dampings(fit, xs, [np.asarray(u, float) for u in excitations],
+                                        ts)
     return (fit if sweep is None else sweep.checked(fit)), spec
 
 
