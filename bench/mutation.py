@@ -223,6 +223,10 @@ MUTANTS = (
     Mutant("ERA's damping taken from a response cut before it decays",
            "analysis/realization.py", "        if constants < MIN_TIME_CONSTANTS:",
            "        if constants < 0.0:", ("tests/reference/test_realization.py",)),
+    Mutant("an FRF peak counted as a mode without its floor test", "analysis/modes.py",
+           '    if spectrum.averages is None or (spectrum.kind == "frf" and spectrum.coherence '
+           'is None):', '    if spectrum.averages is None or spectrum.kind == "frf":',
+           ("tests/reference/test_noise_floor.py",)),
     Mutant("the output manifest written only at the end", "io/outputs.py",
            "        out = OutputFolder(folder, kind, record=record)",
            "        out = OutputFolder(folder, kind, record=None)\n"

@@ -57,3 +57,14 @@ def test_a_weak_mode_over_noise_is_still_found(frequency, damping, noise):
     modes, _ = identify_resonances(y, PERIOD, f_min=10.0)
     nearest = min(modes, key=lambda m: abs(m.frequency - frequency))
     assert abs(nearest.frequency - frequency) <= 0.02 * frequency
+
+
+def test_an_frf_reports_no_mode_where_its_power_has_no_peak():
+    """A force-driven record of 30 and 75 Hz modes: before the FRF's floor test, a third
+    "mode" at 14.6 Hz (damping 0.0007) was fitted where |H|^2 is flat (0.75-1.2 times its
+    surroundings, coherence 0.92-0.98)."""
+    y, u = modal_record([30.0, 75.0], [0.005, 0.01], [1.0, 0.5], PERIOD, 30_000, seed=1,
+                        noise=0.02)
+    modes, spec = identify_resonances(y, PERIOD, u, f_min=1.0)
+    assert spec.kind == "frf"
+    assert [round(m.frequency) for m in modes] == [30, 75]

@@ -381,14 +381,19 @@ def _half_power(f: np.ndarray, p: np.ndarray, i: int) -> float | None:
 
 def peak_over_noise(spectrum: MeasuredSpectrum, band: np.ndarray, frequency: float,
                     damping: float) -> tuple[float, float] | None:
-    """A PSD peak's mean power over its half-power band against the local noise floor,
-    and the ratio noise alone reaches there with chance ``NOISE_FALSE_ALARM`` over the
-    band (each Welch bin is the floor times chi-square with 1.89 dof per average, over
-    its dof; the floor is the median of the bins 3 to 3 + max(5, 16 bins) half-widths
-    away, corrected for the chi-square median). None where it cannot be said: an FRF
-    (its scatter is the coherence's; it has its own test), unknown averages, too few
-    bins around the peak."""
-    if spectrum.kind != "psd" or spectrum.averages is None:
+    """A peak's mean power over its half-power band against the local floor (the median
+    of the bins 3 to 3 + max(5, 16 bins) half-widths away), and the ratio the estimate's
+    own scatter reaches there with chance ``NOISE_FALSE_ALARM`` over the band:
+
+    - a PSD: each Welch bin is the floor times chi-square with 1.89 dof per average, over
+      its dof (the floor corrected for the chi-square median);
+    - an FRF: ``ln |H1|^2`` scatters by ``sqrt(2 (1 - g^2) / (K g^2))`` per bin (Bendat
+      and Piersol), ``g^2`` the coherence around the peak and K the averages; a normal
+      quantile over the mean of the peak's bins.
+
+    None where it cannot be said: unknown averages (an imported table), an FRF without
+    coherence, too few bins around the peak."""
+    if spectrum.averages is None or (spectrum.kind == "frf" and spectrum.coherence is None):
         return None
     f, p, df = spectrum.frequencies, spectrum.power, spectrum.bin_width
     half = max(damping * frequency, df / 2.0)
@@ -400,11 +405,19 @@ def peak_over_noise(spectrum: MeasuredSpectrum, band: np.ndarray, frequency: flo
                                                                           16.0 * df))
     if np.count_nonzero(near) == 0 or np.count_nonzero(ring) < 6:
         return None
-    dof = WELCH_DOF_PER_AVERAGE * spectrum.averages
     width = int(np.count_nonzero(near))
-    dof_mean = dof * (width / HANN_BIN_CORRELATION if width > 1 else 1.0)
-    floor = float(np.median(p[ring])) / (float(scipy.stats.chi2.median(dof)) / dof)
     positions = max(1.0, np.count_nonzero(band) / width)
+    correlated = width / HANN_BIN_CORRELATION if width > 1 else 1.0  # independent bins
+    if spectrum.kind == "frf":
+        coherence = float(np.clip(np.median(spectrum.coherence[near | ring]), 1e-3, 1 - 1e-9))
+        scatter = math.sqrt(2.0 * (1.0 - coherence) / (spectrum.averages * coherence))
+        floor = float(np.median(p[ring]))
+        threshold = math.exp(float(scipy.stats.norm.isf(NOISE_FALSE_ALARM / positions))
+                             * scatter / math.sqrt(correlated))
+        return float(np.mean(p[near])) / max(floor, 1e-300), threshold
+    dof = WELCH_DOF_PER_AVERAGE * spectrum.averages
+    dof_mean = dof * correlated
+    floor = float(np.median(p[ring])) / (float(scipy.stats.chi2.median(dof)) / dof)
     threshold = float(scipy.stats.chi2.isf(NOISE_FALSE_ALARM / positions, dof_mean)) / dof_mean
     return float(np.mean(p[near])) / max(floor, 1e-300), threshold
 
