@@ -142,10 +142,12 @@ def _excited_top_or_explain(spec: MeasuredSpectrum, high: float, low: float,
     if top > low:
         return top
     duration = samples * period
-    # no --fmin helps here: the lowest the record allows (16 / T) leaves below this top
-    # fewer than the 8 bins a fit needs even at the finest bins (a quarter record's,
-    # 4 / T wide), since the top is at most 32 / T
+    # with the default --fmin (32 / T) no lower --fmin helps: the lowest the record allows
+    # (16 / T) leaves below this top fewer than the 8 bins a fit needs even at the finest
+    # bins (a quarter record's, 4 / T wide); a --fmin the user gave may be lowered
     longer = 48.0 / max(top, 1e-12)  # the record whose 32 / T falls a third below it
+    lower = (f", --fmin well below {top:.3g} Hz (this record allows {16.0 / duration:.3g})"
+             if f_min is not None and top - 16.0 / duration >= 32.0 / duration else "")
     raise ResonanceError(
         "band", f"{low:.3g}-{top:.3g} Hz",
         f"is empty: the record's input excites the axis only up to {top:.3g} Hz (its PSD "
@@ -155,7 +157,7 @@ def _excited_top_or_explain(spec: MeasuredSpectrum, high: float, low: float,
         + ". A positioning move's log excites little above its own bandwidth, so it is no "
         "resonance test: record a sweep or broadband excitation, or a record of at least "
         f"{longer:.3g} s for modes below {top:.3g} Hz; give --fmax for the FRF's band "
-        "anyway, or --no-input for the acceleration's PSD alone (its peaks are reported "
+        f"anyway{lower}, or --no-input for the acceleration's PSD alone (its peaks are reported "
         "only where they stand above the noise)")
 
 
