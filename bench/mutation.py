@@ -227,6 +227,9 @@ MUTANTS = (
            '    if spectrum.averages is None or (spectrum.kind == "frf" and spectrum.coherence '
            'is None):', '    if spectrum.averages is None or spectrum.kind == "frf":',
            ("tests/reference/test_noise_floor.py",)),
+    Mutant("H2 computed as H1", "analysis/modes.py",
+           '        h2 = (np.abs(pxy / pxx) if estimator == "h1" else pyy / np.abs(pxy)) ** 2',
+           "        h2 = np.abs(pxy / pxx) ** 2", ("tests/reference/test_frf_estimators.py",)),
     Mutant("the output manifest written only at the end", "io/outputs.py",
            "        out = OutputFolder(folder, kind, record=record)",
            "        out = OutputFolder(folder, kind, record=None)\n"

@@ -325,6 +325,11 @@ def _identify(args: argparse.Namespace, records):
             fit = sweep.checked(fit)
     else:
         with_input = [r.excitation is not None for r in records]
+        if all(with_input):
+            notes.append("FRF: " + ("H2 = S_yy / S_yu (unbiased by noise on the measured "
+                                    "input)" if getattr(args, "frf_estimator", "h1") == "h2"
+                                    else "H1 = S_uy / S_uu (unbiased by noise on the "
+                                    "acceleration; --frf-estimator h2 for noise on the input)"))
         if any(with_input) and not all(with_input):
             from .io.vibration import VibrationFormatError
 
@@ -334,6 +339,7 @@ def _identify(args: argparse.Namespace, records):
         fit, spec = identify_records([r.signal for r in records], records[0].period,
                                      [r.excitation for r in records], f_min=f_min,
                                      f_max=f_max, n_modes=args.modes, kind=kind,
+                                     estimator=getattr(args, "frf_estimator", "h1"),
                                      sources=[r.source for r in records], sweep=sweep)
     if len(records) > 1:
         notes.append(f"{len(records)} files averaged")
@@ -1639,6 +1645,10 @@ def _vibration_options(parser, logs_required: bool = True) -> None:
                         help="highest frequency [Hz] (default: 200 for Klipper's files, its "
                              "own analysis band; else 0.8 of Nyquist, or the top of the "
                              "input's band for an FRF)")
+    parser.add_argument("--frf-estimator", choices=["h1", "h2"], default="h1",
+                        help="the FRF of a record with its input: h1 (S_uy / S_uu, default: "
+                             "for noise on the acceleration) or h2 (S_yy / S_yu: for noise "
+                             "on the measured force, as near resonances)")
     parser.add_argument("--sensor-bandwidth", type=float, default=None,
                         help="the accelerometer's -3 dB bandwidth [Hz]: modes are looked "
                              "for below it (default: not known, not used)")

@@ -7,7 +7,7 @@ within 2 mm. "Its reference" is the final reference position (the target).
 
 from __future__ import annotations
 
-from ..boundary import checked, checked_fields
+from ..boundary import checked
 
 import math
 

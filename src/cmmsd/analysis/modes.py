@@ -78,6 +78,7 @@ MAX_RELATIVE_FREQUENCY_STD = 0.1  # a mode is placed to +-10 % (1 std), or it is
 NOISE_FALSE_ALARM = 0.01  # the chance that noise alone puts one peak over the threshold
 WELCH_DOF_PER_AVERAGE = 1.89  # chi-square dof per Hann segment at 50 % overlap (Welch 1967)
 KINDS = ("accelerance", "transmissibility")
+FRF_ESTIMATORS = ("h1", "h2")
 
 
 class ResonanceError(ParameterError):
@@ -206,9 +207,14 @@ class ModeFit:
 
 @checked(ResonanceError)
 def estimate_spectrum(signal: np.ndarray, period: float, excitation: np.ndarray | None = None,
-                      segment_length: int | None = None, source: str = "signal"
-                      ) -> MeasuredSpectrum:
-    """The Welch PSD of ``signal`` (or, with ``excitation``, the H1 FRF and coherence)."""
+                      segment_length: int | None = None, source: str = "signal",
+                      estimator: str = "h1") -> MeasuredSpectrum:
+    """The Welch PSD of ``signal``, or, with ``excitation``, the FRF and coherence:
+    ``estimator`` "h1" (``S_uy / S_uu``: unbiased by noise on the response, low by
+    noise on the input) or "h2" (``S_yy / S_yu``: unbiased by noise on the input, high
+    by noise on the response; Bendat and Piersol)."""
+    if estimator not in FRF_ESTIMATORS:
+        raise ResonanceError("estimator", estimator, f"must be one of {FRF_ESTIMATORS}")
     x = finite_array("signal", signal, ResonanceError, shape=(None,))
     ts = positive("period", period, ResonanceError)
     if not 1e-9 <= ts <= 1e3:
@@ -225,7 +231,7 @@ def estimate_spectrum(signal: np.ndarray, period: float, excitation: np.ndarray 
     _, pyy = scipy.signal.welch(x, fs=fs, nperseg=n, detrend="constant")
     _, pxy = scipy.signal.csd(u, x, fs=fs, nperseg=n, detrend="constant")
     with np.errstate(divide="ignore", invalid="ignore"):
-        h2 = np.abs(pxy / pxx) ** 2
+        h2 = (np.abs(pxy / pxx) if estimator == "h1" else pyy / np.abs(pxy)) ** 2
         coherence = np.abs(pxy) ** 2 / (pxx * pyy)
     h2[~np.isfinite(h2)] = 0.0
     coherence[~np.isfinite(coherence)] = 0.0

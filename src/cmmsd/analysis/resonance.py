@@ -72,7 +72,8 @@ def check_band(samples: int, period: float, f_min: float, f_max: float,
 def identify_record(signal: np.ndarray, period: float, excitation: np.ndarray | None = None,
                     *, f_min: float | None = None, f_max: float | None = None,
                     n_modes: int = 3, kind: str = "accelerance", min_prominence: float = 2.0,
-                    source: str = "signal") -> tuple[ModeFit, MeasuredSpectrum]:
+                    source: str = "signal", estimator: str = "h1"
+                    ) -> tuple[ModeFit, MeasuredSpectrum]:
     """The spectrum of one record, chosen for its modes, and their joint fit."""
     x = finite_array("signal", signal, ResonanceError, shape=(None,))
     ts = positive("period", period, ResonanceError)
@@ -82,11 +83,13 @@ def identify_record(signal: np.ndarray, period: float, excitation: np.ndarray | 
     low = low_default if f_min is None else positive("f_min", f_min, ResonanceError)
     high = high_default if f_max is None else positive("f_max", f_max, ResonanceError)
     check_band(x.size, ts, low, high, source)
-    spectra = [estimate_spectrum(x, ts, excitation, int(math.ceil(8.0 / (low * ts))), source)]
+    spectra = [estimate_spectrum(x, ts, excitation, int(math.ceil(8.0 / (low * ts))), source,
+                                 estimator)]
     if f_max is None:
         high = _excited_top_or_explain(spectra[0], high, low, f_min, x.size, ts)
     fit, spec = _refine(spectra, ts, x.size, low, high, n_modes, kind, min_prominence,
-                        lambda length: [estimate_spectrum(x, ts, excitation, length, source)])
+                        lambda length: [estimate_spectrum(x, ts, excitation, length, source,
+                                                          estimator)])
     if excitation is None:
         return fit, spec
     return with_time_domain_dampings(fit, [x], [np.asarray(excitation, float)], ts), spec
@@ -202,7 +205,7 @@ def identify_records(signals: list[np.ndarray], period: float,
                      excitations: list[np.ndarray | None] | None = None, *,
                      f_min: float | None = None, f_max: float | None = None, n_modes: int = 3,
                      kind: str = "accelerance", min_prominence: float = 2.0,
-                     sources: list[str] | None = None, sweep=None
+                     sources: list[str] | None = None, sweep=None, estimator: str = "h1"
                      ) -> tuple[ModeFit, MeasuredSpectrum]:
     """Several records of one axis at one sampling period: their spectra (with one
     segment length, the shortest record's choice) averaged, then fitted. With ``sweep``
@@ -231,7 +234,7 @@ def identify_records(signals: list[np.ndarray], period: float,
         check_band(x.size, ts, low, high, name)
 
     def compute(length):
-        spectra = [estimate_spectrum(x, ts, u, length, name)
+        spectra = [estimate_spectrum(x, ts, u, length, name, estimator)
                    for x, u, name in zip(xs, excitations, sources)]
         return spectra if sweep is None else [sweep.divide(s) for s in spectra]
 
@@ -252,13 +255,14 @@ def identify_records(signals: list[np.ndarray], period: float,
 def identify_resonances(signal: np.ndarray, period: float,
                         excitation: np.ndarray | None = None, *, f_min: float = 1.0,
                         f_max: float | None = None, n_modes: int = 3,
-                        min_prominence: float = 2.0, kind: str = "accelerance"
-                        ) -> tuple[list[Mode], MeasuredSpectrum]:
+                        min_prominence: float = 2.0, kind: str = "accelerance",
+                        estimator: str = "h1") -> tuple[list[Mode], MeasuredSpectrum]:
     """The ``n_modes`` most prominent resonances between ``f_min`` and ``f_max`` [Hz] of
     an acceleration record (``f_max`` defaults to 0.8 of the Nyquist frequency): the modes
     by frequency and the spectrum they were read from."""
     if isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 1:
         raise ResonanceError("n_modes", n_modes, "must be an integer >= 1")
     fit, spec = identify_record(signal, period, excitation, f_min=f_min, f_max=f_max,
-                                n_modes=n_modes, kind=kind, min_prominence=min_prominence)
+                                n_modes=n_modes, kind=kind, min_prominence=min_prominence,
+                                estimator=estimator)
     return list(fit.modes), spec
