@@ -230,6 +230,9 @@ MUTANTS = (
     Mutant("H2 computed as H1", "analysis/modes.py",
            '        h2 = (np.abs(pxy / pxx) if estimator == "h1" else pyy / np.abs(pxy)) ** 2',
            "        h2 = np.abs(pxy / pxx) ** 2", ("tests/reference/test_frf_estimators.py",)),
+    Mutant("a white-read Klipper file not checked against its tilt", "cli.py",
+           "        notes.extend(_tilt_check(args, records, fit, kind, f_min, f_max))",
+           "        pass", ("tests/integration/test_resonance_band.py",)),
     Mutant("the output manifest written only at the end", "io/outputs.py",
            "        out = OutputFolder(folder, kind, record=record)",
            "        out = OutputFolder(folder, kind, record=None)\n"

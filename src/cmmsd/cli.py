@@ -341,9 +341,51 @@ def _identify(args: argparse.Namespace, records):
                                      f_max=f_max, n_modes=args.modes, kind=kind,
                                      estimator=getattr(args, "frf_estimator", "h1"),
                                      sources=[r.source for r in records], sweep=sweep)
+    if sweep is None and all(r.motion_driven for r in records):
+        notes.extend(_tilt_check(args, records, fit, kind, f_min, f_max))
     if len(records) > 1:
         notes.append(f"{len(records)} files averaged")
     return fit, spec, records, notes
+
+
+def _tilt_check(args: argparse.Namespace, records, white, kind: str, f_min, f_max
+                ) -> list[str]:
+    """Klipper's files read as white: the same records with the sweep's f^2 tilt divided
+    out (Klipper's default sweep over the band read), and a note for every mode that
+    moves by more than 3 of its standard deviations and 1 % (read as white, the tilt can
+    misplace the lowest mode: BENCHMARKS.md). Only a check: the reading stays as it is."""
+    from .analysis.excitation import SweepInput
+    from .analysis.modes import ResonanceError, average_spectra, identify_modes
+    from .analysis.resonance import identify_records
+
+    low, high = white.band
+    sweep = SweepInput(min_freq=low, max_freq=high)
+    try:
+        if records[0].spectrum is not None:
+            divided = identify_modes(sweep.divide(average_spectra([r.spectrum for r in records])),
+                                     f_min=f_min, f_max=f_max, n_modes=args.modes, kind=kind)
+        else:
+            divided, _ = identify_records([r.signal for r in records], records[0].period,
+                                          f_min=f_min, f_max=f_max, n_modes=args.modes,
+                                          kind=kind, sources=[r.source for r in records],
+                                          sweep=sweep)
+    except ResonanceError as error:
+        return [f"check: with the sweep's tilt divided out no mode was read ({error}); "
+                "read as white, the modes above may be the tilt's"]
+    moved = []
+    for mode in white.modes:
+        near = min(divided.modes, key=lambda m: abs(m.frequency - mode.frequency))
+        if abs(near.frequency - mode.frequency) > 3 * max(mode.frequency_std,
+                                                          near.frequency_std) \
+                + 0.01 * mode.frequency:
+            moved.append(f"{mode.frequency:.4g} +- {mode.frequency_std:.2g} Hz reads "
+                         f"{near.frequency:.4g} +- {near.frequency_std:.2g} Hz")
+    if not moved:
+        return []
+    return ["check: with the sweep's f^2 tilt divided out (Klipper's test input over "
+            f"{low:g}-{high:g} Hz) the modes move: " + "; ".join(moved) + ". Read as white, "
+            "the tilt misplaces them; if the file is a TEST_RESONANCES sweep, run again with "
+            "--sweep-input klipper (and --sweep-band as it was swept)"]
 
 
 def _loop(args: argparse.Namespace) -> int:

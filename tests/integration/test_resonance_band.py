@@ -59,3 +59,19 @@ def test_a_plain_record_states_its_anti_alias_band(tmp_path, capsys):
     result = resonance(capsys, path, "--out", tmp_path / "a")
     assert any("0.8 of the Nyquist frequency" in note for note in result["notes"])
     assert abs(result["band_hz"][1] - 400.0) < 1e-9
+
+
+def test_a_white_reading_that_the_sweep_tilt_moves_says_so(tmp_path, capsys):
+    """The simulated table of bench/calibration_objectives.py's seed 4 (modes at 30.5,
+    86.5 and 146.9 Hz, a sweep's f^2 tilt): read as white, its first mode reads 15.3 Hz;
+    the note says that with the tilt divided out it reads 30.5 Hz, and what to run."""
+    from ..properties.test_calibration_objectives import write_klipper_table
+
+    path = write_klipper_table(tmp_path, 4)
+    white = resonance(capsys, path, "--out", tmp_path / "a")
+    check = [note for note in white["notes"] if note.startswith("check:")]
+    assert len(check) == 1 and "reads 30.5" in check[0] and "--sweep-input klipper" in check[0]
+    divided = resonance(capsys, path, "--out", tmp_path / "b", "--sweep-input", "klipper",
+                        "--sweep-band", "5", "200")
+    assert not any(note.startswith("check:") for note in divided["notes"])
+    assert abs(min(m["frequency_hz"] for m in divided["modes"]) - 30.5) < 0.5
