@@ -233,6 +233,10 @@ MUTANTS = (
     Mutant("a white-read Klipper file not checked against its tilt", "cli.py",
            "        notes.extend(_tilt_check(args, records, fit, kind, f_min, f_max))",
            "        pass", ("tests/integration/test_resonance_band.py",)),
+    Mutant("a batch's loop radius memoised without its controller", "sim/simulate.py",
+           "        key = (id(spec.chain), id(spec.controller), spec.friction.viscous)",
+           "        key = (id(spec.chain), spec.friction.viscous)",
+           ("tests/unit/test_batch.py",)),
     Mutant("the output manifest written only at the end", "io/outputs.py",
            "        out = OutputFolder(folder, kind, record=record)",
            "        out = OutputFolder(folder, kind, record=None)\n"

@@ -115,3 +115,31 @@ def test_metrics_only_batch_keeps_memory_bounded():
     tracemalloc.stop()
     assert result.n_trials == 2000
     assert peak < 60e6, peak
+
+
+def test_each_trial_s_loop_radius_is_its_own_when_objects_are_shared():
+    """The batch computes a loop's radius once per distinct chain, controller and viscous
+    friction (issue 24, item 4); trials sharing the chain but not the controller, or the
+    controller but not the friction, still get their own radius, equal to simulate's."""
+    import warnings
+
+    import numpy as np
+
+    from cmmsd import (AccelerationFeedback, Chain, MotorFriction, Sensors, TrialSpec,
+                       plan_move, simulate, simulate_batch)
+
+    chain = Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    move = plan_move(0.9, 2.0, 4.0, 34.0)
+    tuned = AccelerationFeedback.from_bandwidth(chain.masses, 2 * np.pi * 10)
+    over = AccelerationFeedback.from_bandwidth((600.0, 120.0), 2 * np.pi * 10)
+    dry, sticky = MotorFriction(10.0, 5.0, 12.0), MotorFriction(10.0, 400.0, 12.0)
+    specs = [TrialSpec(chain, c, move, f) for c, f in
+             ((tuned, dry), (over, dry), (tuned, sticky), (tuned, dry))]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        batch = simulate_batch(specs, 500, seeds=np.random.SeedSequence(0),
+                               sensors=Sensors.ideal())
+        alone = [simulate(chain, s.controller, move, 500, friction=s.friction,
+                          sensors=Sensors.ideal()).spectral_radius for s in specs]
+    np.testing.assert_allclose(batch.spectral_radius, alone, rtol=1e-12)
+    assert len(set(np.round(batch.spectral_radius, 12))) == 3

@@ -673,6 +673,7 @@ def simulate_batch(
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
         raise SimulationError("chunk_size", chunk_size, "must be an integer >= 1")
     n = None
+    sampled = set()  # chains whose sampling was checked: a Monte-Carlo batch shares a few
     for i, spec in enumerate(specs):
         if not isinstance(spec, TrialSpec):
             raise SimulationError(f"specs[{i}]", spec, "must be a TrialSpec")
@@ -687,7 +688,9 @@ def simulate_batch(
         elif spec.chain.n_masses != n:
             raise SimulationError(f"specs[{i}].chain", f"{spec.chain.n_masses} masses",
                                   f"all trials of a batch must have N = {n} masses")
-        check_sampling(spec.chain, ts)
+        if id(spec.chain) not in sampled:
+            check_sampling(spec.chain, ts)
+            sampled.add(id(spec.chain))
     children = seeds.spawn(len(specs))
     nz = _state_size(n, actuator, sensors)
     nw = 2 + max(n - 1, 0)
@@ -703,10 +706,19 @@ def simulate_batch(
                     acc_buffer, force_buffer, pool, kernel, all_metrics,
                     lockstep and engine == "compiled", step if engine == "compiled" else "dense",
                     in_modes, np.array(_supervision_fields(supervision), dtype=float))
-    radii = np.array([np.nan if r is None else r for r in (
-        loop_spectral_radius(spec.chain, spec.controller, ts, actuator,
-                             sensors.accelerometer_bandwidth, spec.friction.viscous)
-        for spec in specs)], dtype=float)
+    # the loop's radius once per distinct (chain, controller, viscous friction): the
+    # objects are frozen, so the same objects give the same loop (issue 24, item 4)
+    known: dict[tuple, float] = {}
+
+    def radius(spec: TrialSpec) -> float:
+        key = (id(spec.chain), id(spec.controller), spec.friction.viscous)
+        if key not in known:
+            r = loop_spectral_radius(spec.chain, spec.controller, ts, actuator,
+                                     sensors.accelerometer_bandwidth, spec.friction.viscous)
+            known[key] = np.nan if r is None else r
+        return known[key]
+
+    radii = np.array([radius(spec) for spec in specs], dtype=float)
     if np.any(radii >= 1.0):
         worst = int(np.nanargmax(radii))
         warn_if_unstable(float(radii[worst]), f"simulate_batch: {int(np.sum(radii >= 1.0))} of "
@@ -775,8 +787,13 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
         starts = np.empty(m)
         acc_noise = acc_buffer[:m]
         force_noise = force_buffer[:m]
+        controllers: dict[int, tuple] = {}  # one controller's parameters once a chunk
         for j, spec in enumerate(chunk):
-            kind, p, open_loop = _controller_parameters(spec.controller, n, n_samples)
+            known = controllers.get(id(spec.controller))
+            if known is None:
+                known = controllers[id(spec.controller)] = _controller_parameters(
+                    spec.controller, n, n_samples)
+            kind, p, open_loop = known
             if open_loop is not None:
                 raise SimulationError(f"specs[{first + j}].controller", spec.controller,
                                       "open-loop trials are not batched; use simulate")

@@ -1,0 +1,73 @@
+"""What ``simulate_batch`` costs around its kernel (issue 24, item 4: target at most 1.2x):
+the paper's trial (the Section V axis with friction, AF, 2,500 samples), 10^4 trials,
+metrics only, one thread, in one run. The peer is the lockstep kernel alone, measured
+inside the same calls: ``cmmsd.sim.lockstep.run_lockstep`` is wrapped with a timer, so
+the ratio is the call's wall time over the time spent in the kernel, and everything else
+(validation, tables, noise streams, the excursion bound, copies) is the overhead.
+
+Run: python bench/batch_overhead.py [--trials N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numba
+import numpy as np
+
+from cmmsd import (AccelerationFeedback, Chain, MotorFriction, Sensors, TrialSpec, plan_move,
+                   simulate_batch)
+from cmmsd.sim import lockstep
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=10_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    numba.set_num_threads(1)
+    chain = Chain((200.0, 40.0), (0.95e5,), (80.0,))
+    friction = MotorFriction(coulomb=10.0, viscous=5.0, static=12.0)
+    move = plan_move(0.9, 2.0, 4.0, 34.0)
+    controller = AccelerationFeedback.from_bandwidth(chain.masses, 2 * math.pi * 10)
+    specs = [TrialSpec(chain, controller, move, friction) for _ in range(args.trials)]
+    n_samples = 2_500
+    spent = [0.0]
+    kernel = lockstep.run_lockstep
+
+    def timed(*a, **k):
+        started = time.perf_counter()
+        try:
+            return kernel(*a, **k)
+        finally:
+            spent[0] += time.perf_counter() - started
+
+    lockstep.run_lockstep = timed
+    try:
+        simulate_batch(specs[:64], n_samples, seeds=np.random.SeedSequence(0),
+                       sensors=Sensors.ideal())  # compiled and warm
+        best_total, best_kernel = math.inf, math.inf
+        for repeat in range(args.repeats):
+            spent[0] = 0.0
+            started = time.perf_counter()
+            batch = simulate_batch(specs, n_samples, seeds=np.random.SeedSequence(repeat),
+                                   sensors=Sensors.ideal())
+            total = time.perf_counter() - started
+            if total < best_total:
+                best_total, best_kernel = total, spent[0]
+    finally:
+        lockstep.run_lockstep = kernel
+    assert spent[0] > 0.0, "the batch did not run the lockstep kernel"
+    per = 1e9 / (args.trials * n_samples)
+    print(f"simulate_batch, {args.trials} trials x {n_samples} samples, 1 thread: "
+          f"{best_total:.3f} s ({best_total * per:.1f} ns/trial-sample); the lockstep kernel "
+          f"inside it: {best_kernel:.3f} s ({best_kernel * per:.1f} ns); "
+          f"ratio {best_total / best_kernel:.2f}x (target <= 1.2x)")
+    del batch
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
