@@ -268,9 +268,12 @@ def _default_band(args: argparse.Namespace, records, notes: list[str]):
     record's own default (32 / its length to 0.8 of Nyquist, below the anti-alias
     filter's roll-off) otherwise; never above ``--sensor-bandwidth``, the accelerometer's
     own -3 dB roll-off. Each choice is stated in ``notes``."""
+    from .analysis.resonance import default_band
     from .calibration.klipper_rule import MAX_FREQUENCY, MIN_FREQUENCY
 
     f_min, f_max = args.fmin, args.fmax
+    top_default = (default_band(records[0].signal.size, records[0].period)[1]
+                   if records[0].period is not None else math.inf)
     swept = getattr(args, "sweep_input", "none") != "none"  # then the sweep's band is used
     if all(r.motion_driven for r in records) and (f_min is None or f_max is None) \
             and not swept:
@@ -279,7 +282,7 @@ def _default_band(args: argparse.Namespace, records, notes: list[str]):
         notes.append(f"band {f_min:g}-{f_max:g} Hz: Klipper's own analysis band (--fmin, "
                      "--fmax change it)")
     elif f_max is None and records[0].period is not None and records[0].excitation is None:
-        notes.append(f"band up to {0.4 / records[0].period:g} Hz: 0.8 of the Nyquist "
+        notes.append(f"band up to {top_default:g} Hz: 0.8 of the Nyquist "
                      "frequency, below the anti-alias filter's roll-off (--fmax changes it)")
     bandwidth = getattr(args, "sensor_bandwidth", None)
     if bandwidth is not None:
@@ -288,9 +291,7 @@ def _default_band(args: argparse.Namespace, records, notes: list[str]):
 
             raise ResonanceError("--sensor-bandwidth", bandwidth,
                                  "must be the accelerometer's -3 dB bandwidth in Hz, > 0")
-        top = f_max if f_max is not None else (
-            0.4 / records[0].period if records[0].period is not None else math.inf)
-        if bandwidth < top:
+        if bandwidth < (f_max if f_max is not None else top_default):
             f_max = bandwidth
             notes.append(f"band up to {bandwidth:g} Hz: the accelerometer's roll-off "
                          "(--sensor-bandwidth); above it the sensor, not the axis, shapes "
@@ -300,9 +301,6 @@ def _default_band(args: argparse.Namespace, records, notes: list[str]):
 
 def _identify(args: argparse.Namespace, records):
     """The records' spectra averaged and the modes fitted: (fit, spectrum, records, notes)."""
-    from .analysis.modes import average_spectra, identify_modes
-    from .analysis.resonance import identify_records
-
     kind = args.model or ("transmissibility" if all(r.motion_driven for r in records)
                           else "accelerance")
     notes = list(dict.fromkeys(note for r in records for note in r.notes))  # parts repeat
@@ -316,14 +314,7 @@ def _identify(args: argparse.Namespace, records):
     elif all(r.motion_driven for r in records):
         notes.append("the sweep's input is taken as white (its f^2 tilt is left in the "
                      "spectrum; --sweep-input klipper divides Klipper's test input out)")
-    if records[0].spectrum is not None:
-        spec = average_spectra([r.spectrum for r in records])
-        if sweep is not None:
-            spec = sweep.divide(spec)
-        fit = identify_modes(spec, f_min=f_min, f_max=f_max, n_modes=args.modes, kind=kind)
-        if sweep is not None:
-            fit = sweep.checked(fit)
-    else:
+    if records[0].spectrum is None:
         with_input = [r.excitation is not None for r in records]
         if all(with_input):
             notes.append("FRF: " + ("H2 = S_yy / S_yu (unbiased by noise on the measured "
@@ -336,16 +327,31 @@ def _identify(args: argparse.Namespace, records):
             raise VibrationFormatError("logs", [r.source for r in records],
                                        "some have an input and some not: an FRF and a PSD "
                                        "cannot be averaged (--no-input ignores the inputs)")
-        fit, spec = identify_records([r.signal for r in records], records[0].period,
-                                     [r.excitation for r in records], f_min=f_min,
-                                     f_max=f_max, n_modes=args.modes, kind=kind,
-                                     estimator=getattr(args, "frf_estimator", "h1"),
-                                     sources=[r.source for r in records], sweep=sweep)
+    fit, spec = _fit(args, records, kind, f_min, f_max, sweep)
     if sweep is None and all(r.motion_driven for r in records):
         notes.extend(_tilt_check(args, records, fit, kind, f_min, f_max))
     if len(records) > 1:
         notes.append(f"{len(records)} files averaged")
     return fit, spec, records, notes
+
+
+def _fit(args: argparse.Namespace, records, kind: str, f_min, f_max, sweep):
+    """The records' modes: a spectrum table's averaged and fitted, time records through
+    :func:`identify_records`; with ``sweep``, its input divided out. (fit, spectrum)."""
+    from .analysis.modes import average_spectra, identify_modes
+    from .analysis.resonance import identify_records
+
+    if records[0].spectrum is not None:
+        spec = average_spectra([r.spectrum for r in records])
+        if sweep is not None:
+            spec = sweep.divide(spec)
+        fit = identify_modes(spec, f_min=f_min, f_max=f_max, n_modes=args.modes, kind=kind)
+        return (fit if sweep is None else sweep.checked(fit)), spec
+    return identify_records([r.signal for r in records], records[0].period,
+                            [r.excitation for r in records], f_min=f_min, f_max=f_max,
+                            n_modes=args.modes, kind=kind,
+                            estimator=getattr(args, "frf_estimator", "h1"),
+                            sources=[r.source for r in records], sweep=sweep)
 
 
 def _tilt_check(args: argparse.Namespace, records, white, kind: str, f_min, f_max
@@ -355,20 +361,12 @@ def _tilt_check(args: argparse.Namespace, records, white, kind: str, f_min, f_ma
     moves by more than 3 of its standard deviations and 1 % (read as white, the tilt can
     misplace the lowest mode: BENCHMARKS.md). Only a check: the reading stays as it is."""
     from .analysis.excitation import SweepInput
-    from .analysis.modes import ResonanceError, average_spectra, identify_modes
-    from .analysis.resonance import identify_records
+    from .analysis.modes import ResonanceError
 
     low, high = white.band
-    sweep = SweepInput(min_freq=low, max_freq=high)
     try:
-        if records[0].spectrum is not None:
-            divided = identify_modes(sweep.divide(average_spectra([r.spectrum for r in records])),
-                                     f_min=f_min, f_max=f_max, n_modes=args.modes, kind=kind)
-        else:
-            divided, _ = identify_records([r.signal for r in records], records[0].period,
-                                          f_min=f_min, f_max=f_max, n_modes=args.modes,
-                                          kind=kind, sources=[r.source for r in records],
-                                          sweep=sweep)
+        divided, _ = _fit(args, records, kind, f_min, f_max,
+                          SweepInput(min_freq=low, max_freq=high))
     except ResonanceError as error:
         return [f"check: with the sweep's tilt divided out no mode was read ({error}); "
                 "read as white, the modes above may be the tilt's"]

@@ -31,7 +31,6 @@ def noisy_input():
 
 def test_h2_is_unbiased_by_noise_on_the_input_and_h1_is_not(noisy_input):
     y, u = noisy_input
-    band = slice(None)
     h1 = estimate_spectrum(y, PERIOD, u, 2048, estimator="h1")
     h2 = estimate_spectrum(y, PERIOD, u, 2048, estimator="h2")
     f = h1.frequencies

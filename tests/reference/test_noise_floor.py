@@ -39,7 +39,7 @@ def test_the_threshold_holds_its_false_alarm_rate_on_noise():
         spec = estimate_spectrum(x, PERIOD, None, 512, "noise")
         band = (spec.frequencies >= 20.0) & (spec.frequencies <= 400.0)
         worst = 0.0
-        for f in spec.frequencies[band][::1]:
+        for f in spec.frequencies[band]:
             ratio, threshold = peak_over_noise(spec, band, float(f), 1e-6)
             worst = max(worst, ratio / threshold)
         alarms += worst > 1.0

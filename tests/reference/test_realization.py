@@ -87,15 +87,15 @@ def test_dampings_the_spectrum_leaves_open_are_resolved_in_the_time_domain(
     y, u = modal_record(frequencies, dampings, [1.0, 0.5][:len(frequencies)], PERIOD, n,
                         seed=seed, noise=0.02)
     modes, _ = identify_resonances(y, PERIOD, u, f_min=5.0, n_modes=len(frequencies))
-    by_erA = 0
+    by_era = 0
     for true_f, true_z in zip(frequencies, dampings):
         mode = min(modes, key=lambda m: abs(m.frequency - true_f))
         assert abs(mode.frequency / true_f - 1) < 0.01
         assert mode.resolved, mode.damping_reason
         assert abs(mode.damping - true_z) <= 3 * mode.damping_std + 0.02 * true_z
         assert abs(mode.damping / true_z - 1) <= 0.10
-        by_erA += mode.damping_source.startswith("time domain")
-    assert by_erA >= 1  # at least one of them the spectrum alone could not resolve
+        by_era += mode.damping_source.startswith("time domain")
+    assert by_era >= 1  # at least one of them the spectrum alone could not resolve
 
 
 def test_a_record_too_short_for_the_decay_stays_unresolved_saying_why():

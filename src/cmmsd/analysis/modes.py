@@ -753,17 +753,17 @@ def identify_modes(spectrum: MeasuredSpectrum, *, f_min: float | None = None,
                           fitted_damping=float(z[j])))
     # a "mode" the fit cannot place within MAX_RELATIVE_FREQUENCY_STD is a broad bump of
     # the spectrum's shape (a knee, the noise's ripple) that a very damped term absorbed,
-    # not a resonance: it is dropped, and the rest fitted again
-    # and a PSD peak must stand above the noise floor around it by more than the Welch
-    # estimate's own chi-square scatter reaches by chance over the band
+    # and a peak that stands above the noise floor around it by less than the estimate's
+    # own scatter reaches by chance over the band is the noise's: neither is a resonance,
+    # so each is dropped and the rest fitted again
     unplaced, why = [], []
     for j, m in enumerate(modes):
-        standing = peak_over_noise(spectrum, band, m.frequency, m.fitted_damping)
         if m.frequency_std > MAX_RELATIVE_FREQUENCY_STD * m.frequency:
             unplaced.append(j)
             why.append(f"{m.frequency:.4g} +- {m.frequency_std:.2g} Hz: not placed within "
                        f"{100 * MAX_RELATIVE_FREQUENCY_STD:.0f} % of its frequency")
-        elif standing is not None and standing[0] < standing[1]:
+        elif (standing := peak_over_noise(spectrum, band, m.frequency, m.fitted_damping)) \
+                is not None and standing[0] < standing[1]:
             unplaced.append(j)
             why.append(f"{m.frequency:.4g} Hz: {standing[0]:.3g} times the noise floor "
                        f"around it, where the noise alone reaches {standing[1]:.3g} times "

@@ -26,7 +26,8 @@ How:
   response is cut before it decays, and the damping reads high).
 
 Checked (tests/reference/test_realization.py): on the exact impulse response of a
-sampled two-mode system ERA gives its poles to 1e-6 (and equals the tests' own ERA); on
+sampled two-mode system ERA gives its frequencies to 1e-6 and dampings to 1e-5 (and
+equals the tests' own ERA); on
 simulated force-driven records (30-60 s, damping 0.004-0.02, 2 % sensor noise) every
 damping the frequency-domain fit left unresolved is within 10 % and 3 std."""
 
@@ -56,17 +57,19 @@ class TimeDomainDamping:
     reason: str | None
 
 
-def _segments(x: np.ndarray, length: int) -> list[np.ndarray]:
-    step = length // 2
-    return [x[start:start + length] for start in range(0, x.size - length + 1, step)]
-
-
 def _segment_spectra(signal: np.ndarray, excitation: np.ndarray, length: int):
-    """Each Hann segment's cross and input spectra (one row per segment)."""
-    window = np.hanning(length)
-    ys = np.array([np.fft.rfft(window * (s - s.mean())) for s in _segments(signal, length)])
-    us = np.array([np.fft.rfft(window * (s - s.mean()))
-                   for s in _segments(excitation, length)])
+    """Each half-overlapping Hann segment's cross and input spectra (one row per segment,
+    scipy's spectrogram of each signal, its scaling common to both and so cancelled in
+    H1), and the window."""
+    import scipy.signal
+
+    window = scipy.signal.get_window("hann", length)
+
+    def segments(x):
+        return scipy.signal.spectrogram(x, window=window, noverlap=length // 2,
+                                        detrend="constant", mode="complex")[2].T
+
+    ys, us = segments(signal), segments(excitation)
     return np.conj(us) * ys, np.abs(us) ** 2, window
 
 
@@ -81,9 +84,8 @@ def _impulse_response(cross: np.ndarray, power: np.ndarray, window: np.ndarray,
                      0.5 * (1 + np.cos(math.pi * (f - top) / (edge - top)))))
     h = np.fft.irfft(h1 * taper, length)
     lag = np.correlate(window, window, "full")[length - 1:] / np.sum(window * window)
-    usable = int(np.flatnonzero(lag < LAG_WINDOW_FLOOR)[0]) if np.any(lag < LAG_WINDOW_FLOOR) \
-        else length // 3
-    usable = min(usable, length // 3)
+    below = np.flatnonzero(lag < LAG_WINDOW_FLOOR)
+    usable = min(int(below[0]) if below.size else length, length // 3)
     step = max(1, int(1.0 / (4.0 * edge * period)))
     return (h[:usable] / lag[:usable])[::step], step
 
@@ -124,8 +126,8 @@ def time_domain_dampings(signals: list[np.ndarray], excitations: list[np.ndarray
     for x, u in zip(signals, excitations):
         cross, power, window = _segment_spectra(np.asarray(x, float), np.asarray(u, float),
                                                 length)
-        n = cross.shape[0]
-        subsets = [np.delete(np.arange(n), i) for i in range(n)] if n >= 3 else [np.arange(n)]
+        n = cross.shape[0]  # 3: segments of half the record, half-overlapping
+        subsets = [np.delete(np.arange(n), i) for i in range(n)]  # the jackknife's
         estimates = []
         for keep in subsets:
             h, step = _impulse_response(cross[keep], power[keep], window, period, top)
@@ -155,8 +157,7 @@ def time_domain_dampings(signals: list[np.ndarray], excitations: list[np.ndarray
         for e in per_record:
             subsets = np.mean(e[:, :, j], axis=1)
             n = subsets.size
-            jack.append(math.sqrt((n - 1) / n * np.sum((subsets - subsets.mean()) ** 2))
-                        if n > 1 else 0.0)
+            jack.append(math.sqrt((n - 1) / n * np.sum((subsets - subsets.mean()) ** 2)))
         spread = max(float(np.ptp(np.mean(e[:, :, j], axis=0))) for e in per_record) / 2
         std = max(math.sqrt(np.mean(np.square(jack)) / len(jack)), spread, 1e-12 * mean)
         constants = segment_duration * mean * 2 * math.pi * target

@@ -103,8 +103,7 @@ def with_time_domain_dampings(fit: ModeFit, signals, excitations, period: float)
 
     from .realization import time_domain_dampings
 
-    open_modes = [m for m in fit.modes if not m.resolved]
-    if not open_modes:
+    if all(m.resolved for m in fit.modes):
         return fit
     readings = time_domain_dampings(signals, excitations, period,
                                     [m.frequency for m in fit.modes], fit.band[1])

@@ -693,13 +693,19 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
                                      cascade=baselines["pi-vff"][0].controller)
     step("the load's prior spread varied")
     prior_study = []
-    for spread in PRIOR_SPREADS:  # last, so that every run above keeps its noise
-        prior = tuple(s.prior_std[:-1]) + (spread,)
-        records = tuple(run_jerk_tuning(af_trial, estimator(prior=prior), s.n_iterations,
-                                        stiffnesses=s.chain.stiffnesses, a_max=s.a_max,
-                                        tune_jerk=True, guard=guard))
-        prior_study.append((PRIOR_LEARNERS[0], spread, records,
-                            tuple(trial_radius(s, s.chain, r.masses) for r in records)))
+
+    def vary_the_prior(learner: str, make: Callable) -> None:
+        """The combined learning with the load's sqrt(P0) at each spread, by ``make(prior)``."""
+        for spread in PRIOR_SPREADS:
+            prior = tuple(s.prior_std[:-1]) + (spread,)
+            records = tuple(run_jerk_tuning(af_trial, make(prior), s.n_iterations,
+                                            stiffnesses=s.chain.stiffnesses, a_max=s.a_max,
+                                            tune_jerk=True, guard=guard))
+            prior_study.append((learner, spread, records,
+                                tuple(trial_radius(s, s.chain, r.masses) for r in records)))
+
+    # last, so that every run above keeps its noise
+    vary_the_prior(PRIOR_LEARNERS[0], lambda prior: estimator(prior=prior))
     step("the baselines' tuning choices varied")
     tuning_study = []
     def trial_at(controller, jerk: float, period: float) -> tuple[Trial, Move]:
@@ -766,14 +772,8 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
     step("the pooled learner's prior varied")
     from ..learning import PooledLearner
 
-    for spread in PRIOR_SPREADS:  # last: every run above keeps its noise
-        prior = tuple(s.prior_std[:-1]) + (spread,)
-        records = tuple(run_jerk_tuning(
-            af_trial, PooledLearner(s.initial_masses, prior, s.measurement_std),
-            s.n_iterations, stiffnesses=s.chain.stiffnesses, a_max=s.a_max, tune_jerk=True,
-            guard=guard))
-        prior_study.append((PRIOR_LEARNERS[1], spread, records,
-                            tuple(trial_radius(s, s.chain, r.masses) for r in records)))
+    vary_the_prior(PRIOR_LEARNERS[1], lambda prior: PooledLearner(  # last: the rest keep noise
+        s.initial_masses, prior, s.measurement_std))
     return Reproduction(
         scenario=s, seed=seed, cascade_bang_bang=cascade_bb, cascade_jerk=cascade_j,
         planners=planners, shaper_learning=shaper_runs, estimator_study=study,

@@ -789,11 +789,11 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
         force_noise = force_buffer[:m]
         controllers: dict[int, tuple] = {}  # one controller's parameters once a chunk
         for j, spec in enumerate(chunk):
-            known = controllers.get(id(spec.controller))
-            if known is None:
-                known = controllers[id(spec.controller)] = _controller_parameters(
+            parameters = controllers.get(id(spec.controller))
+            if parameters is None:
+                parameters = controllers[id(spec.controller)] = _controller_parameters(
                     spec.controller, n, n_samples)
-            kind, p, open_loop = known
+            kind, p, open_loop = parameters
             if open_loop is not None:
                 raise SimulationError(f"specs[{first + j}].controller", spec.controller,
                                       "open-loop trials are not batched; use simulate")
