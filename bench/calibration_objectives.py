@@ -6,7 +6,8 @@ Each seed is a simulated Klipper resonance table (the generator of
 ``tests/properties/test_calibration_objectives.py``: one to three modes at 20-150 Hz,
 damping 0.02-0.15, Welch scatter, a floor),
 written as ``resonances_x_*.csv`` with ``psd_xyz`` and read back through ``cmmsd calibrate
---json`` end to end, once per objective and measure. Klipper's own choice (its scan, score
+--json`` end to end (the sweep's input divided out by default, stated as swept to
+200 Hz), once per objective and measure. Klipper's own choice (its scan, score
 and family rule as of 2025-08) is the peer, computed in the same run by
 ``cmmsd.calibration.klipper_rule``. "No worse than Klipper" is the issue's criterion:
 remaining vibration by Klipper's measure within +1 point of Klipper's choice and
@@ -27,7 +28,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.properties.test_calibration_objectives import (  # noqa: E402
-    calibrate_json, write_klipper_table)
+    SWEPT, calibrate_json, write_klipper_table)
 
 CONTENDERS = (("machine", "cmmsd"), ("machine", "klipper"), ("smoothing", "klipper"),
               ("klipper", "klipper"))
@@ -47,7 +48,7 @@ def main_() -> None:
             row = [f"seed {seed:2d}"]
             for objective, measure in CONTENDERS:
                 out = folder / f"out-{seed}-{objective}-{measure}"
-                summary = calibrate_json(path, out, "--objective", objective,
+                summary = calibrate_json(path, out, *SWEPT, "--objective", objective,
                                          "--measure", measure)
                 klipper = summary["klipper_own_choice"]
                 chosen = summary["recommended"]

@@ -239,9 +239,16 @@ def _read_records(args: argparse.Namespace, paths):
                            schema=schema, scale=args.scale)
 
 
-def _sweep_input(args: argparse.Namespace):
-    """The known test input of ``--sweep-input`` (None: the spectrum is read as is)."""
-    if getattr(args, "sweep_input", "none") == "none":
+def _sweep_input(args: argparse.Namespace, records):
+    """The known test input divided out of ``records``' PSD (None: read as is).
+    ``--sweep-input auto`` (the default) takes Klipper's ``TEST_RESONANCES`` sweep for
+    Klipper's files (they are its records: a raw file, a resonance table or a
+    ``calibration_data`` table, all of a sweep) and none for any other record."""
+    choice = getattr(args, "sweep_input", "none")
+    if choice == "auto":
+        choice = "klipper" if records and all(r.motion_driven and r.excitation is None
+                                              for r in records) else "none"
+    if choice == "none":
         return None
     from .analysis.excitation import SweepInput
 
@@ -257,13 +264,16 @@ def _measured_psd(records, spec):
 
     if records[0].spectrum is not None:
         return average_spectra([r.spectrum for r in records])
-    return average_spectra([estimate_spectrum(r.signal, r.period, None, spec.segment_length,
+    # on the fit's one period, as identify_records reads them (files whose timestamps
+    # jitter estimate periods a few 1e-9 apart, and their bins would not average)
+    return average_spectra([estimate_spectrum(r.signal, spec.period, None, spec.segment_length,
                                               r.source) for r in records])
 
 
 def _default_band(args: argparse.Namespace, records, notes: list[str]):
-    """The band modes are looked for in, where the user gave none: Klipper's own
-    analysis band (5-200 Hz) for Klipper's files, a printer's modes lie there and above
+    """The band modes are looked for in, where the user gave none: the sweep's for
+    Klipper's files with the sweep divided out (identify_records cuts it), Klipper's own
+    analysis band (5-200 Hz) for those read as white, a printer's modes lie there and above
     it its accelerometer's noise and the motors' harmonics would be read as "modes"; the
     record's own default (32 / its length to 0.8 of Nyquist, below the anti-alias
     filter's roll-off) otherwise; never above ``--sensor-bandwidth``, the accelerometer's
@@ -274,14 +284,15 @@ def _default_band(args: argparse.Namespace, records, notes: list[str]):
     f_min, f_max = args.fmin, args.fmax
     top_default = (default_band(records[0].signal.size, records[0].period)[1]
                    if records[0].period is not None else math.inf)
-    swept = getattr(args, "sweep_input", "none") != "none"  # then the sweep's band is used
+    swept = _sweep_input(args, records) is not None  # then the sweep's band is used
     if all(r.motion_driven for r in records) and (f_min is None or f_max is None) \
             and not swept:
         f_min = MIN_FREQUENCY if f_min is None else f_min
         f_max = MAX_FREQUENCY if f_max is None else f_max
         notes.append(f"band {f_min:g}-{f_max:g} Hz: Klipper's own analysis band (--fmin, "
                      "--fmax change it)")
-    elif f_max is None and records[0].period is not None and records[0].excitation is None:
+    elif f_max is None and records[0].period is not None and records[0].excitation is None \
+            and not swept:
         notes.append(f"band up to {top_default:g} Hz: 0.8 of the Nyquist "
                      "frequency, below the anti-alias filter's roll-off (--fmax changes it)")
     bandwidth = getattr(args, "sensor_bandwidth", None)
@@ -308,12 +319,15 @@ def _identify(args: argparse.Namespace, records):
                  " (motion-driven Klipper sweep)" if kind == "transmissibility" else
                  " (force-driven or broadband; --model changes it)"))
     f_min, f_max = _default_band(args, records, notes)
-    sweep = _sweep_input(args)
+    sweep = _sweep_input(args, records)
     if sweep is not None:
-        notes.append(sweep.describe())
+        notes.append(sweep.describe() + ("" if getattr(args, "sweep_input", "none") != "auto"
+                     else "; by default for Klipper's files, as TEST_RESONANCES drives "
+                     "them (--sweep-band as swept, e.g. a raised max_freq; --sweep-input "
+                     "none reads the PSD as if the input were white)"))
     elif all(r.motion_driven for r in records):
-        notes.append("the sweep's input is taken as white (its f^2 tilt is left in the "
-                     "spectrum; --sweep-input klipper divides Klipper's test input out)")
+        notes.append("the sweep's input is taken as white, as --sweep-input none asks "
+                     "(its f^2 tilt is left in the spectrum)")
     if records[0].spectrum is None:
         with_input = [r.excitation is not None for r in records]
         if all(with_input):
@@ -382,8 +396,9 @@ def _tilt_check(args: argparse.Namespace, records, white, kind: str, f_min, f_ma
         return []
     return ["check: with the sweep's f^2 tilt divided out (Klipper's test input over "
             f"{low:g}-{high:g} Hz) the modes move: " + "; ".join(moved) + ". Read as white, "
-            "the tilt misplaces them; if the file is a TEST_RESONANCES sweep, run again with "
-            "--sweep-input klipper (and --sweep-band as it was swept)"]
+            "the tilt misplaces them; if the file is a TEST_RESONANCES sweep, run again without "
+            "--sweep-input none (the default divides the sweep out; --sweep-band as it was "
+            "swept)"]
 
 
 def _loop(args: argparse.Namespace) -> int:
@@ -760,8 +775,8 @@ def _verify_shaping(args: argparse.Namespace) -> int:
 
         after = average_spectra([spectrum(r.signal, r.period, r.excitation,
                                           before.segment_length) for r in after_records])
-    if _sweep_input(args) is not None and after.kind == "psd":
-        after = _sweep_input(args).divide(after)  # like BEFORE: the ratio is unchanged
+    if _sweep_input(args, before_records) is not None and after.kind == "psd":
+        after = _sweep_input(args, before_records).divide(after)  # like BEFORE: the ratio is unchanged
     if (after.kind != before.kind):
         raise CalibrationError("AFTER", after_path, f"is a {after.kind} where BEFORE is a "
                                f"{before.kind}: compare like with like")
@@ -856,7 +871,7 @@ def _calibrate_axis(args: argparse.Namespace, records):
     else:
         notes.append("Klipper's measure and scan read the axis's own spectrum (Klipper "
                      "sums the accelerometer's three axes; cmmsd reads one)")
-        if _sweep_input(args) is not None:
+        if _sweep_input(args, records) is not None:
             klipper_spectrum = _measured_psd(records, spec)
             notes.append("Klipper's measure reads the PSD as measured, the sweep's input "
                          "not divided out (as Klipper does); cmmsd's reads the "
@@ -1679,12 +1694,12 @@ def _vibration_options(parser, logs_required: bool = True) -> None:
                         help="factor from the file's acceleration unit to m/s^2 (overrides "
                              "the layout's assumption)")
     parser.add_argument("--fmin", type=float, default=None,
-                        help="lowest frequency [Hz] (default: 5 for Klipper's files; else 32 / "
-                             "the record's length)")
+                        help="lowest frequency [Hz] (default: the sweep's for Klipper's files, "
+                             "5 read as white; else 32 / the record's length)")
     parser.add_argument("--fmax", type=float, default=None,
-                        help="highest frequency [Hz] (default: 200 for Klipper's files, its "
-                             "own analysis band; else 0.8 of Nyquist, or the top of the "
-                             "input's band for an FRF)")
+                        help="highest frequency [Hz] (default: the sweep's for Klipper's "
+                             "files, 200 read as white, Klipper's own analysis band; else 0.8 "
+                             "of Nyquist, or the top of the input's band for an FRF)")
     parser.add_argument("--frf-estimator", choices=["h1", "h2"], default="h1",
                         help="the FRF of a record with its input: h1 (S_uy / S_uu, default: "
                              "for noise on the acceleration) or h2 (S_yy / S_yu: for noise "
@@ -1694,11 +1709,12 @@ def _vibration_options(parser, logs_required: bool = True) -> None:
                              "for below it (default: not known, not used)")
     parser.add_argument("--modes", type=_integer_at_least(1), default=3,
                         help="modes to fit at most (default 3)")
-    parser.add_argument("--sweep-input", choices=["none", "klipper"], default="none",
+    parser.add_argument("--sweep-input", choices=["auto", "none", "klipper"], default="auto",
                         help="the test's known input, divided out of the PSD before the fit: "
                              "klipper = TEST_RESONANCES' swept square wave (see --accel-per-hz,"
-                             " --hz-per-sec, --sweep-band); none (default) reads the PSD as "
-                             "if the input were white")
+                             " --hz-per-sec, --sweep-band); none reads the PSD as if the "
+                             "input were white; auto (default): klipper for Klipper's files, "
+                             "none for others")
     parser.add_argument("--accel-per-hz", type=float, default=75.0,
                         help="the sweep's acceleration per test frequency [mm/s^2/Hz] "
                              "(Klipper's accel_per_hz, default 75)")

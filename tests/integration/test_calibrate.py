@@ -9,7 +9,10 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from cmmsd.analysis.excitation import SweepInput
+
 from ..reference.test_mode_identification import modal_record
+from ..reference.test_sweep_input import toolhead_acceleration
 from ..shared_data import data_file, needs_shared_data
 from ..unit.test_vibration_reader import write_klipper_psd, write_klipper_raw
 from .test_user_experience import cmmsd
@@ -19,20 +22,33 @@ PRINTER = dict(frequencies=[43.0, 64.0], dampings=[0.06, 0.09], residues=[0.6, 0
 RATE = 3200.0
 
 
+# the printer's test: Klipper's TEST_RESONANCES swept faster and narrower than its defaults
+# (so that a record is 25 s), stated to cmmsd as a user would (SWEPT)
+SWEEP = SweepInput(min_freq=20.0, max_freq=120.0, hz_per_sec=4.0)
+SWEPT = ("--hz-per-sec", "4", "--sweep-band", "20", "120")
+
+
+def printer_sweep(seed: int) -> np.ndarray:
+    """The toolhead's acceleration [m/s^2] of a printer-like axis (two modes, 43 and 64 Hz,
+    damping 0.06 and 0.09, motion-driven) under SWEEP, with sensor noise."""
+    return toolhead_acceleration(list(zip(PRINTER["frequencies"], PRINTER["dampings"],
+                                          PRINTER["residues"])), SWEEP, noise=0.05,
+                                 seed=seed, rate=RATE)
+
+
 @pytest.fixture(scope="module")
 def printer_files(tmp_path_factory):
-    """Three 12 s Klipper raw records of a printer-like axis (two modes, 43 and 64 Hz,
-    damping 0.06 and 0.09, motion-driven), in mm/s^2 as Klipper writes them."""
+    """Three Klipper raw records of the printer's sweep, in mm/s^2 as Klipper writes
+    them, with jittered timestamps and a noisy y."""
     folder = tmp_path_factory.mktemp("printer")
     paths = []
     for seed in range(3):
-        n = int(12 * RATE)
-        y, _ = modal_record(PRINTER["frequencies"], PRINTER["dampings"], PRINTER["residues"],
-                            1 / RATE, n, seed, noise=0.05, kind="transmissibility")
-        t = np.arange(n) / RATE
+        x = printer_sweep(seed)
+        t = np.arange(x.size) / RATE
         rng = np.random.default_rng(seed)
-        paths.append(write_klipper_raw(folder / f"raw_data_x_{seed}.csv", t, y * 1e3,
-                                       y=rng.normal(size=n) * 50.0, jitter=0.05, seed=seed))
+        paths.append(write_klipper_raw(folder / f"raw_data_x_{seed}.csv", t, x * 1e3,
+                                       y=rng.normal(size=x.size) * 50.0, jitter=0.05,
+                                       seed=seed))
     return paths
 
 
@@ -94,7 +110,7 @@ def _machine_rule(candidates, tolerance):
 def test_a_printer_like_axis_gets_a_shaper_that_an_independent_simulation_confirms(
         printer_files, tmp_path):
     out = tmp_path / "cal"
-    result = cmmsd("calibrate", *printer_files, "--out", out, "--json",
+    result = cmmsd("calibrate", *printer_files, "--out", out, "--json", *SWEPT,
                    "--objective", "machine", "--measure", "cmmsd")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
@@ -147,7 +163,7 @@ def test_a_printer_like_axis_gets_a_shaper_that_an_independent_simulation_confir
             summary["physical_limit_s"] + c["time_lost_s"], rel=1e-12)
         assert 0 <= c["klipper_remaining_vibration"] <= 1 and c["klipper_smoothing_m"] > 0
     # the printer profile's own default: Klipper's selection, the cfg its choice
-    result = cmmsd("calibrate", *printer_files, "--out", tmp_path / "k", "--json")
+    result = cmmsd("calibrate", *printer_files, "--out", tmp_path / "k", "--json", *SWEPT)
     own = json.loads(result.stdout)
     assert own["objective"]["name"] == "klipper"
     assert own["recommended"]["tuned_by"] == "klipper"
@@ -162,12 +178,9 @@ def test_a_printer_like_axis_gets_a_shaper_that_an_independent_simulation_confir
 def test_klipper_psd_tables_are_averaged_and_calibrated(tmp_path):
     paths = []
     for seed in range(2):
-        n = int(20 * RATE)
-        y, _ = modal_record(PRINTER["frequencies"], PRINTER["dampings"], PRINTER["residues"],
-                            1 / RATE, n, 10 + seed, noise=0.05, kind="transmissibility")
-        f, p = scipy.signal.welch(y * 1e3, fs=RATE, nperseg=2048)
+        f, p = scipy.signal.welch(printer_sweep(10 + seed) * 1e3, fs=RATE, nperseg=2048)
         paths.append(write_klipper_psd(tmp_path / f"calibration_data_x_{seed}.csv", f, p))
-    result = cmmsd("calibrate", *paths, "--out", tmp_path / "out", "--json",
+    result = cmmsd("calibrate", *paths, "--out", tmp_path / "out", "--json", *SWEPT,
                    "--ei-definition", "klipper")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
@@ -188,7 +201,7 @@ def test_klipper_psd_tables_are_averaged_and_calibrated(tmp_path):
         np.savetxt(z_paths[-1], table, delimiter=",", header="freq,psd_x,psd_y,psd_z,psd_xyz",
                    comments="")
     result = cmmsd("calibrate", *z_paths, "--out", tmp_path / "z", "--ei-definition",
-                   "klipper", "--json")
+                   "klipper", "--json", *SWEPT)
     assert result.returncode == 0, result.stderr
     # the table's zero bins below Klipper's band hold no data: before they were fitted,
     # the z modes came out at 13.8, 28.1 and 77.9 Hz (+- 240-1,200 Hz)
@@ -213,7 +226,9 @@ def test_x_and_y_of_one_printer_go_into_one_config_under_their_own_keys(tmp_path
         path = tmp_path / f"Tighter_Z_Belts_resonances_{axis}_1.csv"
         psd_x, psd_y = (p, 1e-3 * np.ones_like(p)) if axis == "x" else (1e-3 * np.ones_like(p), p)
         paths[axis] = write_klipper_psd(path, f, psd_x, psd_y, extra_columns=False)
-    band = ("--fmax", "200")  # Klipper's band; above it this record's noise fits a mode
+    # white-driven tables, not sweeps (so read as white); Klipper's band: above it this
+    # record's noise fits a mode
+    band = ("--fmax", "200", "--sweep-input", "none")
     both = cmmsd("calibrate", paths["x"], paths["y"], "--out", tmp_path / "xy", "--json", *band)
     assert both.returncode == 0, both.stderr
     summaries = json.loads(both.stdout)["axes"]
@@ -262,13 +277,15 @@ def test_verify_checks_the_recommended_shaper_against_tests_with_it_on_and_off(t
         return write_klipper_psd(tmp_path / name, f[keep], p[keep], extra_columns=False)
 
     before = table("resonances_x_before.csv", command)
-    result = cmmsd("calibrate", before, "--out", tmp_path / "cal", "--json")
+    white = ("--sweep-input", "none")  # the tests are white-driven, not sweeps
+    result = cmmsd("calibrate", before, "--out", tmp_path / "cal", "--json", *white)
     assert result.returncode == 0, result.stderr
     shaper = read_shaping(tmp_path / "cal" / "shaper.toml").shaper
     after = table("resonances_x_after.csv", oracle._shaped(command, oracle._on_samples(shaper)))
     unshaped = table("resonances_x_again.csv", command + 0.0)
     check = cmmsd("calibrate", "--verify", before, after, "--shaper",
-                  tmp_path / "cal" / "shaper.toml", "--out", tmp_path / "check", "--json")
+                  tmp_path / "cal" / "shaper.toml", "--out", tmp_path / "check", "--json",
+                  *white)
     assert check.returncode == 0, check.stderr
     summary = json.loads(check.stdout)
     assert summary["prediction_held"], summary["modes"]
@@ -276,7 +293,8 @@ def test_verify_checks_the_recommended_shaper_against_tests_with_it_on_and_off(t
     for name in ("verification.json", "report.md", "verification.png"):
         assert (tmp_path / "check" / name).is_file()
     again = cmmsd("calibrate", "--verify", before, unshaped, "--shaper",
-                  tmp_path / "cal" / "shaper.toml", "--out", tmp_path / "again", "--json")
+                  tmp_path / "cal" / "shaper.toml", "--out", tmp_path / "again", "--json",
+                  *white)
     assert again.returncode == 0, again.stderr
     assert not json.loads(again.stdout)["prediction_held"]
     missing = cmmsd("calibrate", "--verify", before, after, "--out", tmp_path / "none")

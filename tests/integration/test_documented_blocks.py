@@ -6,7 +6,8 @@ measured data at ../shared/data). Every `cmmsd` line must exit 0; Python blocks 
 What the folder is given, and the lines not run, are stated here:
 
 - `LOG.csv`: a force-driven accelerometer log in cmmsd's CSV layout (modes at 8.2 and
-  37 Hz); `raw_data_x_{0,1,2}.csv`: Klipper raw records of a printer-like axis;
+  37 Hz); `raw_data_x_{0,1,2}.csv`: Klipper raw records of a printer-like axis under
+  Klipper's default sweep;
   `axis2/`: a session learned from a Section V log (the README's "your session");
   `../shared` and `examples/` linked to the real ones.
 - docs/export.md: steps 2-3 happen on the drive. Here the exported code is compiled and
@@ -79,13 +80,16 @@ def _prepare(work: Path, document: str) -> None:
         np.savetxt(work / "LOG.csv", np.column_stack([t, 0 * t, 100 * u, 0 * t, y]),
                    delimiter=",", header="t,encoder,force,reference,accelerometer_2",
                    comments="", fmt="%.9g")
+        from cmmsd.analysis.excitation import SweepInput
+
+        from ..reference.test_sweep_input import toolhead_acceleration
+
         rate = 3200.0
-        for seed in range(3):
-            n = int(12 * rate)
-            y, _ = modal_record([43.0, 64.0], [0.06, 0.09], [0.6, 0.4], 1 / rate, n, seed,
-                                noise=0.05, kind="transmissibility")
-            write_klipper_raw(work / f"raw_data_x_{seed}.csv", np.arange(n) / rate, y * 1e3,
-                              y=np.random.default_rng(seed).normal(size=n) * 50.0)
+        for seed in range(3):  # Klipper's default sweep (5-135 Hz at 1 Hz/s: 130 s)
+            y = toolhead_acceleration([(43.0, 0.06, 0.6), (64.0, 0.09, 0.4)], SweepInput(),
+                                      noise=0.05, seed=seed, rate=rate)
+            write_klipper_raw(work / f"raw_data_x_{seed}.csv", np.arange(y.size) / rate,
+                              y * 1e3, y=np.random.default_rng(seed).normal(size=y.size) * 50.0)
         from cmmsd.sessions import ingest, open_session, write_parameters
 
         from .test_sessions import section_v_settings

@@ -15,8 +15,13 @@ from ..unit.test_vibration_reader import write_klipper_raw
 RATE = 3200.0
 
 
+# these records are white-driven (not sweeps): read as white, as a user would say
+WHITE = ("--sweep-input", "none")
+
+
 def printer_with_a_harmonic(path):
-    """A printer-like axis (43 Hz) plus a narrow 320 Hz line (a stepper harmonic)."""
+    """A printer-like axis (43 Hz) plus a narrow 320 Hz line (a stepper harmonic),
+    white-driven."""
     n = int(12 * RATE)
     y, _ = modal_record([43.0, 320.0], [0.06, 0.004], [0.6, 0.3], 1 / RATE, n, 0,
                         noise=0.05, kind="transmissibility")
@@ -30,18 +35,18 @@ def resonance(capsys, *args):
 
 def test_klipper_files_are_read_in_klippers_band(tmp_path, capsys):
     path = printer_with_a_harmonic(tmp_path / "raw_data_x_0.csv")
-    default = resonance(capsys, path, "--out", tmp_path / "a")
+    default = resonance(capsys, path, "--out", tmp_path / "a", *WHITE)
     assert default["band_hz"] == [5.0, 200.0]
     assert any("Klipper's own analysis band" in note for note in default["notes"])
     assert [round(m["frequency_hz"]) for m in default["modes"]] == [43]
-    wide = resonance(capsys, path, "--out", tmp_path / "b", "--fmax", "400")
+    wide = resonance(capsys, path, "--out", tmp_path / "b", "--fmax", "400", *WHITE)
     assert sorted(round(m["frequency_hz"]) for m in wide["modes"]) == [43, 320]
 
 
 def test_the_sensor_bandwidth_caps_the_band(tmp_path, capsys):
     path = printer_with_a_harmonic(tmp_path / "raw_data_x_0.csv")
     capped = resonance(capsys, path, "--out", tmp_path / "a", "--fmax", "400",
-                       "--sensor-bandwidth", "250")
+                       "--sensor-bandwidth", "250", *WHITE)
     assert capped["band_hz"][1] == 250.0
     assert any("the accelerometer's roll-off" in note for note in capped["notes"])
     assert [round(m["frequency_hz"]) for m in capped["modes"]] == [43]
@@ -63,15 +68,22 @@ def test_a_plain_record_states_its_anti_alias_band(tmp_path, capsys):
 
 def test_a_white_reading_that_the_sweep_tilt_moves_says_so(tmp_path, capsys):
     """The simulated table of bench/calibration_objectives.py's seed 4 (modes at 30.5,
-    86.5 and 146.9 Hz, a sweep's f^2 tilt): read as white, its first mode reads 15.3 Hz;
-    the note says that with the tilt divided out it reads 30.5 Hz, and what to run."""
+    86.5 and 146.9 Hz, a sweep's f^2 tilt): read as white (--sweep-input none), its
+    first mode reads 15.3 Hz; the note says that with the tilt divided out it reads
+    30.5 Hz, and what to run. By default (the sweep divided out, stated as swept to
+    200 Hz) it reads 30.5 Hz with no check note."""
     from ..properties.test_calibration_objectives import write_klipper_table
 
     path = write_klipper_table(tmp_path, 4)
-    white = resonance(capsys, path, "--out", tmp_path / "a")
+    white = resonance(capsys, path, "--out", tmp_path / "a", *WHITE)
     check = [note for note in white["notes"] if note.startswith("check:")]
-    assert len(check) == 1 and "reads 30.5" in check[0] and "--sweep-input klipper" in check[0]
-    divided = resonance(capsys, path, "--out", tmp_path / "b", "--sweep-input", "klipper",
-                        "--sweep-band", "5", "200")
-    assert not any(note.startswith("check:") for note in divided["notes"])
-    assert abs(min(m["frequency_hz"] for m in divided["modes"]) - 30.5) < 0.5
+    assert len(check) == 1 and "reads 30.5" in check[0] \
+        and "without --sweep-input none" in check[0]
+    assert abs(min(m["frequency_hz"] for m in white["modes"]) - 15.3) < 0.5
+    for out, options in (("b", ()), ("c", ("--sweep-input", "klipper"))):
+        divided = resonance(capsys, path, "--out", tmp_path / out, "--sweep-band", "5",
+                            "200", *options)
+        assert not any(note.startswith("check:") for note in divided["notes"])
+        assert any("by default for Klipper's files" in note for note in divided["notes"]) \
+            == (not options)
+        assert abs(min(m["frequency_hz"] for m in divided["modes"]) - 30.5) < 0.5

@@ -21,9 +21,15 @@ from cmmsd.cli import main
 from tests.reference.test_klipper_rule import simulated_printer_psd
 
 
+# the tables' test, stated as a user states it: swept to 200 Hz (max_freq: 200, above
+# Klipper's default 135, so that modes up to 150 Hz are excited; the tables' f^2 tilt runs
+# on above it)
+SWEPT = ("--sweep-band", "5", "200")
+
+
 def write_klipper_table(folder: Path, seed: int) -> Path:
     """A Klipper resonance table of :func:`simulated_printer_psd` on x, quiet y and z,
-    ``psd_xyz`` their sum (as Klipper writes it)."""
+    ``psd_xyz`` their sum (as Klipper writes it); read it with ``SWEPT``."""
     f, psd, _, _ = simulated_printer_psd(seed)
     rng = np.random.default_rng(1000 + seed)
     quiet = [1e-3 * (1 + 0.2 * rng.standard_normal(f.size)) ** 2 for _ in range(2)]
@@ -54,7 +60,7 @@ def _dominated(c, others, measure):
 def test_the_recommendation_is_on_the_front_and_meets_the_tolerance(tmp_path_factory, seed,
                                                                    objective, measure):
     folder = tmp_path_factory.mktemp("printer")
-    summary = calibrate_json(write_klipper_table(folder, seed), folder / "out",
+    summary = calibrate_json(write_klipper_table(folder, seed), folder / "out", *SWEPT,
                              "--objective", objective, "--measure", measure)
     chosen, candidates = summary["recommended"], summary["candidates"]
     assert not _dominated(chosen, candidates, measure)
@@ -70,7 +76,7 @@ def test_the_recommendation_is_on_the_front_and_meets_the_tolerance(tmp_path_fac
 def test_objective_klipper_is_klipper_s_choice_and_the_cfg_carries_it(tmp_path_factory, seed):
     folder = tmp_path_factory.mktemp("printer")
     path = write_klipper_table(folder, seed)
-    summary = calibrate_json(path, folder / "out", "--objective", "klipper")
+    summary = calibrate_json(path, folder / "out", *SWEPT, "--objective", "klipper")
     table = np.loadtxt(path, delimiter=",", skiprows=1)
     _, held = klipper_rule.klipper_calibration(table[:, 0], table[:, 4] * 1e-6)
     chosen = summary["recommended"]

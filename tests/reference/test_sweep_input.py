@@ -129,7 +129,9 @@ def test_an_frf_has_no_sweep_to_divide():
         sweep.divide(frf)
 
 
-def test_cmmsd_resonance_divides_klippers_sweep_out_of_a_raw_file(tmp_path, capsys):
+@pytest.mark.parametrize("choice", [("--sweep-input", "klipper"), ()],
+                         ids=["asked", "by-default"])
+def test_cmmsd_resonance_divides_klippers_sweep_out_of_a_raw_file(tmp_path, capsys, choice):
     sweep = SweepInput(min_freq=30.0, max_freq=80.0)
     t, _ = swept_square_wave(sweep)
     signal = toolhead_acceleration([(52.0, 0.06, 1.0)], sweep)
@@ -137,7 +139,7 @@ def test_cmmsd_resonance_divides_klippers_sweep_out_of_a_raw_file(tmp_path, caps
     table = np.column_stack([t, signal * 1e3, 0 * t, 9810 + 0 * t])  # Klipper's mm/s^2
     np.savetxt(path, table, delimiter=",", header="time,accel_x,accel_y,accel_z",
                fmt="%.6f")
-    code = main(["resonance", str(path), "--sweep-input", "klipper", "--sweep-band", "30",
+    code = main(["resonance", str(path), *choice, "--sweep-band", "30",
                  "80", "--out", str(tmp_path / "out"), "--json"])
     assert code == 0
     result = json.loads(capsys.readouterr().out)
