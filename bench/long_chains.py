@@ -51,9 +51,9 @@ def per_trial_sample(n: int, friction: MotorFriction, step: str, n_trials: int,
         start = time.perf_counter()
         result = run()
         times.append(time.perf_counter() - start)
-    if not lockstep:  # with lockstep on, auto takes the lockstep batch up to N = 12
-        expected_modes = step == "modal" or (step == "auto" and 2 * n >= 16)
-        assert bool(result.in_modes.all()) == expected_modes, (n, step)
+    # auto steps in modes from 16 states (modal.MODAL_FROM), lockstep on or off
+    expected_modes = step == "modal" or (step == "auto" and 2 * n >= 16)
+    assert bool(result.in_modes.all()) == expected_modes, (n, step)
     scale = 1e9 / (n_trials * N_SAMPLES)
     return min(times) * scale, max(times) * scale
 

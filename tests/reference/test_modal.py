@@ -348,9 +348,11 @@ def test_batch_routes_long_chains_to_the_modes_and_agrees_with_the_dense_step():
         assert values[2] == single.metrics[name], name
 
 
-def test_short_chains_and_lockstep_chunks_keep_the_dense_step():
+def test_auto_steps_in_modes_from_sixteen_states_lockstep_or_not():
     for chain, lockstep, expected in ((split_axis(2), False, False),
-                                      (split_axis(10), True, False),
+                                      (split_axis(6), True, False),
+                                      (split_axis(7), False, False),
+                                      (split_axis(8), True, True),
                                       (split_axis(10), False, True),
                                       (split_axis(14), True, True)):
         result = simulate_batch(_specs(chain, 2), 20_000, seeds=np.random.SeedSequence(1),

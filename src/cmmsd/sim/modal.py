@@ -54,10 +54,11 @@ from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE,
 # modal step is not the dense step's sums anyway); no flag that assumes finite values:
 # divergence is still detected by non-finite states
 FASTMATH = {"reassoc", "contract"}
-MODAL_FROM = 16  # states from which a metrics-only trial steps in modes (measured: N >= 8)
-# states from which the modal step beats the lockstep batch (dense, trials in vector
-# lanes) per trial-sample (measured: N = 12 161 against 156 ns, N = 14 181 against 204)
-MODAL_OVER_LOCKSTEP_FROM = 26
+# states from which a metrics-only trial steps in modes: there the modal step beats both
+# the one-trial dense step and the lockstep batch (dense, trials in vector lanes). Measured
+# per trial-sample with stiction, best of 15 on one thread: N = 6 80 against 75 ns
+# (lockstep, modal), N = 8 126 against 85, N = 12 172 against 92, N = 20 444 against 111
+MODAL_FROM = 16
 # trial-samples of one plant in a batch from which its decomposition is repaid (measured:
 # 4 ms at N = 8 against 0.15 us saved a sample, 11 ms at N = 20 against 0.55 us: 2-3e4)
 MODAL_MIN_TRIAL_SAMPLES = 40_000
@@ -76,6 +77,12 @@ OUT_SECOND_VELOCITY = 3
 OUT_DRIVE_FORCE = 4
 OUT_LOAD_POSITION = 5
 N_OUTPUTS = 6
+# run_trial_modal's per-sample rows (level 0, per regime): the step's two input columns
+# and three diagonals, the N_OUTPUTS output rows, the readings' row, the divergence bound
+ROW_APPLIED, ROW_FRICTION, ROW_LOWER, ROW_DIAGONAL, ROW_UPPER, ROW_OUTPUTS = range(6)
+ROW_WEIGHTED = ROW_OUTPUTS + N_OUTPUTS
+ROW_BOUND = ROW_WEIGHTED + 1
+N_ROWS = ROW_BOUND + 1
 
 # Per regime (leading axis: REGIME_SLIP, REGIME_STUCK), over the core of the state
 # (nz = 2N, +1 with a lagging drive), and per piece length where it matters (axis L:
@@ -434,6 +441,8 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
     encoder_resolution, accelerometer_bias = sensing.encoder_resolution, \
         sensing.accelerometer_bias
     accelerometer_noise = sensing.accelerometer_noise
+    # noise-free trials pass no rows: the zeros they would add are not read
+    noise_free = accelerometer_noise.shape[0] == 0
     target, start = settling.target, settling.start
     rise_tolerance, cycle_tolerance = settling.rise_tolerance, settling.cycle_tolerance
     divergence_limit = settling.divergence_limit
@@ -485,6 +494,23 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
         if has_filter:
             for j in range(core):
                 weighted[r, j] = weighted_levels[r, 0, j]
+
+    # The per-sample pass reads its coefficients as contiguous rows, one block per regime
+    # (the step's inputs and diagonals at the sample's level, the outputs read, the
+    # readings' row and the divergence bound): indexed in place from the 4-D form the
+    # pass did not vectorise (measured at N = 20: 103 against 41 ns for the loop alone)
+    rows = np.empty((2, N_ROWS, core))
+    for r in range(2):
+        for j in range(core):
+            rows[r, ROW_APPLIED, j] = inputs[r, 0, j, 0]
+            rows[r, ROW_FRICTION, j] = inputs[r, 0, j, 1]
+            rows[r, ROW_LOWER, j] = lower[r, 0, j]
+            rows[r, ROW_DIAGONAL, j] = diagonal[r, 0, j]
+            rows[r, ROW_UPPER, j] = upper[r, 0, j]
+            for o in range(N_OUTPUTS):
+                rows[r, ROW_OUTPUTS + o, j] = outputs[r, o, j]
+            rows[r, ROW_WEIGHTED, j] = weighted[r, j]
+            rows[r, ROW_BOUND, j] = divergence_bound[r, j]
 
     # The modes hold the state relative to the target, every position shifted by it:
     # the chain moves freely, so the shift is exact, and a state at rest on the target
@@ -546,7 +572,8 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
             # weighted sum, then the bias's and the noise's
             candidate += readings
             for i in range(n - 1):
-                candidate += weights[i] * (accelerometer_bias + accelerometer_noise[k, i])
+                candidate += weights[i] * (accelerometer_bias + (
+                    0.0 if noise_free else accelerometer_noise[k, i]))
         if feedforward.shape[0] > 0:
             candidate += feedforward[k]
         if closed_loop:
@@ -596,35 +623,53 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
             + weighted_inputs[regime, 0, 0] * applied + weighted_inputs[regime, 0, 1] * friction
         x1 = v1 = x_load = x2 = v2 = force_end = 0.0
         end_bound = 0.0
+        block = rows[regime]
+        by_applied, by_friction = block[ROW_APPLIED], block[ROW_FRICTION]
+        by_lower, by_diagonal, by_upper = block[ROW_LOWER], block[ROW_DIAGONAL], \
+            block[ROW_UPPER]
+        to_x1, to_v1 = block[ROW_OUTPUTS + OUT_MOTOR_POSITION], \
+            block[ROW_OUTPUTS + OUT_MOTOR_VELOCITY]
+        to_x2, to_v2 = block[ROW_OUTPUTS + OUT_SECOND_POSITION], \
+            block[ROW_OUTPUTS + OUT_SECOND_VELOCITY]
+        to_force, to_load = block[ROW_OUTPUTS + OUT_DRIVE_FORCE], \
+            block[ROW_OUTPUTS + OUT_LOAD_POSITION]
+        to_sum, to_bound = block[ROW_WEIGHTED], block[ROW_BOUND]
+        if has_filter:  # the filters advance from the sample's start
+            for j in range(core):
+                next_sum += to_sum[j] * q[j + 1]
         if direction == 0:
             # stuck: the motor stays where it stuck, at rest, exactly (the dense step's
             # rows for it are the identity), so only the rest is read from the modes
             x1 = y[OUT_MOTOR_POSITION]
             for j in range(core):
-                v = _mode_step(inputs, lower, diagonal, upper, regime, 0, j, q, applied,
-                               friction)
+                v = by_applied[j] * applied + by_friction[j] * friction \
+                    + by_lower[j] * q[j] + by_diagonal[j] * q[j + 1] + by_upper[j] * q[j + 2]
                 trial[j + 1] = v
-                x_load += outputs[regime, OUT_LOAD_POSITION, j] * v
-                next_sum += weighted[regime, j] * (q[j + 1] if has_filter else v)
-                end_bound += divergence_bound[regime, j] * abs(v)
-                x2 += outputs[regime, OUT_SECOND_POSITION, j] * v
-                v2 += outputs[regime, OUT_SECOND_VELOCITY, j] * v
-                force_end += outputs[regime, OUT_DRIVE_FORCE, j] * v
+                x_load += to_load[j] * v
+                end_bound += to_bound[j] * abs(v)
+                x2 += to_x2[j] * v
+                v2 += to_v2[j] * v
+                force_end += to_force[j] * v
+            if not has_filter:
+                for j in range(core):
+                    next_sum += to_sum[j] * trial[j + 1]
         else:
             for j in range(core):
-                v = _mode_step(inputs, lower, diagonal, upper, regime, 0, j, q, applied,
-                               friction)
+                v = by_applied[j] * applied + by_friction[j] * friction \
+                    + by_lower[j] * q[j] + by_diagonal[j] * q[j + 1] + by_upper[j] * q[j + 2]
                 trial[j + 1] = v
-                x1 += outputs[regime, OUT_MOTOR_POSITION, j] * v
-                v1 += outputs[regime, OUT_MOTOR_VELOCITY, j] * v
-                x_load += outputs[regime, OUT_LOAD_POSITION, j] * v
-                next_sum += weighted[regime, j] * (q[j + 1] if has_filter else v)
-                end_bound += divergence_bound[regime, j] * abs(v)
+                x1 += to_x1[j] * v
+                v1 += to_v1[j] * v
+                x_load += to_load[j] * v
+                end_bound += to_bound[j] * abs(v)
+            if not has_filter:
+                for j in range(core):
+                    next_sum += to_sum[j] * trial[j + 1]
             if tracing:  # the tests' trace has every output at every sample
                 for j in range(core):
-                    x2 += outputs[regime, OUT_SECOND_POSITION, j] * trial[j + 1]
-                    v2 += outputs[regime, OUT_SECOND_VELOCITY, j] * trial[j + 1]
-                    force_end += outputs[regime, OUT_DRIVE_FORCE, j] * trial[j + 1]
+                    x2 += to_x2[j] * trial[j + 1]
+                    v2 += to_v2[j] * trial[j + 1]
+                    force_end += to_force[j] * trial[j + 1]
         event = False
         if dry:
             if direction == 0:

@@ -646,10 +646,11 @@ def simulate_batch(
     in N; not the dense step's bits: within 2e-12 of the states' scale where the loop
     does not amplify rounding, and within a few times the dense step's own spread where
     it does (a quantised encoder, chatter, saturation; measured, see the module); a
-    plant without an accurate modal form, or with hardening springs, is refused. ``"auto"`` (default): the faster of the two where it matters, measured: a
-    chunk that fits the lockstep batch runs it up to 25 states (N <= 12) and in modes
-    from there; any other chunk runs in modes from ``modal.MODAL_FROM`` = 16 states
-    (N >= 8), where the modal step is 2-4.5x faster than the dense one; dense below, and
+    plant without an accurate modal form, or with hardening springs, is refused.
+    ``"auto"`` (default): the faster of the two where it matters, measured: every chunk
+    runs in modes from ``modal.MODAL_FROM`` = 16 states (N >= 8), where the modal step is
+    1.5-4x faster than the lockstep batch and 2-4.5x faster than the one-trial dense
+    step; dense below (in lockstep where the chunk fits), and
     wherever a plant has hardening springs or no accurate modal form, or has too few
     trial-samples in the batch to repay its decomposition (``modal.MODAL_MIN_TRIAL_SAMPLES``;
     the decomposition costs about 4 ms at N = 8 and 11 ms at N = 20, measured).
@@ -850,26 +851,27 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
         settling = kernel.Settling(0.0, 0.0, RISE_TOLERANCE, CYCLE_TOLERANCE, bound)
         lockstep_fits = lockstep and n_plants == 1 and len(segment_tables) == 1 \
             and n_sub[0] == 1 and bool(np.all(kinds == kinds[0]))
-        # auto: the lockstep batch where it fits and is faster (measured: up to N = 12),
-        # else the modal step from MODAL_FROM states
-        modal_from = modal.MODAL_OVER_LOCKSTEP_FROM if lockstep_fits else modal.MODAL_FROM
-        forms = _chunk_forms(plant_keys, step, nz >= modal_from, actuator, sensors, ts, nz,
+        # auto: the modal step from MODAL_FROM states, where it is the faster; below, the
+        # lockstep batch where it fits
+        forms = _chunk_forms(plant_keys, step, nz >= modal.MODAL_FROM, actuator, sensors, ts, nz,
                              n_sub, first, plant_index, samples_per_plant)
         in_lockstep = forms is None and lockstep_fits
         # the accelerometers' noise, drawn first from each trial's generator as simulate
         # draws it (the force's noise, drawn after it, changes no metric: not drawn);
-        # noise-free, the lockstep kernel reads none, the one-trial kernel adds zeros
+        # noise-free, the lockstep and modal kernels read none, the one-trial kernel adds
+        # zeros
         if sensors.accelerometer_noise > 0.0:
             list(pool.map(lambda j: _fill_noise(
                 sensors, np.random.default_rng(children[first + j]), acc_noise[j],
                 np.empty(0)), range(m)))
-        elif not in_lockstep:
+        elif not in_lockstep and forms is None:
             acc_noise[...] = 0.0
         if forms is not None:
             in_modes[first:first + m] = True
             modal.run_batch_modal(
                 z0, direction0, n_samples, ts, segments, segment_index, plants, plant_index,
-                forms, kinds, params, acc_noise, drive,
+                forms, kinds, params,
+                acc_noise if sensors.accelerometer_noise > 0.0 else acc_noise[:, :0], drive,
                 kernel.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
                                _filter_rate(sensors), np.empty((0, 0)), np.empty(0),
                                np.empty(0, dtype=np.bool_)),
