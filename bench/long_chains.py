@@ -7,7 +7,8 @@ and the worst of 5 repeats (the run-to-run spread). The chains split the Section
 over N - 1 masses. Printed last: N = 20 against N = 2 as ``simulate_batch`` chooses by
 ``step="auto"`` with lockstep off (dense at N = 2, modes at N = 20), and then as
 ``simulate_batch``'s defaults choose (lockstep on: the lockstep batch at N = 2, modes at
-N = 20), the issue's target being 4x.
+N = 20, in lockstep in modes: cmmsd.sim.lockstep_modal), the issue's target being 4x,
+with the lockstep modal kernel against one modal trial at a time.
 
 Run: python bench/long_chains.py [--quick]
 """
@@ -104,9 +105,12 @@ def main() -> None:
                              MotorFriction(coulomb=10.0, viscous=5.0, static=12.0))):
         two = per_trial_sample(2, friction, "auto", n_trials, repeats, lockstep=True)
         twenty = per_trial_sample(20, friction, "auto", n_trials, repeats, lockstep=True)
+        one_by_one = per_trial_sample(20, friction, "modal", n_trials, repeats)
         print(f"friction {label}, simulate_batch's defaults (lockstep on, step='auto'): "
               f"N = 20 / N = 2 = {twenty[0]:.1f} / {two[0]:.1f} ns = {twenty[0] / two[0]:.2f}x "
-              f"(worst / best {twenty[1] / two[0]:.2f}x; target <= 4x)", flush=True)
+              f"(worst / best {twenty[1] / two[0]:.2f}x; target <= 4x); N = 20 in lockstep "
+              f"in modes against one modal trial at a time: {twenty[0]:.1f} / "
+              f"{one_by_one[0]:.1f} ns = {twenty[0] / one_by_one[0]:.2f}x", flush=True)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
 

@@ -329,22 +329,25 @@ def _specs(chain, n_trials=6, friction=FRICTION):
 def test_batch_routes_long_chains_to_the_modes_and_agrees_with_the_dense_step():
     specs = _specs(split_axis(20), 14)  # 42,000 trial-samples of the plant: auto takes modes
     sensors = Sensors(encoder_resolution=0.0, accelerometer_noise=0.02, force_noise=0.0)
-    results = {step: simulate_batch(specs, 3000, seeds=np.random.SeedSequence(5), step=step,
-                                    sensors=sensors)
-               for step in ("auto", "dense", "modal")}
-    assert results["auto"].in_modes.all() and results["modal"].in_modes.all()
+    runs = {"auto": {}, "dense": {}, "modal": {}, "one-trial modal": {"lockstep": False}}
+    results = {name: simulate_batch(specs, 3000, seeds=np.random.SeedSequence(5),
+                                    step=name.split()[-1], sensors=sensors, **options)
+               for name, options in runs.items()}
+    assert all(results[name].in_modes.all() for name in ("auto", "modal", "one-trial modal"))
     assert not results["dense"].in_modes.any()
     for name, dense in results["dense"].metrics.items():
         scale = np.maximum(np.abs(dense), 1.0 if "time" in name else 1e-3)
-        assert np.all(np.abs(results["modal"].metrics[name] - dense) <= 1e-9 * scale), name
+        for modes in ("modal", "one-trial modal"):  # lockstep in modes, and one at a time
+            assert np.all(np.abs(results[modes].metrics[name] - dense) <= 1e-9 * scale), \
+                (modes, name)
         np.testing.assert_array_equal(results["auto"].metrics[name],
                                       results["modal"].metrics[name])
-    # a batch's modal trial is the single modal trial (the same noise streams)
+    # a batch's one-trial modal trial is the single modal trial (the same noise streams)
     child = np.random.SeedSequence(5).spawn(len(specs))[2]
     single = simulate_in_modes(specs[2].chain, specs[2].controller, MOVE, 3000,
                                friction=FRICTION, sensors=sensors,
                                rng=np.random.default_rng(child))
-    for name, values in results["modal"].metrics.items():
+    for name, values in results["one-trial modal"].metrics.items():
         assert values[2] == single.metrics[name], name
 
 

@@ -492,6 +492,38 @@ def _run_lockstep(pool, z0, direction0, n_samples, ts, segments, kind, params, p
     list(pool.map(lambda i: run(bounds[i], bounds[i + 1]), range(slices)))
 
 
+def _run_lockstep_modal(pool, z0, direction0, n_samples, ts, segments, kind, params, plants,
+                        forms, drive, sensors, acc_noise, settling, rules, metrics, status,
+                        stop) -> None:
+    """One chunk of one long chain in lockstep in its modes
+    (:mod:`cmmsd.sim.lockstep_modal`), split over numba's threads as :func:`_run_lockstep`
+    splits it."""
+    import numba
+
+    from . import lockstep_modal
+
+    plant = kernels.Plant(plants.phi[0], plants.gamma[0], plants.masses[0],
+                          plants.stiffnesses[0], plants.dampings[0], plants.hardening[0],
+                          float(plants.viscous[0]), float(plants.coulomb[0]),
+                          float(plants.static[0]), plants.levels, int(plants.n_sub[0]))
+    form = modal.ModalForm(*(field[0] for field in forms))
+    m = z0.shape[0]
+    slices = max(1, min(numba.get_num_threads(), m // 8))
+    bounds = np.linspace(0, m, slices + 1).astype(int)
+    noisy = sensors.accelerometer_noise > 0.0
+
+    def run(a: int, b: int) -> None:
+        sensing = kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
+                                  _filter_rate(sensors), acc_noise[a:b], np.empty((0, 0)),
+                                  np.empty(0, dtype=np.bool_))
+        lockstep_modal.run_lockstep_modal(
+            np.ascontiguousarray(z0[a:b].T), direction0[a:b].copy(), n_samples, ts,
+            segments, kind, np.ascontiguousarray(params[a:b].T), plant, form, drive,
+            sensing, noisy, settling, rules, metrics[a:b], status[a:b], stop[a:b])
+
+    list(pool.map(lambda i: run(bounds[i], bounds[i + 1]), range(slices)))
+
+
 EXCURSION_FACTOR = 100.0  # a mass 100 spans (plus 1 m) from the start has diverged
 
 
@@ -639,7 +671,11 @@ def simulate_batch(
     ``lockstep``: a chunk whose trials share one linear plant, one reference and one
     controller kind runs them side by side in the CPU's vector lanes
     (:mod:`cmmsd.sim.lockstep`), split over numba's threads; the metrics are bit for
-    bit the same as one trial at a time (``lockstep=False``, and any other chunk).
+    bit the same as one trial at a time (``lockstep=False``, and any other chunk). Such a
+    chunk stepped in modes runs in lockstep in its modes (:mod:`cmmsd.sim.lockstep_modal`,
+    15-35 % faster than one modal trial at a time at N = 20, measured): equal to one modal
+    trial at a time to rounding (its sums over the modes in the modes' order; tested to
+    1e-8 relative), not bit for bit.
 
     ``step``: how a linear plant is advanced. ``"dense"``: the dense exact step, bit for
     bit ``simulate``'s. ``"modal"``: in the plant's modes (:mod:`cmmsd.sim.modal`), linear
@@ -866,7 +902,14 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
                 np.empty(0)), range(m)))
         elif not in_lockstep and forms is None:
             acc_noise[...] = 0.0
-        if forms is not None:
+        if forms is not None and lockstep_fits:
+            in_modes[first:first + m] = True
+            _run_lockstep_modal(pool, z0, direction0, n_samples, ts, segment_tables[0],
+                                int(kinds[0]), params, plants, forms, drive, sensors,
+                                acc_noise, settling._replace(target=targets[0],
+                                                             start=starts[0]),
+                                rules, all_metrics[first:first + m], status, stop)
+        elif forms is not None:
             in_modes[first:first + m] = True
             modal.run_batch_modal(
                 z0, direction0, n_samples, ts, segments, segment_index, plants, plant_index,

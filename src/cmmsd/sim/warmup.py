@@ -22,12 +22,14 @@ from pathlib import Path
 
 # the modules holding numba kernels (cache=True everywhere)
 KERNEL_MODULES = ("cmmsd.sim.kernels", "cmmsd.sim.lockstep", "cmmsd.sim.modal",
+                  "cmmsd.sim.lockstep_modal",
                   "cmmsd.model.exponential", "cmmsd.learning.zero_phase",
                   "cmmsd.learning.screening")
 # the kernels Python calls (the others are compiled into these, not on their own)
 ENTRY_POINTS = ("cmmsd.sim.kernels.build_continuous", "cmmsd.sim.kernels.run_trial",
                 "cmmsd.sim.kernels.run_batch", "cmmsd.sim.lockstep.run_lockstep",
                 "cmmsd.sim.modal.run_trial_modal", "cmmsd.sim.modal.run_batch_modal",
+                "cmmsd.sim.lockstep_modal.run_lockstep_modal",
                 "cmmsd.model.exponential.expm", "cmmsd.model.exponential.expm_stack",
                 "cmmsd.learning.zero_phase._filter_forwards_backwards",
                 "cmmsd.learning.screening._median_filter",
@@ -117,6 +119,19 @@ def _lockstep_and_modes() -> None:
     simulate_in_modes(f["long_chain"], f["af_long"], f["move"], 200,
                       rng=np.random.default_rng(0))
     simulate_batch([TrialSpec(f["long_chain"], f["af_long"], f["move"])] * 2, 200,
+                   seeds=np.random.SeedSequence(0), step="modal", lockstep=False)
+
+
+def _single_trials_and_lockstep_in_modes() -> None:
+    """The single trials' group and the lockstep batch in modes (about 10 s to compile
+    on its own): in the group that would otherwise finish first on two cores."""
+    import numpy as np
+
+    from .. import TrialSpec, simulate_batch
+
+    _single_trials()
+    f = _fixtures()
+    simulate_batch([TrialSpec(f["long_chain"], f["af_long"], f["move"])] * 2, 200,
                    seeds=np.random.SeedSequence(0), step="modal")
 
 
@@ -139,7 +154,7 @@ def _learning() -> None:
 # every public path on a tiny problem (the types the package passes its kernels), in
 # groups that compile independently: on a cold cache each group compiles in its own
 # process, so two cores take about half the time (measured: docs in BENCHMARKS.md)
-GROUPS = (_single_trials, _batches, _lockstep_and_modes)
+GROUPS = (_single_trials_and_lockstep_in_modes, _batches, _lockstep_and_modes)
 
 
 def _exercise() -> None:
