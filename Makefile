@@ -45,6 +45,7 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/export_step.py
 	$(BIN)/python bench/learning_point.py
 	$(BIN)/python bench/anchor.py
+	$(BIN)/python bench/lockstep_fused.py
 	$(BIN)/python bench/batch_overhead.py
 	$(BIN)/python bench/long_chains.py
 	$(BIN)/python bench/calibration_objectives.py

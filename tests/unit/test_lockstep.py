@@ -103,3 +103,74 @@ def test_a_diverging_trial_is_refused_as_one_at_a_time_refuses_it():
         # (a fresh SeedSequence each time)
         messages.append(str(error.value))
     assert messages[0] == messages[1]
+
+
+FUSED_DRIVES = (Actuator(), Actuator(force_limit=400.0, computation_delay=True),
+                Actuator(force_limit=150.0))
+
+
+@settings(max_examples=25, deadline=None)
+@given(drive=st.integers(0, 2), noisy=st.booleans(), dry=st.booleans(),
+       cascade=st.booleans(), seed=st.integers(0, 2**31 - 1),
+       n_trials=st.sampled_from([1, 7, 64, 65, 130, 150]),  # blocks of 64, whole or not
+       offset=st.sampled_from([0.0, 0.0, 2e-3, -0.05]))
+def test_fused_pass_is_bit_for_bit_the_pass_per_phase(drive, noisy, dry, cascade, seed,
+                                                      n_trials, offset):
+    """The paper's shape (two masses, no lag, no accelerometer filter) runs in the fused
+    pass (lockstep.run_lockstep_fused, blocks of 64 trials: 150 trials are three blocks,
+    the last one partial): every metric bit for bit that of the pass-per-phase kernel
+    and of one trial at a time, through saturation, the computation delay, the start
+    check (trials started off the move's start), stick-slip and the cascade's filter."""
+    from cmmsd.control.supervision import Supervision
+    from cmmsd.sim import lockstep
+    import sys
+
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        simulate_module = sys.modules["cmmsd.sim.simulate"]
+        calls = []
+        fused = lockstep.run_lockstep_fused
+
+        def counting(*args):
+            calls.append(args[0].shape[1])
+            return fused(*args)
+
+        monkeypatch.setattr(lockstep, "run_lockstep_fused", counting)
+        rng = np.random.default_rng(seed)
+        chain = _chain(2, rng)
+        friction = MotorFriction(coulomb=rng.uniform(2, 15), viscous=rng.uniform(0, 8),
+                                 static=rng.uniform(15, 25)) if dry else MotorFriction()
+        move = plan_move(rng.uniform(-0.5, 0.5) or 0.1, 1.5, 3.0, rng.choice([math.inf, 40.0]))
+        specs = []
+        for i in range(n_trials):
+            if cascade:
+                law = CascadeController(rng.uniform(8, 20), chain.total_mass * rng.uniform(20, 60),
+                                        rng.uniform(0.02, 0.1), bool(rng.integers(2)),
+                                        rng.uniform(0, 1) * chain.total_mass,
+                                        rng.choice([0.0, 1e-3]))
+            else:
+                law = AccelerationFeedback.from_bandwidth(
+                    tuple(np.array(chain.masses) * rng.uniform(0.7, 1.05, 2)), 2 * np.pi * 6)
+            start = move.start + (offset if i % 3 == 0 else 0.0)
+            specs.append(TrialSpec(chain, law, move, friction,
+                                   initial_state=np.array([start, start, 0.0, 0.0])))
+        sensors = Sensors(encoder_resolution=1e-6, accelerometer_noise=0.05, force_noise=0.0) \
+            if noisy else Sensors.ideal()
+        kwargs = dict(sensors=sensors, actuator=FUSED_DRIVES[drive],
+                      supervision=Supervision(start_tolerance=1e-3))
+        results = {}
+        for name, lockstep_on, fused_on in (("fused", True, True), ("per phase", True, False),
+                                            ("one at a time", False, True)):
+            monkeypatch.setattr(simulate_module, "LOCKSTEP_FUSED", fused_on)
+            try:
+                results[name] = simulate_batch(specs, 1500, lockstep=lockstep_on,
+                                               seeds=np.random.SeedSequence(seed), **kwargs)
+            except SimulationError as error:
+                results[name] = str(error)
+        assert sum(calls) == n_trials  # the fused pass ran every trial once, in its run only
+        if isinstance(results["one at a time"], str):
+            assert results["fused"] == results["per phase"] == results["one at a time"]
+            return
+        for name, values in results["one at a time"].metrics.items():
+            for kernel in ("fused", "per phase"):
+                assert np.array_equal(results[kernel].metrics[name], values, equal_nan=True), \
+                    (kernel, name)

@@ -462,6 +462,11 @@ def simulate_in_modes(
                       {name: float(metrics[i]) for i, name in enumerate(METRIC_NAMES)})
 
 
+# the fused lockstep pass (lockstep.run_lockstep_fused) where the shape fits; False runs
+# every lockstep chunk in run_lockstep (the benchmarks and tests compare the two)
+LOCKSTEP_FUSED = True
+
+
 def _run_lockstep(pool, z0, direction0, n_samples, ts, segments, kind, params, plants, drive,
                   sensors, acc_noise, force_noise, settling, rules, metrics, status,
                   stop) -> None:
@@ -480,14 +485,18 @@ def _run_lockstep(pool, z0, direction0, n_samples, ts, segments, kind, params, p
     bounds = np.linspace(0, m, slices + 1).astype(int)
     noisy = sensors.accelerometer_noise > 0.0
 
+    # the paper's shape (two masses, no current-loop lag, no accelerometer filter: four
+    # states) in the fused pass, every other shape in the pass-per-phase kernel
+    kernel = lockstep.run_lockstep_fused if LOCKSTEP_FUSED and z0.shape[1] == 4 \
+        and plant.masses.shape[0] == 2 else lockstep.run_lockstep
+
     def run(a: int, b: int) -> None:
         sensing = kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
                                   _filter_rate(sensors), acc_noise[a:b], force_noise[a:b],
                                   np.empty(0, dtype=np.bool_))
-        lockstep.run_lockstep(np.ascontiguousarray(z0[a:b].T), direction0[a:b].copy(),
-                              n_samples, ts, segments, kind,
-                              np.ascontiguousarray(params[a:b].T), plant, drive, sensing,
-                              noisy, settling, rules, metrics[a:b], status[a:b], stop[a:b])
+        kernel(np.ascontiguousarray(z0[a:b].T), direction0[a:b].copy(), n_samples, ts,
+               segments, kind, np.ascontiguousarray(params[a:b].T), plant, drive, sensing,
+               noisy, settling, rules, metrics[a:b], status[a:b], stop[a:b])
 
     list(pool.map(lambda i: run(bounds[i], bounds[i + 1]), range(slices)))
 

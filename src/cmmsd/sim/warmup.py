@@ -28,6 +28,7 @@ KERNEL_MODULES = ("cmmsd.sim.kernels", "cmmsd.sim.lockstep", "cmmsd.sim.modal",
 # the kernels Python calls (the others are compiled into these, not on their own)
 ENTRY_POINTS = ("cmmsd.sim.kernels.build_continuous", "cmmsd.sim.kernels.run_trial",
                 "cmmsd.sim.kernels.run_batch", "cmmsd.sim.lockstep.run_lockstep",
+                "cmmsd.sim.lockstep.run_lockstep_fused",
                 "cmmsd.sim.modal.run_trial_modal", "cmmsd.sim.modal.run_batch_modal",
                 "cmmsd.sim.lockstep_modal.run_lockstep_modal",
                 "cmmsd.model.exponential.expm", "cmmsd.model.exponential.expm_stack",
@@ -111,11 +112,14 @@ def _lockstep_and_modes() -> None:
     import numpy as np
 
     from .. import TrialSpec, simulate_batch
+    from ..model import Actuator
     from .simulate import simulate_in_modes
 
     f = _fixtures()
-    simulate_batch([TrialSpec(f["chain"], f["af"], f["move"])] * 4, 200,
-                   seeds=np.random.SeedSequence(0))
+    # the paper's shape in the fused pass, a drive with a current loop in the pass per phase
+    for actuator in (Actuator(), Actuator.realistic()):
+        simulate_batch([TrialSpec(f["chain"], f["af"], f["move"])] * 4, 200,
+                       seeds=np.random.SeedSequence(0), actuator=actuator)
     simulate_in_modes(f["long_chain"], f["af_long"], f["move"], 200,
                       rng=np.random.default_rng(0))
     simulate_batch([TrialSpec(f["long_chain"], f["af_long"], f["move"])] * 2, 200,
