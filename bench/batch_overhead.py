@@ -1,7 +1,8 @@
 """What ``simulate_batch`` costs around its kernel (issue 24, item 4: target at most 1.2x):
 the paper's trial (the Section V axis with friction, AF, 2,500 samples), 10^4 trials,
 metrics only, one thread, in one run. The peer is the lockstep kernel alone, measured
-inside the same calls: ``cmmsd.sim.lockstep.run_lockstep`` is wrapped with a timer, so
+inside the same calls: the lockstep kernels (``run_lockstep_fused``, which this shape
+takes, and ``run_lockstep``) are wrapped with a timer, so
 the ratio is the call's wall time over the time spent in the kernel, and everything else
 (validation, tables, noise streams, the excursion bound, copies) is the overhead.
 
@@ -35,16 +36,19 @@ def main() -> int:
     specs = [TrialSpec(chain, controller, move, friction) for _ in range(args.trials)]
     n_samples = 2_500
     spent = [0.0]
-    kernel = lockstep.run_lockstep
+    kernels = {name: getattr(lockstep, name) for name in ("run_lockstep", "run_lockstep_fused")}
 
-    def timed(*a, **k):
-        started = time.perf_counter()
-        try:
-            return kernel(*a, **k)
-        finally:
-            spent[0] += time.perf_counter() - started
+    def timer(kernel):
+        def timed(*a, **k):
+            started = time.perf_counter()
+            try:
+                return kernel(*a, **k)
+            finally:
+                spent[0] += time.perf_counter() - started
+        return timed
 
-    lockstep.run_lockstep = timed
+    for name, kernel in kernels.items():  # whichever the batch takes (the fused pass here)
+        setattr(lockstep, name, timer(kernel))
     try:
         simulate_batch(specs[:64], n_samples, seeds=np.random.SeedSequence(0),
                        sensors=Sensors.ideal())  # compiled and warm
@@ -58,7 +62,8 @@ def main() -> int:
             if total < best_total:
                 best_total, best_kernel = total, spent[0]
     finally:
-        lockstep.run_lockstep = kernel
+        for name, kernel in kernels.items():
+            setattr(lockstep, name, kernel)
     assert spent[0] > 0.0, "the batch did not run the lockstep kernel"
     per = 1e9 / (args.trials * n_samples)
     print(f"simulate_batch, {args.trials} trials x {n_samples} samples, 1 thread: "

@@ -812,9 +812,16 @@ def _chunk_forms(plant_keys, step, long_enough, actuator, sensors, ts, nz, n_sub
 def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, children,
                 acc_buffer, force_buffer, pool, kernel, all_metrics, lockstep, step,
                 in_modes, rules) -> None:
+    # a batch shares a few chain, friction, controller and reference objects among many
+    # trials: what is derived from them is derived once per object (by identity: the
+    # specs hold every object for the whole call) and gathered per trial with numpy
     samples_per_plant: dict[tuple, int] = {}
+    plant_keys_by_object: dict[tuple, tuple] = {}
     for spec in specs:
-        key = _plant_key(spec)
+        objects = (id(spec.chain), id(spec.friction))
+        key = plant_keys_by_object.get(objects)
+        if key is None:
+            key = plant_keys_by_object[objects] = _plant_key(spec)
         samples_per_plant[key] = samples_per_plant.get(key, 0) + n_samples
 
     for first in range(0, len(specs), chunk_size):
@@ -825,37 +832,52 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
         plant_index = np.empty(m, dtype=np.int64)
         segment_index = np.empty(m, dtype=np.int64)
         segment_tables = []
-        z0 = np.empty((m, nz))
-        direction0 = np.empty(m, dtype=np.int64)
-        kinds = np.empty(m, dtype=np.int64)
-        params = np.zeros((m, max(2 + n, 6)))  # AF: 2 + N; cascade: 6
-        targets = np.empty(m)
-        starts = np.empty(m)
         acc_noise = acc_buffer[:m]
         force_noise = force_buffer[:m]
-        controllers: dict[int, tuple] = {}  # one controller's parameters once a chunk
+        controllers: dict[int, int] = {}  # one controller's parameters once a chunk
+        controller_rows: list[tuple] = []
+        controller_index = np.empty(m, dtype=np.int64)
+        plant_of: dict[tuple, int] = {}
+        initial_of: dict[tuple, int] = {}  # (reference, initial state, friction)
+        initial_rows: list[tuple] = []
+        initial_index = np.empty(m, dtype=np.int64)
         for j, spec in enumerate(chunk):
-            parameters = controllers.get(id(spec.controller))
-            if parameters is None:
-                parameters = controllers[id(spec.controller)] = _controller_parameters(
-                    spec.controller, n, n_samples)
-            kind, p, open_loop = parameters
-            if open_loop is not None:
-                raise SimulationError(f"specs[{first + j}].controller", spec.controller,
-                                      "open-loop trials are not batched; use simulate")
-            kinds[j] = kind
-            params[j, :p.size] = p
-            plant_index[j] = plants.setdefault(_plant_key(spec), len(plants))
+            index = controllers.get(id(spec.controller))
+            if index is None:
+                kind, p, open_loop = _controller_parameters(spec.controller, n, n_samples)
+                if open_loop is not None:
+                    raise SimulationError(f"specs[{first + j}].controller", spec.controller,
+                                          "open-loop trials are not batched; use simulate")
+                index = controllers[id(spec.controller)] = len(controller_rows)
+                controller_rows.append((kind, p))
+            controller_index[j] = index
+            objects = (id(spec.chain), id(spec.friction))
+            index = plant_of.get(objects)
+            if index is None:
+                index = plant_of[objects] = plants.setdefault(plant_keys_by_object[objects],
+                                                              len(plants))
+            plant_index[j] = index
             ref_key = id(spec.reference)
             if ref_key not in references:
                 references[ref_key] = len(segment_tables)
                 segment_tables.append(_segments(spec.reference, 0.0))
             segment_index[j] = references[ref_key]
-            z0[j], direction0[j] = _initial(n, nz, spec.reference, spec.initial_state,
-                                            spec.friction)
-            table = segment_tables[segment_index[j]]
-            targets[j] = table[-1, 1]
-            starts[j] = table[0, 1]
+            objects = (ref_key, id(spec.initial_state), id(spec.friction))
+            index = initial_of.get(objects)
+            if index is None:
+                index = initial_of[objects] = len(initial_rows)
+                initial_rows.append(_initial(n, nz, spec.reference, spec.initial_state,
+                                             spec.friction))
+            initial_index[j] = index
+        kinds = np.array([kind for kind, _ in controller_rows], dtype=np.int64)[controller_index]
+        params = np.zeros((len(controller_rows), max(2 + n, 6)))  # AF: 2 + N; cascade: 6
+        for index, (_, p) in enumerate(controller_rows):
+            params[index, :p.size] = p
+        params = params[controller_index]
+        z0 = np.array([row for row, _ in initial_rows]).reshape(-1, nz)[initial_index]
+        direction0 = np.array([d for _, d in initial_rows], dtype=np.int64)[initial_index]
+        targets = np.array([table[-1, 1] for table in segment_tables])[segment_index]
+        starts = np.array([table[0, 1] for table in segment_tables])[segment_index]
         n_plants = len(plants)
         plant_keys = list(plants)  # in index order (dicts keep insertion order)
         phi = np.empty((n_plants, 2, FRICTION_LEVELS + 1, nz, nz))
@@ -941,8 +963,7 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
                                _filter_rate(sensors), np.empty((0, 0)), np.empty(0),
                                np.empty(0, dtype=np.bool_)),
                 settling, targets, starts, rules, all_metrics[first:first + m], status, stop)
-        for j in range(m):
-            if status[j] != kernels.STATUS_OK:
-                _raise_for_status(int(status[j]), int(stop[j]), ts,
-                                  f"specs[{first + j}].controller", None, None)
+        for j in np.flatnonzero(status != kernels.STATUS_OK):  # the first one raises
+            _raise_for_status(int(status[j]), int(stop[j]), ts,
+                              f"specs[{first + j}].controller", None, None)
 
