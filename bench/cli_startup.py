@@ -1,6 +1,7 @@
 """How long `cmmsd --help` takes, against the bare interpreter and against importing the
 numerical core (what the CLI did before its imports were made lazy), and what `from
-cmmsd import simulate` costs against the eager imports it had: `make bench`.
+cmmsd import simulate` costs against the eager imports it had and against `import numpy,
+numba` (the floor of a compiled simulator; issue 24's target 1.5x): `make bench`.
 
 Each command runs in a fresh process (what a user's shell does), best of 10 after a
 warm-up. Issue 12's target: `cmmsd --help` under 0.3 s.
@@ -42,6 +43,11 @@ def main() -> None:
     print(f"from cmmsd import simulate {simulate_ * 1e3:7.1f} ms  ({simulate_ / bare:.1f}x the "
           f"bare interpreter; {simulate_ / eager:.2f}x what the eager imports cost, "
           f"{eager * 1e3:.1f} ms)")
+    # the floor of any numba-compiled simulator: numpy and numba themselves (target 1.5x)
+    floor = best([python, "-c", "import numpy, numba"])
+    print(f"import numpy, numba        {floor * 1e3:7.1f} ms  (from cmmsd import simulate is "
+          f"{simulate_ / floor:.2f}x it; target <= 1.5x: "
+          f"{'met' if simulate_ <= 1.5 * floor else 'MISSED'})")
 
 
 if __name__ == "__main__":

@@ -59,10 +59,12 @@ def _loaded_after(code: str) -> set[str]:
     return set(json.loads(out.stdout.splitlines()[-1]))
 
 
-# what a simulation does not call (issue 24, item 1): the spectral analysis and its
-# scipy.signal/scipy.stats, the optimisers (margins, minimum-time moves, EI humps), the
-# map interpolator, every edge (formats, figures, console), the calibration
+# what a simulation does not call, or not at import (issue 24, item 1): the spectral
+# analysis and its scipy.signal/scipy.stats, the optimisers (margins, minimum-time moves,
+# EI humps), the map interpolator, scipy.linalg (imported where the first table or mode
+# is computed), every edge (formats, figures, console), the calibration
 NOT_FOR_A_SIMULATION = ("scipy.signal", "scipy.stats", "scipy.optimize", "scipy.interpolate",
+                        "scipy.linalg",  # the tables' expm, the modes' eigh: on first call
                         "matplotlib", "h5py", "rich", "cmmsd.io", "cmmsd.plotting",
                         "cmmsd.analysis.modes", "cmmsd.analysis.resonance",
                         "cmmsd.calibration", "cmmsd.experiments", "cmmsd.sessions")

@@ -40,7 +40,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from ..errors import ControlError
 from ..model import Actuator, Chain, zoh
@@ -470,6 +469,8 @@ def frequency_grid(period: float, n: int = N_FREQUENCIES) -> np.ndarray:
 def zeros(system: DiscreteSystem) -> np.ndarray:
     """Finite transmission zeros of a SISO system (the Rosenbrock pencil's finite
     generalised eigenvalues)."""
+    import scipy.linalg  # here, not at import: issue 24, item 1
+
     n = system.a.shape[0]
     pencil = np.block([[system.a, system.b], [system.c, system.d]])
     e = np.zeros_like(pencil)

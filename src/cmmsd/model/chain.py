@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg
 
 from ..errors import ModelError
 from ..validation import float_tuple
@@ -127,6 +126,8 @@ class Chain:
     @cached_property
     def _modes(self) -> tuple[np.ndarray, np.ndarray]:
         # Undamped modes: K phi = w^2 M phi, a symmetric-definite generalised problem.
+        import scipy.linalg  # here, not at import: issue 24, item 1
+
         eigenvalues, shapes = scipy.linalg.eigh(self.stiffness_matrix(), self.mass_matrix())
         eigenvalues = np.clip(eigenvalues, 0.0, None)  # the rigid-body mode is 0 up to rounding
         return np.sqrt(eigenvalues), shapes

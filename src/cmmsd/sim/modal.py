@@ -43,7 +43,6 @@ import math
 
 import numba
 import numpy as np
-import scipy.linalg
 
 from . import kernels
 from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE,
@@ -144,6 +143,8 @@ def block_diagonal(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
 def _modal_basis(phi: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int]]]:
     """W, whose columns span phi's invariant subspaces, and each column's block (first,
     last column). Raises :class:`ModalRefusal`."""
+    import scipy.linalg  # here, not at import: issue 24, item 1
+
     # balancing first: the states mix metres, m/s, N and m/s^2, and the eigenvectors of
     # the unbalanced matrix are needlessly ill-conditioned (cond 2e4 with filters)
     balanced, (scale, _) = scipy.linalg.matrix_balance(phi, permute=False, separate=True)

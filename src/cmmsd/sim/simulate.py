@@ -12,7 +12,6 @@ from functools import lru_cache
 from typing import Literal, Sequence
 
 import numpy as np
-import scipy.linalg
 
 from ..analysis import CYCLE_TOLERANCE, RISE_TOLERANCE
 from ..control import AccelerationFeedback, CascadeController
@@ -79,6 +78,8 @@ def _tables(masses: tuple[float, ...], stiffnesses: tuple[float, ...],
             dampings: tuple[float, ...], viscous: float, lag: float, filter_rate: float,
             period: float, levels: int, nz: int):
     """Exact step matrices of both friction regimes for ``period / 2^level``."""
+    import scipy.linalg  # here, not at import: issue 24, item 1 (the tables are cached)
+
     n = len(masses)
     nw = 2 + max(n - 1, 0)
     a = np.zeros((2, nz, nz))
