@@ -42,6 +42,7 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/sweep.py
 	$(BIN)/python bench/guard.py
 	$(BIN)/python bench/cli_startup.py
+	$(BIN)/python bench/cold_start.py
 	$(BIN)/python bench/export_step.py
 	$(BIN)/python bench/learning_point.py
 	$(BIN)/python bench/anchor.py

@@ -234,3 +234,20 @@ def test_the_batched_closed_loop_is_each_plants_own_bit_for_bit(n, drive_kind, l
         assert np.array_equal(matrix, alone)
     radii = spectral_radii(batch)
     assert np.array_equal(radii, [spectral_radius(m) for m in batch])
+
+
+def test_a_single_frequency_is_bit_for_bit_the_stacked_response():
+    """The root finders' scalar calls take a path of their own (one solve, no stack):
+    the same values bit for bit, a feed-through included."""
+    from cmmsd.control.loops import DiscreteSystem
+
+    rng = np.random.default_rng(4)
+    for n in (1, 4, 12):
+        system = DiscreteSystem(0.3 * rng.normal(size=(n, n)), rng.normal(size=(n, 2)),
+                                rng.normal(size=(3, n)), rng.normal(size=(3, 2)), 1e-3)
+        omega = rng.uniform(0.1, 3000.0, 25)
+        stacked = system.frequency_response(omega)
+        for i, w in enumerate(omega):
+            single = system.frequency_response(np.array([w]))
+            assert single.shape == (1, 3, 2)
+            assert np.array_equal(single[0], stacked[i])

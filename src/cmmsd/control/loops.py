@@ -88,6 +88,10 @@ class DiscreteSystem:
         omega = np.asarray(omega, dtype=float)
         z = np.exp(1j * omega * self.period)
         n = self.a.shape[0]
+        if z.size == 1:  # the root finders' scalar calls: one solve, the same LAPACK call
+            # (bit for bit the stacked path's values) without the stack's set-up
+            x = np.linalg.solve(z.reshape(()) * np.eye(n) - self.a, self.b)
+            return (self.c @ x + self.d)[None]
         resolvent = z[:, None, None] * np.eye(n) - self.a
         x = np.linalg.solve(resolvent, np.broadcast_to(self.b, (z.size,) + self.b.shape))
         return self.c @ x + self.d
