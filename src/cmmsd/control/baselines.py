@@ -33,7 +33,8 @@ from ..errors import ControlError
 from ..model import Actuator, Chain
 from ..validation import non_negative, positive
 from .cascade import CascadeController
-from .loops import LoopMargins, loop_figures
+from .loops import (LoopMargins, loop_at_force, loop_figures, margins, position_loop,
+                    velocity_loop)
 
 BASELINES = ("pi-paper", "pi-vff", "pi-vff-aff")
 BASELINE_DESCRIPTIONS = {
@@ -100,10 +101,6 @@ def _cascade(rule: MarginRule, rigid_mass: float, velocity_gain: float) -> Casca
         velocity_feedforward=False, velocity_filter=rule.velocity_filter)
 
 
-def _passes(loops: dict[str, LoopMargins], rule: MarginRule) -> bool:
-    return all(m.meets(rule.phase_margin_deg, rule.gain_margin_db) for m in loops.values())
-
-
 def tune_for_margins(chain: Chain, period: float, actuator: Actuator, rigid_mass: float,
                      rule: MarginRule = MarginRule(), viscous: float = 0.0) -> TunedCascade:
     """The fastest velocity PI that keeps ``rule``'s margins on this plant and drive;
@@ -127,21 +124,34 @@ def _tune(chain, period, actuator, m, rule, viscous) -> TunedCascade:
     def figures(gain: float) -> dict[str, LoopMargins]:
         return loop_figures(chain, _cascade(rule, m, gain), period, actuator, viscous)
 
+    def passes(gain: float) -> bool:
+        """Whether every loop of ``figures(gain)`` meets the rule's margins: the loops in
+        loop_figures' order, stopping at the first that misses (the same margins, the
+        same verdict, without the loops after it)."""
+        controller = _cascade(rule, m, gain)
+        for loop, free in ((loop_at_force, 0), (velocity_loop, 1), (position_loop, 0)):
+            figures_ = margins(loop(chain, controller, period, actuator, viscous),
+                               free_positions=free)
+            if not figures_.meets(rule.phase_margin_deg, rule.gain_margin_db):
+                return False
+        return True
+
     low_hz, high_hz = rule.gain_range
     gains = m * 2 * math.pi * np.geomspace(low_hz, high_hz, 40)
-    passing = [g for g in gains if _passes(figures(g), rule)]
-    if not passing:
+    # the largest passing gain of the grid, searched from the top (the passing gains need
+    # not be contiguous: the first pass from above is the largest)
+    best = next((g for g in gains[::-1] if passes(g)), None)
+    if best is None:
         raise ControlError(
             "rule", rule.describe(),
             f"no velocity gain with a design crossover in {low_hz:g} .. {high_hz:g} Hz meets "
             "the margins on this plant and drive")
-    best = max(passing)
     following = gains[np.searchsorted(gains, best) + 1] if best < gains[-1] else None
     if following is not None:
         low, high = best, following
         while high / low > 1.001:
             middle = math.sqrt(low * high)
-            if _passes(figures(middle), rule):
+            if passes(middle):
                 low = middle
             else:
                 high = middle
