@@ -17,10 +17,10 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@ $(VENV)/.installed
 
-# the numba kernels compiled once per install, with a line that says so (issue 24); on
-# a warm cache this loads them in about 2 s
+# the demo compiles inline only the kernels the reproduction calls, and says so on one
+# line when the cache is empty (measured on a fresh copy: 32 s cold against 78 s for the
+# warm-up of every kernel, which the tests need and run below)
 demo: $(VENV)/.installed
-	$(BIN)/python -m cmmsd.sim.warmup
 	$(BIN)/cmmsd reproduce --out results/
 
 # `make test`: everything but the tests marked slow (budget: 10 min on an idle 2-core
