@@ -30,6 +30,38 @@ from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, REGI
                       SUPERVISION_START_REFUSED, REGIME_STUCK, STATUS_DIVERGED, STATUS_OK)
 
 
+@numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def stream_metrics(k, offset, motors, loads, applied, x_ref, target, sign, rise_tolerance,
+                   cycle_tolerance, last_out_motor, dev_out_motor, dev_after_motor,
+                   last_out_load, dev_out_load, dev_after_load, over_motor, over_load,
+                   squared_error, max_force):
+    """The streaming metrics of sample ``k`` for every trial, in one pass over them:
+    :func:`kernels.track_band` for both bands written as selects (the same values,
+    without a branch per trial), the overshoots, the squared tracking error and the
+    largest force. The positions are ``offset + motors[t]`` and ``offset + loads[t]``
+    (the modal kernel's are relative to the target; 0.0 + x changes no metric)."""
+    for t in range(motors.shape[0]):
+        motor, load = offset + motors[t], offset + loads[t]
+        deviation = abs(motor - target)
+        outside = deviation > rise_tolerance
+        after = (not outside) & (k == last_out_motor[t] + 1)
+        last_out_motor[t] = k if outside else last_out_motor[t]
+        dev_out_motor[t] = deviation if outside else dev_out_motor[t]
+        dev_after_motor[t] = deviation if after else dev_after_motor[t]
+        deviation = abs(load - target)
+        outside = deviation > cycle_tolerance
+        after = (not outside) & (k == last_out_load[t] + 1)
+        last_out_load[t] = k if outside else last_out_load[t]
+        dev_out_load[t] = deviation if outside else dev_out_load[t]
+        dev_after_load[t] = deviation if after else dev_after_load[t]
+        excess_motor, excess_load = sign * (motor - target), sign * (load - target)
+        over_motor[t] = excess_motor if excess_motor > over_motor[t] else over_motor[t]
+        over_load[t] = excess_load if excess_load > over_load[t] else over_load[t]
+        squared_error[t] += (x_ref - motor) ** 2
+        magnitude = abs(applied[t])
+        max_force[t] = magnitude if magnitude > max_force[t] else max_force[t]
+
+
 @numba.njit(cache=True, error_model="numpy", nogil=True)
 def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plant, drive,
                  sensing, noisy, settling, supervision_rules, metrics, status, stop_sample):
@@ -206,29 +238,11 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
                 pending[t] = command
             else:
                 applied[t] = command
-        # streaming metrics of t_k: kernels.track_band for both bands written as selects
-        # over the trials (the same values, without a branch per trial), in one pass
-        motors, loads = z[0], z[n - 1]
-        for t in range(n_trials):
-            motor, load = motors[t], loads[t]
-            deviation = abs(motor - target)
-            outside = deviation > rise_tolerance
-            after = (not outside) & (k == last_out_motor[t] + 1)
-            last_out_motor[t] = k if outside else last_out_motor[t]
-            dev_out_motor[t] = deviation if outside else dev_out_motor[t]
-            dev_after_motor[t] = deviation if after else dev_after_motor[t]
-            deviation = abs(load - target)
-            outside = deviation > cycle_tolerance
-            after = (not outside) & (k == last_out_load[t] + 1)
-            last_out_load[t] = k if outside else last_out_load[t]
-            dev_out_load[t] = deviation if outside else dev_out_load[t]
-            dev_after_load[t] = deviation if after else dev_after_load[t]
-            excess_motor, excess_load = sign * (motor - target), sign * (load - target)
-            over_motor[t] = excess_motor if excess_motor > over_motor[t] else over_motor[t]
-            over_load[t] = excess_load if excess_load > over_load[t] else over_load[t]
-            squared_error[t] += (x_ref - motor) ** 2
-            magnitude = abs(applied[t])
-            max_force[t] = magnitude if magnitude > max_force[t] else max_force[t]
+        # streaming metrics of t_k
+        stream_metrics(k, 0.0, z[0], z[n - 1], applied, x_ref, target, sign, rise_tolerance,
+                       cycle_tolerance, last_out_motor, dev_out_motor, dev_after_motor,
+                       last_out_load, dev_out_load, dev_after_load, over_motor, over_load,
+                       squared_error, max_force)
         # a stuck motor breaks away when the net force exceeds the break-away force
         if dry:
             for t in range(n_trials):

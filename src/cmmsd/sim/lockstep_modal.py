@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from . import kernels
+from .lockstep import stream_metrics
 from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, REGIME_SLIP,
                       REGIME_STUCK, STATUS_DIVERGED, STATUS_OK, SUPERVISION_START_REFUSED)
 from .modal import (FASTMATH, N_OUTPUTS, OUT_DRIVE_FORCE, OUT_LOAD_POSITION,
@@ -240,28 +241,12 @@ def run_lockstep_modal(z0, direction0, n_samples, period, segments, kind, params
                 pending[t] = command
             else:
                 applied[t] = command
-        # streaming metrics of t_k (kernels.track_band as selects, as the lockstep batch)
-        load_out = y[OUT_LOAD_POSITION]
-        for t in range(n_trials):
-            motor, load = origin + motor_out[t], origin + load_out[t]
-            deviation = abs(motor - target)
-            outside = deviation > rise_tolerance
-            after = (not outside) & (k == last_out_motor[t] + 1)
-            last_out_motor[t] = k if outside else last_out_motor[t]
-            dev_out_motor[t] = deviation if outside else dev_out_motor[t]
-            dev_after_motor[t] = deviation if after else dev_after_motor[t]
-            deviation = abs(load - target)
-            outside = deviation > cycle_tolerance
-            after = (not outside) & (k == last_out_load[t] + 1)
-            last_out_load[t] = k if outside else last_out_load[t]
-            dev_out_load[t] = deviation if outside else dev_out_load[t]
-            dev_after_load[t] = deviation if after else dev_after_load[t]
-            excess_motor, excess_load = sign * (motor - target), sign * (load - target)
-            over_motor[t] = excess_motor if excess_motor > over_motor[t] else over_motor[t]
-            over_load[t] = excess_load if excess_load > over_load[t] else over_load[t]
-            squared_error[t] += (x_ref - motor) ** 2
-            magnitude = abs(applied[t])
-            max_force[t] = magnitude if magnitude > max_force[t] else max_force[t]
+        # streaming metrics of t_k (the lockstep batch's pass; the modes' positions are
+        # relative to the target)
+        stream_metrics(k, origin, motor_out, y[OUT_LOAD_POSITION], applied, x_ref, target,
+                       sign, rise_tolerance, cycle_tolerance, last_out_motor, dev_out_motor,
+                       dev_after_motor, last_out_load, dev_out_load, dev_after_load,
+                       over_motor, over_load, squared_error, max_force)
         # a stuck motor breaks away at t_k: the same state in the slipping modes (O(N^2),
         # for the few trials it happens to)
         if dry:
