@@ -29,6 +29,25 @@ def _chain(n: int, rng) -> Chain:
                                                                                 n - 1)))
 
 
+def random_friction_and_move(rng, dry: bool):
+    """A motor friction (none unless ``dry``) and a move, drawn for a property test."""
+    friction = MotorFriction(coulomb=rng.uniform(2, 15), viscous=rng.uniform(0, 8),
+                             static=rng.uniform(15, 25)) if dry else MotorFriction()
+    move = plan_move(rng.uniform(-0.5, 0.5) or 0.1, 1.5, 3.0, rng.choice([math.inf, 40.0]))
+    return friction, move
+
+
+def random_law(chain: Chain, rng, cascade: bool):
+    """A cascade (filter and feed-forward drawn) or an AF law placed from masses 0.7-1.05
+    times the chain's, for a property test."""
+    if cascade:
+        return CascadeController(rng.uniform(8, 20), chain.total_mass * rng.uniform(20, 60),
+                                 rng.uniform(0.02, 0.1), bool(rng.integers(2)),
+                                 rng.uniform(0, 1) * chain.total_mass, rng.choice([0.0, 1e-3]))
+    return AccelerationFeedback.from_bandwidth(
+        tuple(np.array(chain.masses) * rng.uniform(0.7, 1.05, chain.n_masses)), 2 * np.pi * 6)
+
+
 @settings(max_examples=25)
 @given(n=st.integers(1, 3), drive=st.integers(0, 2), sensors=st.integers(0, 2),
        dry=st.booleans(), cascade=st.booleans(), seed=st.integers(0, 2**31 - 1),
@@ -37,20 +56,9 @@ def test_lockstep_metrics_are_those_of_one_trial_at_a_time(n, drive, sensors, dr
                                                             seed, n_trials):
     rng = np.random.default_rng(seed)
     chain = _chain(n, rng)
-    friction = MotorFriction(coulomb=rng.uniform(2, 15), viscous=rng.uniform(0, 8),
-                             static=rng.uniform(15, 25)) if dry else MotorFriction()
-    move = plan_move(rng.uniform(-0.5, 0.5) or 0.1, 1.5, 3.0, rng.choice([math.inf, 40.0]))
-    specs = []
-    for _ in range(n_trials):
-        if cascade:
-            law = CascadeController(rng.uniform(8, 20), chain.total_mass * rng.uniform(20, 60),
-                                    rng.uniform(0.02, 0.1), bool(rng.integers(2)),
-                                    rng.uniform(0, 1) * chain.total_mass,
-                                    rng.choice([0.0, 1e-3]))
-        else:
-            law = AccelerationFeedback.from_bandwidth(
-                tuple(np.array(chain.masses) * rng.uniform(0.7, 1.05, n)), 2 * np.pi * 6)
-        specs.append(TrialSpec(chain, law, move, friction))
+    friction, move = random_friction_and_move(rng, dry)
+    specs = [TrialSpec(chain, random_law(chain, rng, cascade), move, friction)
+             for _ in range(n_trials)]
     kwargs = dict(sensors=SENSORS[sensors], actuator=DRIVES[drive],
                   chunk_size=int(rng.integers(1, 64)))
     # a SeedSequence per call: spawning from one twice gives other children
@@ -137,21 +145,11 @@ def test_fused_pass_is_bit_for_bit_the_pass_per_phase(drive, noisy, dry, cascade
         monkeypatch.setattr(lockstep, "run_lockstep_fused", counting)
         rng = np.random.default_rng(seed)
         chain = _chain(2, rng)
-        friction = MotorFriction(coulomb=rng.uniform(2, 15), viscous=rng.uniform(0, 8),
-                                 static=rng.uniform(15, 25)) if dry else MotorFriction()
-        move = plan_move(rng.uniform(-0.5, 0.5) or 0.1, 1.5, 3.0, rng.choice([math.inf, 40.0]))
+        friction, move = random_friction_and_move(rng, dry)
         specs = []
         for i in range(n_trials):
-            if cascade:
-                law = CascadeController(rng.uniform(8, 20), chain.total_mass * rng.uniform(20, 60),
-                                        rng.uniform(0.02, 0.1), bool(rng.integers(2)),
-                                        rng.uniform(0, 1) * chain.total_mass,
-                                        rng.choice([0.0, 1e-3]))
-            else:
-                law = AccelerationFeedback.from_bandwidth(
-                    tuple(np.array(chain.masses) * rng.uniform(0.7, 1.05, 2)), 2 * np.pi * 6)
             start = move.start + (offset if i % 3 == 0 else 0.0)
-            specs.append(TrialSpec(chain, law, move, friction,
+            specs.append(TrialSpec(chain, random_law(chain, rng, cascade), move, friction,
                                    initial_state=np.array([start, start, 0.0, 0.0])))
         sensors = Sensors(encoder_resolution=1e-6, accelerometer_noise=0.05, force_noise=0.0) \
             if noisy else Sensors.ideal()

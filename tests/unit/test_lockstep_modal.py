@@ -7,49 +7,25 @@ trial that diverges; and simulate_batch routes a lockstep-fitting long chain to 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from cmmsd import (AccelerationFeedback, CascadeController, Chain, MotorFriction, Sensors,
-                   SimulationError, TrialSpec, plan_move, simulate_batch)
-from cmmsd.model import Actuator
+from cmmsd import (AccelerationFeedback, Chain, MotorFriction, Sensors, SimulationError,
+                   TrialSpec, plan_move, simulate_batch)
 from cmmsd.sim import lockstep_modal, modal, simulate_in_modes
 from cmmsd.sim.simulate import DEFAULT_PERIOD
 
-DRIVES = (Actuator(), Actuator.realistic(force_limit=900.0),
-          Actuator(current_loop_time_constant=2e-4))
-SENSORS = (Sensors.ideal(), Sensors(encoder_resolution=1e-6, accelerometer_noise=0.05,
-                                    force_noise=1.0, accelerometer_bias=0.01),
-           Sensors(encoder_resolution=5e-7, accelerometer_noise=0.02,
-                   accelerometer_bandwidth=200.0))
+from .test_lockstep import DRIVES, SENSORS, _chain, random_friction_and_move, random_law
+
 N_SAMPLES = 1000
-
-
-def _chain(n: int, rng) -> Chain:
-    return Chain(tuple(rng.uniform(20.0, 250.0, n)), tuple(rng.uniform(3e4, 2e5, n - 1)),
-                 tuple(rng.uniform(5.0, 120.0, n - 1)))
 
 
 def _specs(rng, n: int, dry: bool, cascade: bool, n_trials: int) -> list[TrialSpec]:
     chain = _chain(n, rng)
-    friction = MotorFriction(coulomb=rng.uniform(2, 15), viscous=rng.uniform(0, 8),
-                             static=rng.uniform(15, 25)) if dry else MotorFriction()
-    move = plan_move(rng.uniform(-0.5, 0.5) or 0.1, 1.5, 3.0, rng.choice([math.inf, 40.0]))
-    specs = []
-    for _ in range(n_trials):
-        if cascade:
-            law = CascadeController(rng.uniform(8, 20), chain.total_mass * rng.uniform(20, 60),
-                                    rng.uniform(0.02, 0.1), bool(rng.integers(2)),
-                                    rng.uniform(0, 1) * chain.total_mass,
-                                    rng.choice([0.0, 1e-3]))
-        else:
-            law = AccelerationFeedback.from_bandwidth(
-                tuple(np.array(chain.masses) * rng.uniform(0.7, 1.05, n)), 2 * np.pi * 6)
-        specs.append(TrialSpec(chain, law, move, friction))
-    return specs
+    friction, move = random_friction_and_move(rng, dry)
+    return [TrialSpec(chain, random_law(chain, rng, cascade), move, friction)
+            for _ in range(n_trials)]
 
 
 def _assert_close(together, one_at_a_time, period: float) -> None:

@@ -62,6 +62,52 @@ def stream_metrics(k, offset, motors, loads, applied, x_ref, target, sign, rise_
         max_force[t] = magnitude if magnitude > max_force[t] else max_force[t]
 
 
+@numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def cascade_law(period, x_ref, a_ref, params, encoder, previous_encoder, previous_reference,
+                missed, alpha, filtered_velocity, filtered_next, integral, integral_next,
+                candidate):
+    """Every trial's cascade command of this sample, ``candidate`` (kernels.control_command's
+    expressions: P position, PI velocity on the filtered backward difference over the
+    samples since the trial's last valid one, the feed-forwards), with the filter's and
+    the integral's next values for the supervision to accept or not."""
+    for t in range(candidate.shape[0]):
+        elapsed = period * (1.0 + missed[t])
+        velocity = (encoder[t] - previous_encoder[t]) / elapsed
+        reference_velocity = (x_ref - previous_reference[t]) / elapsed
+        filtered_next[t] = filtered_velocity[t] + alpha[t] * (velocity - filtered_velocity[t])
+        velocity_error = params[0, t] * (x_ref - encoder[t]) \
+            + params[3, t] * reference_velocity - filtered_next[t]
+        integral_next[t] = integral[t] + velocity_error * period
+        candidate[t] = params[1, t] * velocity_error + params[2, t] * integral_next[t] \
+            + params[4, t] * a_ref
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def supervise_all(candidate, applied, x_ref, force_limit, cascade, hold_samples, delay,
+                  encoder, previous_encoder, previous_reference, integral, integral_next,
+                  filtered_velocity, filtered_next, missed, last_command, supervision,
+                  pending):
+    """:func:`kernels.supervise` for every trial, then the command applied this sample
+    (``applied``, which may be ``candidate`` itself: each trial's candidate is read
+    before its command is written): an accepted sample's encoder, reference and filter
+    become the trial's last valid ones; with a computation delay the previous command is
+    applied and this one held."""
+    for t in range(candidate.shape[0]):
+        command, integral[t], accepted, missed[t], last_command[t], supervision[t] = \
+            kernels.supervise(candidate[t], force_limit, cascade, integral[t],
+                              integral_next[t], missed[t], hold_samples, last_command[t],
+                              supervision[t])
+        if accepted:
+            previous_encoder[t] = encoder[t]
+            previous_reference[t] = x_ref
+            filtered_velocity[t] = filtered_next[t]
+        if delay:
+            applied[t] = pending[t]
+            pending[t] = command
+        else:
+            applied[t] = command
+
+
 @numba.njit(cache=True, error_model="numpy", nogil=True)
 def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plant, drive,
                  sensing, noisy, settling, supervision_rules, metrics, status, stop_sample):
@@ -213,31 +259,13 @@ def run_lockstep(z0, direction0, n_samples, period, segments, kind, params, plan
                 for t in range(n_trials):
                     applied[t] += mass[t] * row[t]
         else:
-            for t in range(n_trials):
-                elapsed = period * (1.0 + missed[t])
-                velocity = (encoder[t] - previous_encoder[t]) / elapsed
-                reference_velocity = (x_ref - previous_reference[t]) / elapsed
-                filtered_next[t] = filtered_velocity[t] + alpha[t] * (
-                    velocity - filtered_velocity[t])
-                velocity_error = params[0, t] * (x_ref - encoder[t]) \
-                    + params[3, t] * reference_velocity - filtered_next[t]
-                integral_next[t] = integral[t] + velocity_error * period
-                applied[t] = params[1, t] * velocity_error + params[2, t] * integral_next[t] \
-                    + params[4, t] * a_ref
-        for t in range(n_trials):
-            command, integral[t], accepted, missed[t], last_command[t], supervision[t] = \
-                kernels.supervise(applied[t], force_limit, cascade, integral[t],
-                                  integral_next[t], missed[t], hold_samples, last_command[t],
-                                  supervision[t])
-            if accepted:
-                previous_encoder[t] = encoder[t]
-                previous_reference[t] = x_ref
-                filtered_velocity[t] = filtered_next[t]
-            if delay:
-                applied[t] = pending[t]
-                pending[t] = command
-            else:
-                applied[t] = command
+            cascade_law(period, x_ref, a_ref, params, encoder, previous_encoder,
+                        previous_reference, missed, alpha, filtered_velocity, filtered_next,
+                        integral, integral_next, applied)
+        supervise_all(applied, applied, x_ref, force_limit, cascade, hold_samples, delay,
+                      encoder, previous_encoder, previous_reference, integral, integral_next,
+                      filtered_velocity, filtered_next, missed, last_command, supervision,
+                      pending)
         # streaming metrics of t_k
         stream_metrics(k, 0.0, z[0], z[n - 1], applied, x_ref, target, sign, rise_tolerance,
                        cycle_tolerance, last_out_motor, dev_out_motor, dev_after_motor,

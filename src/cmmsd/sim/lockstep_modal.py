@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from . import kernels
-from .lockstep import stream_metrics
+from .lockstep import cascade_law, stream_metrics, supervise_all
 from .kernels import (CONTROLLER_ACCELERATION_FEEDBACK, CONTROLLER_CASCADE, REGIME_SLIP,
                       REGIME_STUCK, STATUS_DIVERGED, STATUS_OK, SUPERVISION_START_REFUSED)
 from .modal import (FASTMATH, N_OUTPUTS, OUT_DRIVE_FORCE, OUT_LOAD_POSITION,
@@ -216,31 +216,13 @@ def run_lockstep_modal(z0, direction0, n_samples, period, segments, kind, params
                     for t in range(n_trials):
                         candidate[t] += w[t] * (bias + 0.0)
         else:
-            for t in range(n_trials):
-                elapsed = period * (1.0 + missed[t])
-                velocity = (encoder[t] - previous_encoder[t]) / elapsed
-                reference_velocity = (x_ref - previous_reference[t]) / elapsed
-                filtered_next[t] = filtered_velocity[t] + alpha[t] * (
-                    velocity - filtered_velocity[t])
-                velocity_error = params[0, t] * (x_ref - encoder[t]) \
-                    + params[3, t] * reference_velocity - filtered_next[t]
-                integral_next[t] = integral[t] + velocity_error * period
-                candidate[t] = params[1, t] * velocity_error + params[2, t] * integral_next[t] \
-                    + params[4, t] * a_ref
-        for t in range(n_trials):
-            command, integral[t], accepted, missed[t], last_command[t], supervision[t] = \
-                kernels.supervise(candidate[t], force_limit, cascade, integral[t],
-                                  integral_next[t], missed[t], hold_samples, last_command[t],
-                                  supervision[t])
-            if accepted:
-                previous_encoder[t] = encoder[t]
-                previous_reference[t] = x_ref
-                filtered_velocity[t] = filtered_next[t]
-            if delay:
-                applied[t] = pending[t]
-                pending[t] = command
-            else:
-                applied[t] = command
+            cascade_law(period, x_ref, a_ref, params, encoder, previous_encoder,
+                        previous_reference, missed, alpha, filtered_velocity, filtered_next,
+                        integral, integral_next, candidate)
+        supervise_all(candidate, applied, x_ref, force_limit, cascade, hold_samples, delay,
+                      encoder, previous_encoder, previous_reference, integral, integral_next,
+                      filtered_velocity, filtered_next, missed, last_command, supervision,
+                      pending)
         # streaming metrics of t_k (the lockstep batch's pass; the modes' positions are
         # relative to the target)
         stream_metrics(k, origin, motor_out, y[OUT_LOAD_POSITION], applied, x_ref, target,
