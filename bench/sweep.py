@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from cmmsd.sweep import parse_sweep, run_sweep
+from cmmsd.sweep import parse_sweep, run_sweep, runner
 from cmmsd.sweep.worker import noop_task
 
 
@@ -68,7 +68,7 @@ FIRST_SWEEP = """
 import sys, time, tempfile
 sys.path.insert(0, {bench!r})
 from sweep import sweep_document
-from cmmsd.sweep import parse_sweep, run_sweep
+from cmmsd.sweep import parse_sweep, run_sweep, runner
 with tempfile.TemporaryDirectory() as folder:
     started = time.perf_counter()
     run_sweep(parse_sweep(sweep_document(4)), folder + "/out", workers=2)
@@ -84,22 +84,27 @@ def fixed_costs(folder: Path, client) -> dict[str, float]:
     import subprocess
     import sys
 
-    from cmmsd.sweep import runner
-
     script = FIRST_SWEEP.format(bench=str(Path(__file__).parent))
     first = min(float(subprocess.run([sys.executable, "-c", script], capture_output=True,
                                      text=True, check=True).stdout.split()[-1])
                 for _ in range(3))
+
+    def fresh_pool(name: str) -> float:  # the server up, the workers forked anew
+        runner.shutdown_idle_pools()
+        return timed_sweep(4, folder / name, workers=2)[0]
+
     timed_sweep(4, folder / "server-up", workers=2)
-    again = min(timed_sweep(4, folder / f"again{i}", workers=2)[0] for i in range(3))
+    kept = min(timed_sweep(4, folder / f"kept{i}", workers=2)[0] for i in range(3))
+    again = min(fresh_pool(f"again{i}") for i in range(3))
     saved = runner.pool_context
     runner.pool_context = lambda: multiprocessing.get_context("spawn")
-    try:
-        spawn = min(timed_sweep(4, folder / f"spawn{i}", workers=2)[0] for i in range(3))
+    try:  # spawned anew for every sweep, as before issue 24
+        spawn = min(fresh_pool(f"spawn{i}") for i in range(3))
     finally:
         runner.pool_context = saved
+        runner.shutdown_idle_pools()
     dask = min(timed_sweep(4, folder / f"dask{i}", client=client)[0] for i in range(3))
-    return {"first": first, "again": again, "spawn": spawn, "dask": dask}
+    return {"first": first, "kept": kept, "again": again, "spawn": spawn, "dask": dask}
 
 
 def main() -> None:
@@ -112,10 +117,16 @@ def main() -> None:
         folder = Path(folder)
         # the first run also fills numba's disk cache, so every timed run loads it alike
         run_sweep(parse_sweep(sweep_document(4)), folder / "warm", workers=1)
-        # start-up: a sweep of 4 points (about 0.1 s of work) on a fresh pool
+        # start-up: a sweep of 4 points (about 0.1 s of work) on a fresh pool (the pools
+        # an earlier sweep of this process kept are ended first: each row pays its start,
+        # as one `cmmsd sweep` does)
+        runner.shutdown_idle_pools()
         start_one, _ = timed_sweep(4, folder / "start1", workers=1)
+        runner.shutdown_idle_pools()
         start_two, _ = timed_sweep(4, folder / "start2", workers=2)
+        runner.shutdown_idle_pools()
         one, reference = timed_sweep(points, folder / "one", workers=1)
+        runner.shutdown_idle_pools()
         two, table_two = timed_sweep(points, folder / "two", workers=2)
         with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=None) as cluster, Client(cluster) as client:
@@ -138,12 +149,16 @@ def main() -> None:
           f"{two - start_two:.2f} s, speed-up {(one - start_one) / (two - start_two):.2f}x")
     print("\n## Fixed cost: a sweep of 4 points (about 0.1 s of work), 2 workers, best of 3")
     print(f"forkserver, new process (server start + preload): {fixed['first']:.2f} s")
-    print(f"forkserver, same process again (server up): {fixed['again']:.2f} s")
+    print(f"forkserver, same process again (server up, workers forked anew): "
+          f"{fixed['again']:.2f} s")
+    print(f"same process again, the workers kept from the sweep before (the default): "
+          f"{fixed['kept']:.2f} s")
     print(f"spawned workers (the pool before issue 24): {fixed['spawn']:.2f} s "
-          f"({fixed['spawn'] / fixed['again']:.1f}x the server up, "
+          f"({fixed['spawn'] / fixed['kept']:.1f}x the kept workers, "
           f"{fixed['spawn'] / fixed['first']:.1f}x a new process)")
-    print(f"Dask LocalCluster, running: {fixed['dask']:.2f} s (the server up is "
-          f"{fixed['again'] / fixed['dask']:.2f}x Dask)")
+    print(f"Dask LocalCluster, running: {fixed['dask']:.2f} s (the kept workers are "
+          f"{fixed['kept'] / fixed['dask']:.2f}x Dask, target <= 2x; forked anew "
+          f"{fixed['again'] / fixed['dask']:.2f}x)")
     print("\n## Per-task overhead (tasks that do nothing, 400 of them, workers running)")
     print(f"process pool: {pool_overhead * 1e3:.3f} ms/task; Dask: {dask_overhead * 1e3:.3f} "
           f"ms/task, {dask_overhead / pool_overhead:.1f}x the pool")

@@ -13,6 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from cmmsd.sweep import ResultStore, parse_sweep, run_sweep
+from cmmsd.sweep.runner import shutdown_idle_pools
 
 from .test_cli import cmmsd_command
 
@@ -203,6 +204,7 @@ def test_a_local_worker_that_dies_is_replaced_and_nothing_is_lost(tmp_path):
     sweep = parse_sweep(data)
     out = tmp_path / "out"
     result = {}
+    shutdown_idle_pools()  # workers kept by earlier sweeps of this process: this one's own
     before = set(_child_pids())
     runner = threading.Thread(target=lambda: result.setdefault(
         "outcome", run_sweep(sweep, out, workers=1)))
@@ -237,3 +239,30 @@ def test_a_local_worker_that_dies_is_replaced_and_nothing_is_lost(tmp_path):
     assert outcome.computed == 20
     rows = sum(pq.read_metadata(p).num_rows for p in (out / "points").glob("part-*.parquet"))
     assert rows == 20
+
+
+def test_a_second_local_sweep_reuses_the_workers_and_a_dead_idle_one_is_replaced(tmp_path):
+    """The workers a local sweep started are kept for the next sweep of the process (its
+    fixed cost is then Dask's, bench/sweep.py), with the same table; a kept pool whose
+    worker died while idle is not reused: the next sweep starts its own and completes."""
+    from cmmsd.sweep import runner
+
+    runner.shutdown_idle_pools()
+    sweep = parse_sweep(small_sweep(points_per_task=1))
+    run_sweep(sweep, tmp_path / "first", workers=2)
+    key = (2, runner.pool_context().get_start_method())
+    kept = runner._IDLE_POOLS[key]
+    run_sweep(sweep, tmp_path / "second", workers=2)
+    assert runner._IDLE_POOLS[key] is kept  # taken, used and kept again
+    assert_same(table(tmp_path / "second"), table(tmp_path / "first"))
+    for process in list(kept._processes.values()):
+        os.kill(process.pid, signal.SIGKILL)
+    deadline = time.time() + 30
+    while not kept._broken and time.time() < deadline:
+        time.sleep(0.05)
+    assert kept._broken
+    outcome = run_sweep(sweep, tmp_path / "third", workers=2)
+    assert outcome.failed == 0 and runner._IDLE_POOLS[key] is not kept
+    assert_same(table(tmp_path / "third"), table(tmp_path / "first"))
+    runner.shutdown_idle_pools()
+    assert runner._IDLE_POOLS == {}

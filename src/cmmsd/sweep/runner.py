@@ -7,8 +7,9 @@ skips them. One sweep writes to a folder at a time (an OS lock; a second is refu
 naming the first). Local runs use a process pool whose workers fork from a forkserver
 that has imported the sweep's code and loaded its kernels once (:func:`pool_context`;
 "spawn" where there is no forkserver; never plain fork: numba's threads and fork do not
-mix); a pool whose worker died is restarted and the unfinished tasks are
-resubmitted. On Dask (``scheduler="tcp://host:port"``), tasks are submitted with
+mix), kept after the sweep for the next one in the same process (ended at exit, or by
+:func:`shutdown_idle_pools`); a pool whose worker died is restarted and the unfinished
+tasks are resubmitted. On Dask (``scheduler="tcp://host:port"``), tasks are submitted with
 ``pure=False``: Dask would otherwise take two identical calls for one and run it once,
 and each task carries everything it needs (the base point as plain data, the seed, the
 points' indices), so the same seeds give the same bits on either executor.
@@ -16,6 +17,7 @@ points' indices), so the same seeds give the same bits on either executor.
 
 from __future__ import annotations
 
+import atexit
 import concurrent.futures
 import contextlib
 import math
@@ -23,6 +25,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -256,15 +259,58 @@ def _stop_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
                 process.kill()
 
 
+# idle pools kept for the next local sweep of this process, by number of workers and start
+# method (a sweep
+# takes its pool out while it runs, so two sweeps at once never share one; issue 24,
+# item 3: the workers' start is paid once per process, not once per sweep)
+_IDLE_POOLS: dict[tuple[int, str], concurrent.futures.ProcessPoolExecutor] = {}
+_IDLE_LOCK = threading.Lock()
+
+
+def _take_pool(size: int, context) -> concurrent.futures.ProcessPoolExecutor:
+    """An idle pool of ``size`` workers kept from an earlier sweep of this process, or a
+    new one (a kept pool whose worker died while it was idle is not reused)."""
+    with _IDLE_LOCK:
+        pool = _IDLE_POOLS.pop((size, context.get_start_method()), None)
+    if pool is not None and not getattr(pool, "_broken", False):
+        return pool
+    if pool is not None:
+        pool.shutdown(wait=False, cancel_futures=True)
+    return concurrent.futures.ProcessPoolExecutor(max_workers=size, mp_context=context,
+                                                  initializer=_ignore_interrupts,
+                                                  initargs=(os.getpid(),))
+
+
+def _keep_pool(size: int, context, pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Keep a pool whose sweep ended well for the next sweep (one per size and start
+    method: a second is shut down)."""
+    key = (size, context.get_start_method())
+    with _IDLE_LOCK:
+        if key not in _IDLE_POOLS:
+            _IDLE_POOLS[key] = pool
+            return
+    pool.shutdown(wait=True)
+
+
+def shutdown_idle_pools() -> None:
+    """End the workers kept for later sweeps (also done when the interpreter exits)."""
+    with _IDLE_LOCK:
+        pools = list(_IDLE_POOLS.values())
+        _IDLE_POOLS.clear()
+    for pool in pools:
+        pool.shutdown(wait=True)
+
+
+atexit.register(shutdown_idle_pools)
+
+
 def _run_pool(tasks, arguments, workers, record, restarts: int) -> None:
     workers = workers or os.cpu_count() or 1
     pending = list(tasks)
     context = pool_context()
     for attempt in range(restarts + 1):
-        pool = concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(pending)),
-                                                      mp_context=context,
-                                                      initializer=_ignore_interrupts,
-                                                      initargs=(os.getpid(),))
+        size = min(workers, len(pending))
+        pool = _take_pool(size, context)
         try:
             futures = {pool.submit(run_task, *arguments, task): task for task in pending}
             lost, finished = [], 0
@@ -277,9 +323,10 @@ def _run_pool(tasks, arguments, workers, record, restarts: int) -> None:
         except BaseException:  # Ctrl-C, SIGTERM (see cmmsd.cli), an error in record
             _stop_workers(pool)
             raise
-        pool.shutdown(wait=True)
         if not lost:
+            _keep_pool(size, context, pool)
             return
+        pool.shutdown(wait=True)
         if finished == 0 and attempt == 0:
             raise SweepSpecError(
                 "workers", f"{len(lost)} tasks", "died before any task finished: a script "
