@@ -33,8 +33,7 @@ from ..errors import ControlError
 from ..model import Actuator, Chain
 from ..validation import non_negative, positive
 from .cascade import CascadeController
-from .loops import (LoopMargins, loop_at_force, loop_figures, margins, position_loop,
-                    velocity_loop)
+from .loops import LoopMargins, each_loop, loop_figures
 
 BASELINES = ("pi-paper", "pi-vff", "pi-vff-aff")
 BASELINE_DESCRIPTIONS = {
@@ -125,16 +124,11 @@ def _tune(chain, period, actuator, m, rule, viscous) -> TunedCascade:
         return loop_figures(chain, _cascade(rule, m, gain), period, actuator, viscous)
 
     def passes(gain: float) -> bool:
-        """Whether every loop of ``figures(gain)`` meets the rule's margins: the loops in
-        loop_figures' order, stopping at the first that misses (the same margins, the
-        same verdict, without the loops after it)."""
-        controller = _cascade(rule, m, gain)
-        for loop, free in ((loop_at_force, 0), (velocity_loop, 1), (position_loop, 0)):
-            figures_ = margins(loop(chain, controller, period, actuator, viscous),
-                               free_positions=free)
-            if not figures_.meets(rule.phase_margin_deg, rule.gain_margin_db):
-                return False
-        return True
+        """Whether every loop of ``figures(gain)`` meets the rule's margins, stopping at
+        the first that misses (the same margins, the same verdict, without the loops
+        after it)."""
+        return all(loop.meets(rule.phase_margin_deg, rule.gain_margin_db) for _, loop in
+                   each_loop(chain, _cascade(rule, m, gain), period, actuator, viscous))
 
     low_hz, high_hz = rule.gain_range
     gains = m * 2 * math.pi * np.geomspace(low_hz, high_hz, 40)

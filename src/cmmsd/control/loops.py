@@ -581,18 +581,24 @@ def margins(loop: DiscreteSystem, free_positions: int = 0) -> LoopMargins:
         spectral_radius=radius)
 
 
+def each_loop(chain: Chain, controller: AccelerationFeedback | CascadeController,
+              period: float, actuator: Actuator = Actuator(), viscous: float = 0.0):
+    """``(name, margins)`` of every loop of :func:`loop_figures`, in its order, each
+    computed when it is reached (a caller that stops at the first failing loop computes
+    none after it)."""
+    yield "force", margins(loop_at_force(chain, controller, period, actuator, viscous))
+    if isinstance(controller, AccelerationFeedback):
+        yield "pd", margins(pd_loop(chain, controller, period, actuator, viscous))
+    if isinstance(controller, CascadeController):
+        yield "velocity", margins(velocity_loop(chain, controller, period, actuator, viscous),
+                                  free_positions=1)
+        yield "position", margins(position_loop(chain, controller, period, actuator, viscous))
+
+
 @checked(ControlError)
 def loop_figures(chain: Chain, controller: AccelerationFeedback | CascadeController,
                  period: float, actuator: Actuator = Actuator(),
                  viscous: float = 0.0) -> dict[str, LoopMargins]:
     """Every loop of a controller on this plant and drive: ``force`` for all, ``pd``
     for acceleration feedback, ``velocity`` and ``position`` for the cascade."""
-    figures = {"force": margins(loop_at_force(chain, controller, period, actuator, viscous))}
-    if isinstance(controller, AccelerationFeedback):
-        figures["pd"] = margins(pd_loop(chain, controller, period, actuator, viscous))
-    if isinstance(controller, CascadeController):
-        figures["velocity"] = margins(velocity_loop(chain, controller, period, actuator,
-                                                    viscous), free_positions=1)
-        figures["position"] = margins(position_loop(chain, controller, period, actuator,
-                                                    viscous))
-    return figures
+    return dict(each_loop(chain, controller, period, actuator, viscous))

@@ -434,7 +434,7 @@ def run_lockstep_fused(z0, direction0, n_samples, period, segments, kind, params
     neither a current-loop lag nor an accelerometer filter (four states), in one pass per
     sample: every phase of a sample (measure, control law, supervision, metrics,
     break-away, the exact step, the event and divergence tests) in one loop over a block
-    of :data:`FUSED_BLOCK` trials whose state is one fixed-shape array, read and written
+    of :data:`FUSED_BLOCK` trials whose state is two fixed-shape arrays, read and written
     once a sample, branches written as selects so that the loop runs in the vector lanes.
     The same operations in the same order as :func:`run_lockstep` (and so
     :func:`kernels.run_trial`): the same metrics bit for bit (tested). Arguments as
@@ -511,9 +511,10 @@ def run_lockstep_fused(z0, direction0, n_samples, period, segments, kind, params
     for low in range(0, n_trials, FUSED_BLOCK):
         size = min(FUSED_BLOCK, n_trials - low)
         # the block's state as run_lockstep starts it (padding lanes: zeros, never read
-        # back)
+        # back, and not running, so that they never count as a friction event)
         f[:, :] = 0.0
         q[:, :] = 0
+        q[_STATUS, size:] = STATUS_DIVERGED
         for b in range(size):
             t = low + b
             for i in range(4):

@@ -470,12 +470,15 @@ LOCKSTEP_FUSED = True
 
 def _run_lockstep(pool, z0, direction0, n_samples, ts, segments, kind, params, plants, drive,
                   sensors, acc_noise, force_noise, settling, rules, metrics, status,
-                  stop) -> None:
+                  stop, forms=None) -> None:
     """One chunk in lockstep, its trials split in contiguous slices over numba's
-    threads (the kernel releases the GIL)."""
+    threads (the kernels release the GIL): in the plant's modes when ``forms`` (its
+    stacked modal form) is given (:mod:`cmmsd.sim.lockstep_modal`), else the dense step,
+    the paper's shape (two masses, no current-loop lag, no accelerometer filter: four
+    states) in the fused pass and every other shape in the pass-per-phase kernel."""
     import numba
 
-    from . import lockstep
+    from . import lockstep, lockstep_modal
 
     plant = kernels.Plant(plants.phi[0], plants.gamma[0], plants.masses[0],
                           plants.stiffnesses[0], plants.dampings[0], plants.hardening[0],
@@ -485,51 +488,24 @@ def _run_lockstep(pool, z0, direction0, n_samples, ts, segments, kind, params, p
     slices = max(1, min(numba.get_num_threads(), m // 8))
     bounds = np.linspace(0, m, slices + 1).astype(int)
     noisy = sensors.accelerometer_noise > 0.0
-
-    # the paper's shape (two masses, no current-loop lag, no accelerometer filter: four
-    # states) in the fused pass, every other shape in the pass-per-phase kernel
-    kernel = lockstep.run_lockstep_fused if LOCKSTEP_FUSED and z0.shape[1] == 4 \
-        and plant.masses.shape[0] == 2 else lockstep.run_lockstep
+    if forms is not None:
+        form = modal.ModalForm(*(field[0] for field in forms))
+    else:
+        kernel = lockstep.run_lockstep_fused if LOCKSTEP_FUSED and z0.shape[1] == 4 \
+            and plant.masses.shape[0] == 2 else lockstep.run_lockstep
 
     def run(a: int, b: int) -> None:
         sensing = kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
                                   _filter_rate(sensors), acc_noise[a:b], force_noise[a:b],
                                   np.empty(0, dtype=np.bool_))
-        kernel(np.ascontiguousarray(z0[a:b].T), direction0[a:b].copy(), n_samples, ts,
-               segments, kind, np.ascontiguousarray(params[a:b].T), plant, drive, sensing,
-               noisy, settling, rules, metrics[a:b], status[a:b], stop[a:b])
-
-    list(pool.map(lambda i: run(bounds[i], bounds[i + 1]), range(slices)))
-
-
-def _run_lockstep_modal(pool, z0, direction0, n_samples, ts, segments, kind, params, plants,
-                        forms, drive, sensors, acc_noise, settling, rules, metrics, status,
-                        stop) -> None:
-    """One chunk of one long chain in lockstep in its modes
-    (:mod:`cmmsd.sim.lockstep_modal`), split over numba's threads as :func:`_run_lockstep`
-    splits it."""
-    import numba
-
-    from . import lockstep_modal
-
-    plant = kernels.Plant(plants.phi[0], plants.gamma[0], plants.masses[0],
-                          plants.stiffnesses[0], plants.dampings[0], plants.hardening[0],
-                          float(plants.viscous[0]), float(plants.coulomb[0]),
-                          float(plants.static[0]), plants.levels, int(plants.n_sub[0]))
-    form = modal.ModalForm(*(field[0] for field in forms))
-    m = z0.shape[0]
-    slices = max(1, min(numba.get_num_threads(), m // 8))
-    bounds = np.linspace(0, m, slices + 1).astype(int)
-    noisy = sensors.accelerometer_noise > 0.0
-
-    def run(a: int, b: int) -> None:
-        sensing = kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
-                                  _filter_rate(sensors), acc_noise[a:b], np.empty((0, 0)),
-                                  np.empty(0, dtype=np.bool_))
-        lockstep_modal.run_lockstep_modal(
-            np.ascontiguousarray(z0[a:b].T), direction0[a:b].copy(), n_samples, ts,
-            segments, kind, np.ascontiguousarray(params[a:b].T), plant, form, drive,
-            sensing, noisy, settling, rules, metrics[a:b], status[a:b], stop[a:b])
+        common = (np.ascontiguousarray(z0[a:b].T), direction0[a:b].copy(), n_samples, ts,
+                  segments, kind, np.ascontiguousarray(params[a:b].T), plant)
+        if forms is not None:
+            lockstep_modal.run_lockstep_modal(*common, form, drive, sensing, noisy, settling,
+                                              rules, metrics[a:b], status[a:b], stop[a:b])
+        else:
+            kernel(*common, drive, sensing, noisy, settling, rules, metrics[a:b],
+                   status[a:b], stop[a:b])
 
     list(pool.map(lambda i: run(bounds[i], bounds[i + 1]), range(slices)))
 
@@ -682,10 +658,10 @@ def simulate_batch(
     controller kind runs them side by side in the CPU's vector lanes
     (:mod:`cmmsd.sim.lockstep`), split over numba's threads; the metrics are bit for
     bit the same as one trial at a time (``lockstep=False``, and any other chunk). Such a
-    chunk stepped in modes runs in lockstep in its modes (:mod:`cmmsd.sim.lockstep_modal`,
-    15-35 % faster than one modal trial at a time at N = 20, measured): equal to one modal
-    trial at a time to rounding (its sums over the modes in the modes' order; tested to
-    1e-8 relative), not bit for bit.
+    chunk stepped in modes runs in lockstep in its modes (:mod:`cmmsd.sim.lockstep_modal`;
+    at N = 20, 0.79-0.94x the time of one modal trial at a time in
+    ``bench/long_chains.py``): equal to one modal trial at a time to rounding (its sums
+    over the modes in the modes' order; tested to 1e-8 relative), not bit for bit.
 
     ``step``: how a linear plant is advanced. ``"dense"``: the dense exact step, bit for
     bit ``simulate``'s. ``"modal"``: in the plant's modes (:mod:`cmmsd.sim.modal`), linear
@@ -923,7 +899,6 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
         # lockstep batch where it fits
         forms = _chunk_forms(plant_keys, step, nz >= modal.MODAL_FROM, actuator, sensors, ts, nz,
                              n_sub, first, plant_index, samples_per_plant)
-        in_lockstep = forms is None and lockstep_fits
         # the accelerometers' noise, drawn first from each trial's generator as simulate
         # draws it (the force's noise, drawn after it, changes no metric: not drawn);
         # noise-free, the lockstep and modal kernels read none, the one-trial kernel adds
@@ -932,15 +907,14 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
             list(pool.map(lambda j: _fill_noise(
                 sensors, np.random.default_rng(children[first + j]), acc_noise[j],
                 np.empty(0)), range(m)))
-        elif not in_lockstep and forms is None:
+        elif forms is None and not lockstep_fits:
             acc_noise[...] = 0.0
-        if forms is not None and lockstep_fits:
-            in_modes[first:first + m] = True
-            _run_lockstep_modal(pool, z0, direction0, n_samples, ts, segment_tables[0],
-                                int(kinds[0]), params, plants, forms, drive, sensors,
-                                acc_noise, settling._replace(target=targets[0],
-                                                             start=starts[0]),
-                                rules, all_metrics[first:first + m], status, stop)
+        if lockstep_fits:  # in lockstep: in modes where forms were made, else dense
+            in_modes[first:first + m] = forms is not None
+            _run_lockstep(pool, z0, direction0, n_samples, ts, segment_tables[0],
+                          int(kinds[0]), params, plants, drive, sensors, acc_noise,
+                          force_noise, settling._replace(target=targets[0], start=starts[0]),
+                          rules, all_metrics[first:first + m], status, stop, forms)
         elif forms is not None:
             in_modes[first:first + m] = True
             modal.run_batch_modal(
@@ -951,11 +925,6 @@ def _run_chunks(specs, n, nz, nw, n_samples, ts, sensors, actuator, chunk_size, 
                                _filter_rate(sensors), np.empty((0, 0)), np.empty(0),
                                np.empty(0, dtype=np.bool_)),
                 settling, targets, starts, rules, all_metrics[first:first + m], status, stop)
-        elif in_lockstep:
-            _run_lockstep(pool, z0, direction0, n_samples, ts, segment_tables[0], int(kinds[0]),
-                          params, plants, drive, sensors, acc_noise, force_noise,
-                          settling._replace(target=targets[0], start=starts[0]), rules,
-                          all_metrics[first:first + m], status, stop)
         else:
             kernel.run_batch(
                 z0, direction0, n_samples, ts, segments, segment_index, plants, plant_index,

@@ -128,7 +128,8 @@ def _lockstep_and_modes() -> None:
 
 def _single_trials_and_lockstep_in_modes() -> None:
     """The single trials' group and the lockstep batch in modes (about 10 s to compile
-    on its own): in the group that would otherwise finish first on two cores."""
+    on its own, measured): in the first group, since on two cores the third group starts
+    only when one of the first two has ended."""
     import numpy as np
 
     from .. import TrialSpec, simulate_batch

@@ -260,9 +260,8 @@ def _stop_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
 
 
 # idle pools kept for the next local sweep of this process, by number of workers and start
-# method (a sweep
-# takes its pool out while it runs, so two sweeps at once never share one; issue 24,
-# item 3: the workers' start is paid once per process, not once per sweep)
+# method (a sweep takes its pool out while it runs, so two sweeps at once never share one;
+# issue 24, item 3: the workers' start is paid once per process, not once per sweep)
 _IDLE_POOLS: dict[tuple[int, str], concurrent.futures.ProcessPoolExecutor] = {}
 _IDLE_LOCK = threading.Lock()
 
