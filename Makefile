@@ -37,7 +37,11 @@ test-all: $(VENV)/.installed-test
 	$(BIN)/python -m cmmsd.sim.warmup
 	$(BIN)/python -m pytest -q
 
-bench: $(VENV)/.installed-test
+$(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[test,peers]'
+	touch $@ $(VENV)/.installed-test $(VENV)/.installed
+
+bench: $(VENV)/.installed-bench
 	$(BIN)/python bench/run.py
 	$(BIN)/python bench/sweep.py
 	$(BIN)/python bench/guard.py
@@ -47,6 +51,7 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python bench/learning_point.py
 	$(BIN)/python bench/anchor.py
 	$(BIN)/python bench/lockstep_fused.py
+	$(BIN)/python bench/jax_peer.py
 	$(BIN)/python bench/batch_overhead.py
 	$(BIN)/python bench/long_chains.py
 	$(BIN)/python bench/calibration_objectives.py
