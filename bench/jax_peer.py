@@ -3,8 +3,9 @@ results compared to 1e-9).
 
 The case: the Section V axis (200 / 40 kg, 0.95e5 N/m, 80 N s/m), no friction, a drive
 with a 990 N force limit (about a quarter of the trials reach it) and no delay, ideal
-sensors, 1,000 acceleration-feedback trials of 10^4 samples whose controllers are placed (10 Hz) from masses drawn +-20 %
-around the truth with a fixed seed, so that every trial differs; metrics only.
+sensors, 1,000 acceleration-feedback trials of 10^4 samples whose controllers are placed
+(10 Hz) from masses drawn +-20 % around the truth with a fixed seed, so that every trial
+differs; metrics only.
 
 The peer is written here from the paper's loop, not from cmmsd's kernels: the plant
 discretised by ``jax.scipy.linalg.expm`` (zero-order hold, eq. 1), the reference
