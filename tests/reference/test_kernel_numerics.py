@@ -23,6 +23,30 @@ def test_expm_matches_scipy(scale, rtol):
                                    atol=1e-13 * np.abs(expected).max())
 
 
+def test_expm_solve_is_numba_np_linalg_solve_bit_for_bit():
+    """The Pade quotient's direct LAPACK call (cmmsd.model.exponential._solve) gives the
+    bits numba's np.linalg.solve gives (the same dgesv on the same column-major copies),
+    on well- and ill-conditioned systems of the sizes the package meets."""
+    import numba
+
+    from cmmsd.model import exponential
+
+    @numba.njit
+    def numba_solve(a, b):
+        return np.ascontiguousarray(np.linalg.solve(a, b))
+
+    rng = np.random.default_rng(5)
+    for size in (1, 2, 4, 5, 7, 12):
+        for conditioning in (1.0, 1e-6, 1e-12):
+            a = rng.normal(size=(size, size))
+            a[:, 0] = a[:, -1] + conditioning * a[:, 0]  # near-dependent columns
+            a += np.eye(size) * (size == 1)
+            b = rng.normal(size=(size, size))
+            assert np.array_equal(exponential._solve(a, b), numba_solve(a, b))
+    with pytest.raises(ZeroDivisionError):
+        exponential._solve(np.zeros((3, 3)), np.eye(3))
+
+
 def test_expm_of_a_chain_step_matches_scipy():
     chain = Chain((200.0, 40.0, 10.0), (0.95e5, 3e4), (80.0, 5.0))
     a, b = chain.state_space()

@@ -150,8 +150,13 @@ def build_continuous(masses, stiffnesses, dampings, viscous, lag, filter_rate,
             a[row, row] -= filter_rate
             for col in range(g.shape[1]):
                 g[row, col] = filter_rate * g[n + 1 + j, col]
-    a_out[REGIME_STUCK, :, :] = a
-    g_out[REGIME_STUCK, :, :] = g
+    # element by element: an array assigned to a slice is checked for shape, and
+    # compiling that check's message costs seconds on a fresh install (measured)
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            a_out[REGIME_STUCK, i, j] = a[i, j]
+        for j in range(g.shape[1]):
+            g_out[REGIME_STUCK, i, j] = g[i, j]
     a_out[REGIME_STUCK, 0, :] = 0.0  # x_1 frozen
     a_out[REGIME_STUCK, n, :] = 0.0  # v_1 stays 0
     g_out[REGIME_STUCK, 0, :] = 0.0
@@ -164,11 +169,17 @@ def discretise(a_cont, g_cont, regime, level, period, phi, gamma):
     nw = g_cont.shape[2]
     h = period / 2.0**level
     augmented = np.zeros((nz + nw, nz + nw))
-    augmented[:nz, :nz] = a_cont[regime] * h
-    augmented[:nz, nz:] = g_cont[regime] * h
+    for i in range(nz):  # element by element (see build_continuous)
+        for j in range(nz):
+            augmented[i, j] = a_cont[regime, i, j] * h
+        for j in range(nw):
+            augmented[i, nz + j] = g_cont[regime, i, j] * h
     exponential = expm(augmented)
-    phi[regime, level] = exponential[:nz, :nz]
-    gamma[regime, level] = exponential[:nz, nz:]
+    for i in range(nz):
+        for j in range(nz):
+            phi[regime, level, i, j] = exponential[i, j]
+        for j in range(nw):
+            gamma[regime, level, i, j] = exponential[i, nz + j]
 
 @jit
 def linear_step(z, regime, level, w, phi, gamma, out):
