@@ -45,6 +45,19 @@ def _label(text: str) -> str:
     return escape(text)
 
 
+def _background_compile():
+    """On a fresh install, the single-trial kernels compiled in another process while
+    the baselines are tuned (:class:`cmmsd.sim.warmup.BackgroundCompile`); None when the
+    cache is there, or with CMMSD_NO_BACKGROUND_COMPILE set."""
+    import os
+
+    from .sim.warmup import BackgroundCompile, kernels_cached
+
+    if kernels_cached() or os.environ.get("CMMSD_NO_BACKGROUND_COMPILE"):
+        return None
+    return BackgroundCompile()
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
     from rich.table import Table
@@ -77,8 +90,14 @@ def _reproduce(args: argparse.Namespace) -> int:
             Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                      console=progress_console, transient=False) as progress:
         task = progress.add_task("starting", total=None)
-        result = run_reproduction(scenario, seed=args.seed,
-                                  progress=lambda m: progress.update(task, description=m))
+        background = getattr(args, "background", None)  # started by main()
+        try:
+            result = run_reproduction(scenario, seed=args.seed,
+                                      progress=lambda m: progress.update(task, description=m),
+                                      before_trials=background and background.ready)
+        finally:
+            if background is not None:
+                background.stop()
         progress.update(task, description="figures and report")
         summary = result.summary()
         figures = save_reproduction_figures(result, out.path)
@@ -2146,6 +2165,9 @@ def main(argv: list[str] | None = None) -> int:
         if not kernels_cached():  # say why the first run of an install waits
             print(NOTICE + " (python -m cmmsd.sim.warmup does it ahead)", file=sys.stderr,
                   flush=True)
+    # started first, so that its compiling overlaps all of this process's work (the
+    # imports, the folder's checks, the tuning)
+    args.background = _background_compile() if args.command == "reproduce" else None
     try:
         return args.handler(args)
     except CmmsdError as error:
@@ -2168,6 +2190,8 @@ def main(argv: list[str] | None = None) -> int:
               "again to write it anew (no --force needed)", file=sys.stderr)
         return 128 + signum
     finally:
+        if args.background is not None:  # ended (or waited for) on every way out
+            args.background.stop()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 

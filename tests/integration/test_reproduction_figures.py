@@ -16,9 +16,21 @@ from cmmsd.plotting.figures import (plot_jerk_and_servo, plot_motor_position,  #
 pytestmark = pytest.mark.slow
 
 
+BEFORE_TRIALS = []  # the progress messages each time the hook was called
+
+
 @pytest.fixture(scope="module")
 def result():
-    return run_reproduction(PaperScenario(n_iterations=4), seed=0)
+    messages = []
+    return run_reproduction(PaperScenario(n_iterations=4), seed=0, progress=messages.append,
+                            before_trials=lambda: BEFORE_TRIALS.append(list(messages)))
+
+
+def test_the_hook_before_the_trials_is_called_once_after_the_tuning(result):
+    # the command line waits there for the kernels it compiles in another process
+    assert BEFORE_TRIALS == [["tuning the baselines on the drive",
+                              "tuning the baselines of the later studies",
+                              "compiling the simulator's kernels"]]
 
 
 def test_fig6_shows_the_overshoot_it_exists_to_show(result):

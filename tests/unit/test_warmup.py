@@ -43,3 +43,42 @@ def test_every_kernel_module_is_listed():
                      for p in root.rglob("*.py") if "numba.njit" in p.read_text()
                      and p.name != "warmup.py")
     assert holding == sorted(warmup.KERNEL_MODULES)
+
+
+def test_the_background_compile_runs_the_single_trials_in_another_process():
+    background = warmup.BackgroundCompile()
+    assert background.process.args[-1] == "--single-trials"
+    background.ready()  # the learners' kernels here, then the other process's end
+    assert background.returncode == 0, background.stderr
+    background.stop()  # ended already: nothing to do, nothing raised
+
+
+def test_a_failing_background_compile_leaves_the_compiling_to_this_process(monkeypatch):
+    import shutil
+
+    monkeypatch.setattr(warmup.sys, "executable", shutil.which("false"))
+    background = warmup.BackgroundCompile()
+    background.ready()  # returns: this process compiles on first call what is missing
+    assert background.returncode == 1
+
+
+def test_an_interrupted_command_ends_the_background_process():
+    background = warmup.BackgroundCompile()
+    background.stop()
+    assert background.process.poll() is not None
+
+
+def test_the_command_line_compiles_in_the_background_only_on_a_fresh_install(monkeypatch):
+    from cmmsd import cli
+
+    monkeypatch.setattr(warmup, "kernels_cached", lambda: True)
+    assert cli._background_compile() is None
+    monkeypatch.setattr(warmup, "kernels_cached", lambda: False)
+    monkeypatch.setenv("CMMSD_NO_BACKGROUND_COMPILE", "1")
+    assert cli._background_compile() is None
+    monkeypatch.delenv("CMMSD_NO_BACKGROUND_COMPILE")
+    background = cli._background_compile()
+    try:
+        assert isinstance(background, warmup.BackgroundCompile)
+    finally:
+        background.stop()

@@ -588,9 +588,13 @@ def _af_figures(s: PaperScenario, chain: Chain, controller: AccelerationFeedback
 
 
 def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
-                     progress: Callable[[str], None] | None = None) -> Reproduction:
+                     progress: Callable[[str], None] | None = None,
+                     before_trials: Callable[[], None] | None = None) -> Reproduction:
     """Run every trial of Section V and measure it. ``seed`` seeds one SeedSequence from
-    which each trial gets its own generator, in a fixed order."""
+    which each trial gets its own generator, in a fixed order. ``before_trials`` is
+    called once, after the baselines' tuning (which simulates nothing) and before the
+    first trial: the command line waits there for kernels it compiles meanwhile in
+    another process (:class:`cmmsd.sim.warmup.BackgroundCompile`)."""
     s = scenario
     root = np.random.SeedSequence(seed)
     streams = iter(lambda: root.spawn(1)[0], None)  # child i, however many trials there are
@@ -604,6 +608,11 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
 
     step("tuning the baselines on the drive")
     family = tune_baselines(s, s.chain)
+    if before_trials is not None:  # the caller compiles meanwhile: the tuning first
+        step("tuning the baselines of the later studies")
+        tune_ahead(s)
+        step("compiling the simulator's kernels")
+        before_trials()
     baselines = {}
     for name, figures in family.items():
         step(f"baseline {name}")
@@ -716,14 +725,7 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
                         actuator=s.drive, rng=np.random.default_rng(next(streams))), move
 
     for choice, value in TUNING_VARIANTS:  # last too: every run above keeps its noise
-        period, changes = s.period, {}
-        if choice == "period":  # the cascade at a drive's loop rate (AF stays at s.period)
-            period = value
-        elif choice == "fast drive":  # 125 us and a 0.25 ms velocity filter
-            period, changes = value, {"velocity_filter": 0.25e-3}
-        elif choice != "default":
-            changes = {choice: value}
-        rule = replace(s.margin_rule, **changes)
+        period, rule = _tuning_variant(s, choice, value)
         try:
             tuned_k = tune_for_margins(s.chain, period, s.drive, s.chain.total_mass, rule,
                                        s.friction.viscous)
@@ -792,12 +794,48 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
     )
 
 
+def _tuning_variant(s: PaperScenario, choice: str, value: float) -> tuple[float, MarginRule]:
+    """The cascade's period and margin rule of one of :data:`TUNING_VARIANTS`."""
+    period, changes = s.period, {}
+    if choice == "period":  # the cascade at a drive's loop rate (AF stays at s.period)
+        period = value
+    elif choice == "fast drive":  # 125 us and a 0.25 ms velocity filter
+        period, changes = value, {"velocity_filter": 0.25e-3}
+    elif choice != "default":
+        changes = {choice: value}
+    return period, replace(s.margin_rule, **changes)
+
+
+def _second_mode_chains(s: PaperScenario) -> tuple[Chain, Chain]:
+    """The three-mass axis, and the same with its first two masses as one (the plant
+    without the second mode)."""
+    chain = s.second_mode_chain
+    return chain, Chain((chain.masses[0] + chain.masses[1], *chain.masses[2:]),
+                        chain.stiffnesses[1:], chain.dampings[1:])
+
+
+def tune_ahead(s: PaperScenario) -> None:
+    """Every tuning of the margin rule that :func:`run_reproduction` asks for after its
+    first trial, done now: the rule is deterministic and cached per process
+    (``tune_for_margins``), so each is the same when asked again, and on a fresh install
+    these seconds overlap the compiling of the simulator in another process."""
+    for choice, value in TUNING_VARIANTS:
+        period, rule = _tuning_variant(s, choice, value)
+        try:
+            tune_for_margins(s.chain, period, s.drive, s.chain.total_mass, rule,
+                             s.friction.viscous)
+        except ControlError:  # run_reproduction skips this variant as well
+            pass
+    for chain in _second_mode_chains(s):
+        tune_baselines(s, chain)
+
+
 def run_second_mode(s: PaperScenario, streams) -> SecondModeCheck:
     """The same baselines (same rule, the three-mass plant's rigid-body mass) and AF
     (the same learning, its masses from a first guess at half the truth) on the
     three-mass axis; the moves as in Section V, the jerk from eq. (6) of the first
     mode (the true masses for the baselines, the learned ones for AF)."""
-    chain = s.second_mode_chain
+    chain, rigid_chain = _second_mode_chains(s)
     modes = tuple(float(w / (2 * math.pi)) for w in chain.natural_frequencies()[1:])
 
     def trial(controller, jerk: float) -> tuple[Trial, Move]:
@@ -810,8 +848,6 @@ def run_second_mode(s: PaperScenario, streams) -> SecondModeCheck:
     family = tune_baselines(s, chain)
     # does the second mode bind? The same rule on the plant with it made rigid (the
     # first two masses as one): the K_v the mode costs
-    rigid_chain = Chain((chain.masses[0] + chain.masses[1], *chain.masses[2:]),
-                        chain.stiffnesses[1:], chain.dampings[1:])
     rigid = next(iter(tune_baselines(s, rigid_chain).values()))
     controllers, bang_bang, jerk = dict(family), {}, {}
     for name, figures in family.items():

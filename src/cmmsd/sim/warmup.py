@@ -167,6 +167,50 @@ def _exercise() -> None:
         group()
 
 
+class BackgroundCompile:
+    """The single-trial kernels (:func:`_single_trials`: ``run_trial`` and
+    ``build_continuous``, half of a reproduction's cold compile) compiled in another
+    process while this one works on, such as the margin rule's tuning, which needs no
+    kernel. :meth:`ready` compiles the learners' kernels (:func:`_learning`) here and then
+    waits for that process: numba wrote what it compiled to the cache, and this process
+    loads it on its first call. Should the other process fail, nothing is lost: this one
+    compiles inline what is missing, as without it. Two cores: measured in
+    ``bench/cold_start.py``."""
+
+    def __init__(self) -> None:
+        import subprocess
+
+        import cmmsd
+
+        root = str(Path(cmmsd.__file__).resolve().parents[1])  # this very package
+        path = os.environ.get("PYTHONPATH")
+        env = {**os.environ, "PYTHONPATH": root + (os.pathsep + path if path else "")}
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "cmmsd.sim.warmup", "--single-trials"], env=env,
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        self.returncode: int | None = None
+        self.stderr = ""
+
+    def ready(self) -> None:
+        """Compile the learners' kernels here, then wait for the other process."""
+        try:
+            _learning()
+        finally:
+            self.wait()
+
+    def wait(self) -> None:
+        if self.returncode is None:
+            _, stderr = self.process.communicate()
+            self.returncode = self.process.returncode
+            self.stderr = stderr.decode(errors="replace").strip()
+
+    def stop(self) -> None:
+        """End the other process if it still runs (an interrupted command)."""
+        if self.returncode is None and self.process.poll() is None:
+            self.process.kill()
+        self.wait()
+
+
 def _run_group(index: int) -> float:
     started = time.perf_counter()
     GROUPS[index]()
@@ -203,7 +247,11 @@ def compile_kernels(report=print, parallel: bool = True) -> dict:
             "not_reached": missed}
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv == ["--single-trials"]:  # BackgroundCompile's process
+        _single_trials()
+        return 0
     compile_kernels(lambda line: print(line, file=sys.stderr, flush=True))
     return 0
 
