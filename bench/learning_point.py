@@ -46,13 +46,14 @@ def main() -> int:
     run = LearningRun()
     run_learning_point(run, np.random.SeedSequence(0))  # compile and warm the caches
     best = None
-    for _ in range(3):
+    for rep in range(3):
         timers = {"kernel": Timer(kernels, "run_trial"),
                   "simulate": Timer(learning_run, "simulate"),
                   "guard": Timer(StabilityGuard, "refusal")}
         start = time.perf_counter()
-        for i in range(repeats):
-            run_learning_point(run, np.random.SeedSequence(i))
+        for i in range(repeats):  # seeds never used before: no cache of an earlier
+            # repeat answers (the simulator's spectral radius is cached per controller)
+            run_learning_point(run, np.random.SeedSequence(1 + rep * repeats + i))
         total = (time.perf_counter() - start) / repeats
         shares = {name: t.spent / repeats for name, t in timers.items()}
         for t in timers.values():

@@ -212,10 +212,12 @@ def test_the_margin_rule_reproduces_its_stated_margins(drive):
 
 
 @given(st.integers(1, 4), st.integers(0, 2), st.sampled_from(["af", "cascade"]),
-       st.integers(0, 2**31 - 1))
-def test_the_batched_closed_loop_is_each_plants_own_bit_for_bit(n, drive_kind, law_kind, seed):
-    """closed_loop_matrices (the stability check's batch) against closed_loop_matrix, one
-    plant at a time: the same matrices and spectral radii, bit for bit."""
+       st.integers(0, 2**31 - 1), st.sampled_from([math.inf, 150.0]))
+def test_the_batched_closed_loop_is_each_plants_own_bit_for_bit(n, drive_kind, law_kind, seed,
+                                                                 accelerometers):
+    """closed_loop_matrices (the stability check's batch, and the simulator's check of
+    one trial's loop) against closed_loop_matrix, one plant at a time: the same matrices
+    and spectral radii, bit for bit, with and without the accelerometers' low-pass."""
     from cmmsd.control.loops import closed_loop_matrices, spectral_radii
 
     rng = np.random.default_rng(seed)
@@ -227,10 +229,10 @@ def test_the_batched_closed_loop_is_each_plants_own_bit_for_bit(n, drive_kind, l
     law = (AccelerationFeedback.from_bandwidth(masses[0] * 0.9, 2 * np.pi * 8)
            if law_kind == "af" else CascadeController(14.0, 4000.0, 0.04, True, 50.0, 1e-3))
     chain = Chain(tuple(masses[0]), stiffnesses, dampings)
-    batch = closed_loop_matrices(chain, masses, law, 1e-3, drive, 3.0)
+    batch = closed_loop_matrices(chain, masses, law, 1e-3, drive, 3.0, accelerometers)
     for plant, matrix in zip(masses, batch):
         alone = closed_loop_matrix(Chain(tuple(plant), stiffnesses, dampings), law, 1e-3,
-                                   drive, 3.0)
+                                   drive, 3.0, accelerometers)
         assert np.array_equal(matrix, alone)
     radii = spectral_radii(batch)
     assert np.array_equal(radii, [spectral_radius(m) for m in batch])
