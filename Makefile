@@ -17,9 +17,10 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@ $(VENV)/.installed
 
-# the demo compiles inline only the kernels the reproduction calls, and says so on one
-# line when the cache is empty (measured on a fresh copy: 32 s cold against 78 s for the
-# warm-up of every kernel, which the tests need and run below)
+# the demo compiles only the kernels the reproduction calls (the simulator in a second
+# process while the baselines are tuned), and says so on one line when the cache is
+# empty (measured on a fresh copy: 24-26 s cold against 80-100 s for the warm-up of
+# every kernel, which the tests need and run below)
 demo: $(VENV)/.installed
 	$(BIN)/cmmsd reproduce --out results/
 

@@ -5,8 +5,10 @@ A fresh install has no numba cache: the package's source is copied to a temporar
 (numba keeps its cache in ``__pycache__`` beside the source, so the copy starts with
 none) and run from there with ``PYTHONPATH``, in a fresh process each time:
 
-1. cold, inline: ``python -m cmmsd reproduce --quick`` compiles every kernel it needs as
-   it first calls it;
+1. cold: ``python -m cmmsd reproduce --quick`` compiles the kernels it needs, the
+   single-trial ones in a second process started first
+   (:class:`cmmsd.sim.warmup.BackgroundCompile`) while it tunes the baselines, the
+   others inline as it first calls them;
 2. warm: the same command again, the cache now filled;
 3. a second fresh copy: ``python -m cmmsd.sim.warmup`` (what ``make demo`` and ``make
    test`` run once per install, in two processes) and then the command, each timed.
@@ -52,7 +54,7 @@ def main() -> int:
         env = fresh_copy(root / "b")
         warm_up = timed([python, "-m", "cmmsd.sim.warmup"], env, root)
         after = timed(reproduce + [str(root / "out-after")], env, root)
-    print(f"cmmsd reproduce --quick, cold (a fresh copy, compiling inline): {cold:.1f} s "
+    print(f"cmmsd reproduce --quick, cold (a fresh copy, nothing compiled): {cold:.1f} s "
           f"(target < 30 s: {'met' if cold < 30 else 'MISSED'})")
     print(f"cmmsd reproduce --quick, warm (the same copy again): {warm:.1f} s "
           f"(cold / warm {cold / warm:.1f}x)")
