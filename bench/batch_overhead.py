@@ -6,6 +6,9 @@ takes, and ``run_lockstep``) are wrapped with a timer, so
 the ratio is the call's wall time over the time spent in the kernel, and everything else
 (validation, tables, noise streams, the excursion bound, copies) is the overhead.
 
+Then ``simulate()`` of the reproduction's 2,500-sample trial against its kernel (item 4:
+at most 2x; :func:`single_trial`).
+
 Run: python bench/batch_overhead.py [--trials N]
 """
 
@@ -71,7 +74,61 @@ def main() -> int:
           f"inside it: {best_kernel:.3f} s ({best_kernel * per:.1f} ns); "
           f"ratio {best_total / best_kernel:.2f}x (target <= 1.2x)")
     del batch
+    single_trial()
     return 0
+
+
+def single_trial(calls: int = 200, repeats: int = 5) -> None:
+    """``simulate()`` of the reproduction's trial (``PaperScenario``: the Section V axis,
+    its friction, sensors with noise and drive, 2,500 samples, every signal kept) against
+    its kernel (``kernels.run_trial``, timed inside the same calls; target at most 2x),
+    twice: one controller for every call (the loop check cached after the first) and a
+    new controller every call (what a learning run does: the check computed each time)."""
+    from cmmsd.experiments import PaperScenario
+    from cmmsd.sim import kernels, simulate
+
+    s = PaperScenario()
+    move = plan_move(s.distance, s.v_max, s.a_max, s.true_jerk)
+    spent = [0.0]
+    kernel = kernels.run_trial
+
+    def timed(*a, **k):
+        started = time.perf_counter()
+        try:
+            return kernel(*a, **k)
+        finally:
+            spent[0] += time.perf_counter() - started
+
+    def run(controllers) -> tuple[float, float]:
+        spent[0] = 0.0
+        started = time.perf_counter()
+        for i, controller in enumerate(controllers):
+            simulate(s.chain, controller, move, s.n_samples, period=s.period,
+                     friction=s.friction, sensors=s.sensors, actuator=s.drive,
+                     rng=np.random.default_rng(i))
+        return (time.perf_counter() - started) / len(controllers), spent[0] / len(controllers)
+
+    same = AccelerationFeedback.from_bandwidth(s.chain.masses, s.bandwidth)
+    kernels.run_trial = timed
+    try:
+        run([same])  # compiled and warm
+        best = {"one controller": (math.inf, 0.0), "a new controller each call": (math.inf, 0.0)}
+        for repeat in range(repeats):
+            fresh = [AccelerationFeedback.from_bandwidth(
+                (s.chain.masses[0] * (1.0 + 1e-3 * (repeat * calls + i + 1)),
+                 s.chain.masses[1]), s.bandwidth) for i in range(calls)]
+            for name, controllers in (("one controller", [same] * calls),
+                                      ("a new controller each call", fresh)):
+                total, inside = run(controllers)
+                if total < best[name][0]:
+                    best[name] = (total, inside)
+    finally:
+        kernels.run_trial = kernel
+    for name, (total, inside) in best.items():
+        print(f"simulate() of the reproduction's trial ({s.n_samples} samples, noise, every "
+              f"signal kept), {name}, best of {repeats} x {calls} calls: {total * 1e6:.0f} us"
+              f" a call, its kernel {inside * 1e6:.0f} us: {total / inside:.2f}x "
+              "(target <= 2x)")
 
 
 if __name__ == "__main__":

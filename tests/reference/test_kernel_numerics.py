@@ -23,6 +23,7 @@ def test_expm_matches_scipy(scale, rtol):
                                    atol=1e-13 * np.abs(expected).max())
 
 
+@pytest.mark.slow  # compiling the oracle (numba's np.linalg.solve) takes 5-7 s
 def test_expm_solve_is_numba_np_linalg_solve_bit_for_bit():
     """The Pade quotient's direct LAPACK call (cmmsd.model.exponential._solve) gives the
     bits numba's np.linalg.solve gives (the same dgesv on the same column-major copies),

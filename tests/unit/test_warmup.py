@@ -53,13 +53,15 @@ def test_the_background_compile_runs_the_single_trials_in_another_process():
     background.stop()  # ended already: nothing to do, nothing raised
 
 
-def test_a_failing_background_compile_leaves_the_compiling_to_this_process(monkeypatch):
+def test_a_failing_background_compile_leaves_the_compiling_to_this_process(monkeypatch,
+                                                                          capsys):
     import shutil
 
     monkeypatch.setattr(warmup.sys, "executable", shutil.which("false"))
     background = warmup.BackgroundCompile()
     background.ready()  # returns: this process compiles on first call what is missing
     assert background.returncode == 1
+    assert "background compile failed (exit status 1" in capsys.readouterr().err
 
 
 def test_an_interrupted_command_ends_the_background_process():

@@ -192,11 +192,16 @@ class BackgroundCompile:
         self.stderr = ""
 
     def ready(self) -> None:
-        """Compile the learners' kernels here, then wait for the other process."""
+        """Compile the learners' kernels here, then wait for the other process (a line
+        on standard error if it failed: this process then compiles what it needs)."""
         try:
             _learning()
         finally:
             self.wait()
+        if self.returncode != 0:
+            last = self.stderr.splitlines()[-1] if self.stderr else "no message"
+            print(f"cmmsd: the background compile failed (exit status {self.returncode}: "
+                  f"{last}); compiling here instead", file=sys.stderr, flush=True)
 
     def wait(self) -> None:
         if self.returncode is None:
