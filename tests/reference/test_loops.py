@@ -234,6 +234,13 @@ def test_the_batched_closed_loop_is_each_plants_own_bit_for_bit(n, drive_kind, l
         alone = closed_loop_matrix(Chain(tuple(plant), stiffnesses, dampings), law, 1e-3,
                                    drive, 3.0, accelerometers)
         assert np.array_equal(matrix, alone)
+    # the simulator's check: its sampled plant cached, the same matrix (twice: the
+    # second from the cache)
+    from cmmsd.control.loops import closed_loop_on_chain
+
+    for _ in range(2):
+        assert np.array_equal(closed_loop_on_chain(chain, law, 1e-3, drive, 3.0,
+                                                   accelerometers), batch[0])
     radii = spectral_radii(batch)
     assert np.array_equal(radii, [spectral_radius(m) for m in batch])
 

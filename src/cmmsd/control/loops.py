@@ -36,6 +36,7 @@ from __future__ import annotations
 
 from ..boundary import checked, checked_fields
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -374,7 +375,13 @@ def closed_loop_matrices(chain: Chain, masses, controller: AccelerationFeedback 
                            f"must be finite masses > 0 kg, shape (P, {n})")
     ad, bd, c = _sampled_plants(masses, chain, period, actuator, viscous,
                                 accelerometer_bandwidth)
-    law = controller_system(controller, n, period)
+    return _closed_loops(ad, bd, c, controller_system(controller, n, period), n)
+
+
+def _closed_loops(ad: np.ndarray, bd: np.ndarray, c: np.ndarray, law: DiscreteSystem,
+                  n: int) -> np.ndarray:
+    """``A_cl`` of each sampled plant ``(ad, bd, c)`` of :func:`_sampled_plants` under the
+    controller's state space ``law`` (new arrays: the plants are only read)."""
     p, n_p = ad.shape[:2]
     n_c = law.a.shape[0]
     # _series(plant, law, -1) and u = u_in - L u, stacked
@@ -387,6 +394,35 @@ def closed_loop_matrices(chain: Chain, masses, controller: AccelerationFeedback 
     feedback = -1.0 * np.concatenate((law.d[:, :n] @ c,
                                       np.broadcast_to(law.c, (p,) + law.c.shape)), axis=2)
     return a - b @ feedback
+
+
+@functools.lru_cache(maxsize=64)
+def _sampled_plant(chain: Chain, period: float, actuator: Actuator, viscous: float,
+                   accelerometer_bandwidth: float) -> tuple[np.ndarray, ...]:
+    """:func:`_sampled_plants` of the chain's own masses, read-only, cached: a learning
+    run checks a new controller on the same plant before every trial."""
+    matrices = _sampled_plants(np.array([chain.masses]), chain, period, actuator, viscous,
+                               accelerometer_bandwidth)
+    for matrix in matrices:
+        matrix.setflags(write=False)
+    return matrices
+
+
+def closed_loop_on_chain(chain: Chain, controller: AccelerationFeedback | CascadeController,
+                         period: float, actuator: Actuator = Actuator(), viscous: float = 0.0,
+                         accelerometer_bandwidth: float = math.inf) -> np.ndarray:
+    """:func:`closed_loop_matrix` with the sampled plant cached per (chain, period, drive,
+    viscous friction, accelerometers): the same matrix bit for bit (the same code;
+    tested). For callers that have checked their arguments (the simulator's)."""
+    if not isinstance(chain, Chain):
+        raise ControlError("chain", chain, "must be a cmmsd.model.Chain")
+    try:
+        ad, bd, c = _sampled_plant(chain, period, actuator, viscous, accelerometer_bandwidth)
+    except TypeError:  # an unhashable argument: built without the cache
+        ad, bd, c = _sampled_plants(np.array([chain.masses]), chain, period, actuator,
+                                    viscous, accelerometer_bandwidth)
+    return _closed_loops(ad, bd, c, controller_system(controller, chain.n_masses, period),
+                         chain.n_masses)[0]
 
 
 @checked(ControlError)

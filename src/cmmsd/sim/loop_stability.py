@@ -40,12 +40,12 @@ class UnstableLoopWarning(RuntimeWarning):
 @functools.lru_cache(maxsize=4096)
 def _radius(chain: Chain, controller, period: float, actuator: Actuator,
             accelerometer_bandwidth: float, viscous: float) -> float:
-    from ..control.loops import closed_loop_matrices
+    from ..control.loops import closed_loop_on_chain
 
-    # the batched builder with one plant: bit for bit closed_loop_matrix's matrix
-    # (tested), without its three checked intermediate systems (about half the cost)
-    matrix = closed_loop_matrices(chain, np.array([chain.masses]), controller, period,
-                                  actuator, viscous, accelerometer_bandwidth)[0]
+    # bit for bit closed_loop_matrix's matrix (tested), the sampled plant cached and
+    # without its three checked intermediate systems
+    matrix = closed_loop_on_chain(chain, controller, period, actuator, viscous,
+                                  accelerometer_bandwidth)
     return float(np.max(np.abs(np.linalg.eigvals(matrix))))
 
 
