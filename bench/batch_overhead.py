@@ -26,6 +26,17 @@ from cmmsd import (AccelerationFeedback, Chain, MotorFriction, Sensors, TrialSpe
 from cmmsd.sim import lockstep
 
 
+def timer(kernel, spent: list[float]):
+    """``kernel`` with the time spent in it added to ``spent[0]``."""
+    def timed(*a, **k):
+        started = time.perf_counter()
+        try:
+            return kernel(*a, **k)
+        finally:
+            spent[0] += time.perf_counter() - started
+    return timed
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=10_000)
@@ -41,17 +52,8 @@ def main() -> int:
     spent = [0.0]
     kernels = {name: getattr(lockstep, name) for name in ("run_lockstep", "run_lockstep_fused")}
 
-    def timer(kernel):
-        def timed(*a, **k):
-            started = time.perf_counter()
-            try:
-                return kernel(*a, **k)
-            finally:
-                spent[0] += time.perf_counter() - started
-        return timed
-
     for name, kernel in kernels.items():  # whichever the batch takes (the fused pass here)
-        setattr(lockstep, name, timer(kernel))
+        setattr(lockstep, name, timer(kernel, spent))
     try:
         simulate_batch(specs[:64], n_samples, seeds=np.random.SeedSequence(0),
                        sensors=Sensors.ideal())  # compiled and warm
@@ -91,13 +93,7 @@ def single_trial(calls: int = 200, repeats: int = 5) -> None:
     move = plan_move(s.distance, s.v_max, s.a_max, s.true_jerk)
     spent = [0.0]
     kernel = kernels.run_trial
-
-    def timed(*a, **k):
-        started = time.perf_counter()
-        try:
-            return kernel(*a, **k)
-        finally:
-            spent[0] += time.perf_counter() - started
+    timed = timer(kernel, spent)
 
     def run(controllers) -> tuple[float, float]:
         spent[0] = 0.0
