@@ -38,6 +38,7 @@ from ..boundary import checked, checked_fields
 
 import functools
 import math
+import typing
 from dataclasses import dataclass
 
 import numpy as np
@@ -211,6 +212,21 @@ def controller_system(controller: AccelerationFeedback | CascadeController, n_ma
     ts = positive("period", period, ControlError)
     if not 1 <= n_masses <= MAX_MASSES:
         raise ControlError("n_masses", n_masses, f"must be in [1, {MAX_MASSES}]")
+    return DiscreteSystem(*_law_matrices(controller, n_masses, ts, open_position_loop), ts)
+
+
+class _Law(typing.NamedTuple):
+    """A controller's state space as :func:`controller_system` builds it, unchecked."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+
+
+def _law_matrices(controller, n_masses: int, ts: float, open_position_loop: bool = False
+                  ) -> _Law:
+    """The matrices of :func:`controller_system` (its arguments checked by the caller)."""
     if isinstance(controller, AccelerationFeedback):
         if len(controller.masses) != n_masses:
             raise ControlError("controller.masses", controller.masses,
@@ -222,7 +238,7 @@ def controller_system(controller: AccelerationFeedback | CascadeController, n_ma
         b[0, 0] = 1.0
         c = np.array([[k1 / ts]])
         d = np.array([[-(k2 + k1 / ts), *controller.masses[1:]]])
-        return DiscreteSystem(a, b, c, d, ts)
+        return _Law(a, b, c, d)
     if not isinstance(controller, CascadeController):
         raise ControlError("controller", controller,
                            "must be AccelerationFeedback or CascadeController")
@@ -257,7 +273,7 @@ def controller_system(controller: AccelerationFeedback | CascadeController, n_ma
     c = (g * ev_state)[None, :]
     c[0, i_int] += ki
     d = (g * ev_input)[None, :]
-    return DiscreteSystem(a, b, c, d, ts)
+    return _Law(a, b, c, d)
 
 
 def _series(plant: DiscreteSystem, law: DiscreteSystem, sign: float) -> DiscreteSystem:
@@ -378,8 +394,8 @@ def closed_loop_matrices(chain: Chain, masses, controller: AccelerationFeedback 
     return _closed_loops(ad, bd, c, controller_system(controller, n, period), n)
 
 
-def _closed_loops(ad: np.ndarray, bd: np.ndarray, c: np.ndarray, law: DiscreteSystem,
-                  n: int) -> np.ndarray:
+def _closed_loops(ad: np.ndarray, bd: np.ndarray, c: np.ndarray,
+                  law: DiscreteSystem | _Law, n: int) -> np.ndarray:
     """``A_cl`` of each sampled plant ``(ad, bd, c)`` of :func:`_sampled_plants` under the
     controller's state space ``law`` (new arrays: the plants are only read)."""
     p, n_p = ad.shape[:2]
@@ -421,8 +437,8 @@ def closed_loop_on_chain(chain: Chain, controller: AccelerationFeedback | Cascad
     except TypeError:  # an unhashable argument: built without the cache
         ad, bd, c = _sampled_plants(np.array([chain.masses]), chain, period, actuator,
                                     viscous, accelerometer_bandwidth)
-    return _closed_loops(ad, bd, c, controller_system(controller, chain.n_masses, period),
-                         chain.n_masses)[0]
+    law = _law_matrices(controller, chain.n_masses, period)  # as controller_system's
+    return _closed_loops(ad, bd, c, law, chain.n_masses)[0]
 
 
 @checked(ControlError)
