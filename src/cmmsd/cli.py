@@ -90,14 +90,10 @@ def _reproduce(args: argparse.Namespace) -> int:
             Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
                      console=progress_console, transient=False) as progress:
         task = progress.add_task("starting", total=None)
-        background = getattr(args, "background", None)  # started by main()
-        try:
-            result = run_reproduction(scenario, seed=args.seed,
-                                      progress=lambda m: progress.update(task, description=m),
-                                      before_trials=background and background.ready)
-        finally:
-            if background is not None:
-                background.stop()
+        background = getattr(args, "background", None)  # started and ended by main()
+        result = run_reproduction(scenario, seed=args.seed,
+                                  progress=lambda m: progress.update(task, description=m),
+                                  before_trials=background and background.ready)
         progress.update(task, description="figures and report")
         summary = result.summary()
         figures = save_reproduction_figures(result, out.path)

@@ -429,14 +429,9 @@ def closed_loop_on_chain(chain: Chain, controller: AccelerationFeedback | Cascad
                          accelerometer_bandwidth: float = math.inf) -> np.ndarray:
     """:func:`closed_loop_matrix` with the sampled plant cached per (chain, period, drive,
     viscous friction, accelerometers): the same matrix bit for bit (the same code;
-    tested). For callers that have checked their arguments (the simulator's)."""
-    if not isinstance(chain, Chain):
-        raise ControlError("chain", chain, "must be a cmmsd.model.Chain")
-    try:
-        ad, bd, c = _sampled_plant(chain, period, actuator, viscous, accelerometer_bandwidth)
-    except TypeError:  # an unhashable argument: built without the cache
-        ad, bd, c = _sampled_plants(np.array([chain.masses]), chain, period, actuator,
-                                    viscous, accelerometer_bandwidth)
+    tested). For callers that have checked their arguments, which are hashable (the
+    simulator's check, itself cached on them)."""
+    ad, bd, c = _sampled_plant(chain, period, actuator, viscous, accelerometer_bandwidth)
     law = _law_matrices(controller, chain.n_masses, period)  # as controller_system's
     return _closed_loops(ad, bd, c, law, chain.n_masses)[0]
 

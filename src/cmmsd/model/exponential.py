@@ -61,8 +61,9 @@ def _solve(a, b):
     ``dgesv`` on column-major copies (the C-order copies of the transposes)."""
     factors = np.ascontiguousarray(a.T)
     solution = np.ascontiguousarray(b.T)
-    if _solve_in_place(factors, solution) != 0:  # a fixed message: formatting one is
-        raise ZeroDivisionError("the Pade denominator of expm is singular")  # the cost
+    if _solve_in_place(factors, solution) != 0:
+        # a fixed message: compiling a formatted one is the cost this function avoids
+        raise ZeroDivisionError("the Pade denominator of expm is singular")
     return np.ascontiguousarray(solution.T)
 
 
