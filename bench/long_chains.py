@@ -8,7 +8,8 @@ over N - 1 masses. Printed last: N = 20 against N = 2 as ``simulate_batch`` choo
 ``step="auto"`` with lockstep off (dense at N = 2, modes at N = 20), and then as
 ``simulate_batch``'s defaults choose (lockstep on: the lockstep batch at N = 2, modes at
 N = 20, in lockstep in modes: cmmsd.sim.lockstep_modal), the issue's target being 4x,
-with the lockstep modal kernel against one modal trial at a time.
+with the lockstep modal kernel against one modal trial at a time. Then ``simulate()``
+of one trial, every signal kept, in modes (``step="modal"``) against its default (dense).
 
 Run: python bench/long_chains.py [--quick]
 """
@@ -21,7 +22,8 @@ import time
 import numba
 import numpy as np
 
-from cmmsd import AccelerationFeedback, Chain, MotorFriction, Sensors, TrialSpec, simulate_batch
+from cmmsd import (AccelerationFeedback, Chain, MotorFriction, Sensors, TrialSpec, simulate,
+                   simulate_batch)
 
 from run import MOVE, chain_of  # bench/run.py's move and chains: the same axis
 
@@ -111,7 +113,47 @@ def main() -> None:
               f"(worst / best {twenty[1] / two[0]:.2f}x; target <= 4x); N = 20 in lockstep "
               f"in modes against one modal trial at a time: {twenty[0]:.1f} / "
               f"{one_by_one[0]:.1f} ns = {twenty[0] / one_by_one[0]:.2f}x", flush=True)
+    single_trials(repeats)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+
+def single_trials(repeats: int) -> None:
+    """``simulate()`` of one 10^4-sample trial, every signal kept: ``step="modal"`` (the
+    modes, every signal rebuilt from them) against the default (the dense step), on the
+    split Section V axis and on the heavy chain with stiction (friction events in most
+    samples), and the decomposition's one-off cost (a chain not seen before)."""
+    print("\n## simulate(), one trial of 10^4 samples, every signal kept (best of "
+          f"{repeats}); step='modal' against the default (dense)")
+    print("| N | chain, friction | modal [ns/sample] | dense [ns/sample] | dense / modal "
+          "| decomposition of a new chain [ms] |")
+    print("|---|---|---|---|---|---|")
+    cases = (("Section V split, none", chain_of, MotorFriction()),
+             ("Section V split, Coulomb 10 N, viscous 5, static 12 N", chain_of,
+              MotorFriction(coulomb=10.0, viscous=5.0, static=12.0)),
+             ("heavy, chattering: Coulomb 30 N, viscous 5, static 40 N", heavy_chain,
+              MotorFriction(coulomb=30.0, viscous=5.0, static=40.0)))
+    for n in (8, 20):
+        for label, make, friction in cases:
+            chain = make(n)
+            controller = AccelerationFeedback.from_bandwidth(chain.masses, 2 * np.pi * 10)
+            best: dict[str, float] = {}
+            for step in ("modal", "auto") * (repeats + 1):  # the first pair warms up
+                start = time.perf_counter()
+                trial = simulate(chain, controller, MOVE, N_SAMPLES, friction=friction,
+                                 step=step)
+                elapsed = time.perf_counter() - start
+                assert trial.in_modes == (step == "modal")
+                key = step if step + " warm" in best else step + " warm"
+                best[key] = min(best.get(key, elapsed), elapsed)
+            new = Chain(tuple(m * 1.0001 for m in chain.masses), chain.stiffnesses,
+                        chain.dampings)  # not in the cache: the decomposition is paid
+            start = time.perf_counter()
+            simulate(new, controller, MOVE, 1, friction=friction, step="modal")
+            decomposition = time.perf_counter() - start
+            scale = 1e9 / N_SAMPLES
+            print(f"| {n} | {label} | {best['modal'] * scale:.0f} | "
+                  f"{best['auto'] * scale:.0f} | {best['auto'] / best['modal']:.2f}x | "
+                  f"{decomposition * 1e3:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -179,7 +179,8 @@ def _compile(hint) -> _Check | None:
         return either
     if origin is typing.Literal:
         allowed = arguments
-        return lambda value: None if any(value == a and type(value) is type(a)
+        # the type first: an array compared with a literal is an array, not a truth
+        return lambda value: None if any(type(value) is type(a) and value == a
                                           for a in allowed) else f"must be one of {allowed}"
     if origin in (tuple, list, collections.abc.Sequence):
         if origin is tuple and arguments and arguments[-1] is not Ellipsis:

@@ -139,7 +139,7 @@ def examples() -> list[tuple[str, object, dict, object]]:
         ("OpenLoopForce", cmmsd.OpenLoopForce, dict(force=np.zeros(10)), None),
         ("TrialSpec", cmmsd.TrialSpec, dict(chain=chain, controller=af, reference=move), None),
         ("simulate", cmmsd.simulate, dict(chain=chain, controller=af, reference=move,
-                                          n_samples=300, period=1e-3), None),
+                                          n_samples=300, period=1e-3, step="auto"), None),
         ("simulate_batch", cmmsd.simulate_batch,
          dict(specs=[cmmsd.TrialSpec(chain, af, move)], n_samples=300,
               seeds=np.random.SeedSequence(0)), None),

@@ -76,6 +76,17 @@ OUT_SECOND_VELOCITY = 3
 OUT_DRIVE_FORCE = 4
 OUT_LOAD_POSITION = 5
 N_OUTPUTS = 6
+# a full trace (what simulate() records when it steps in modes): after the outputs, per
+# t_k, the drive's command as applied, the drive's force, the encoder's reading, the
+# motor's direction (0: stuck), the reference's position, velocity and acceleration,
+# the regime of the modes, then the modes themselves (q in that regime's basis)
+TRACE_APPLIED = N_OUTPUTS
+TRACE_DRIVE_FORCE = N_OUTPUTS + 1
+TRACE_ENCODER = N_OUTPUTS + 2
+TRACE_DIRECTION = N_OUTPUTS + 3
+TRACE_REFERENCE = N_OUTPUTS + 4  # three columns: x, v, a
+TRACE_REGIME = N_OUTPUTS + 7
+TRACE_MODES = N_OUTPUTS + 8
 # run_trial_modal's per-sample rows (level 0, per regime): the step's two input columns
 # and three diagonals, the N_OUTPUTS output rows, the readings' row, the divergence bound
 ROW_APPLIED, ROW_FRICTION, ROW_LOWER, ROW_DIAGONAL, ROW_UPPER, ROW_OUTPUTS = range(6)
@@ -432,7 +443,9 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
     one sub-step per sample and no stored signal, stepped in the modes of ``form`` (a
     :data:`ModalForm`). Returns (status, sample) and fills ``metrics``; ``trace``
     ``(n_samples, N_OUTPUTS)``, when it has rows, receives the outputs at each t_k,
-    positions relative to the target (for the tests)."""
+    positions relative to the target (for the tests); with ``TRACE_MODES + core``
+    columns, the full trace (see ``TRACE_APPLIED``) from which :func:`cmmsd.sim.simulate`
+    rebuilds every signal."""
     kind, params = controller.kind, controller.params
     open_loop_force, feedforward = controller.open_loop_force, controller.feedforward
     start_tolerance, hold_samples = controller.start_tolerance, controller.hold_samples
@@ -457,6 +470,7 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
     dry = coulomb > 0.0 or static > 0.0
     af = kind == CONTROLLER_ACCELERATION_FEEDBACK
     tracing = trace.shape[0] > 0
+    full_trace = tracing and trace.shape[1] > N_OUTPUTS
     lower, diagonal, upper, inputs = form.lower, form.diagonal, form.upper, form.inputs
     outputs, divergence_bound = form.outputs, form.divergence_bound
     to_state, change, filter_pole = form.to_state, form.change, form.filter_pole
@@ -559,6 +573,15 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
                 trace[k, r] = y[r]
         segment, x_ref, v_ref, a_ref = kernels.reference_at(segments, segment, t)
         enc = kernels.quantise(origin + y[OUT_MOTOR_POSITION], encoder_resolution)
+        if full_trace:
+            trace[k, TRACE_ENCODER] = enc
+            trace[k, TRACE_DIRECTION] = direction
+            trace[k, TRACE_REFERENCE] = x_ref
+            trace[k, TRACE_REFERENCE + 1] = v_ref
+            trace[k, TRACE_REFERENCE + 2] = a_ref
+            trace[k, TRACE_REGIME] = regime
+            for j in range(core):
+                trace[k, TRACE_MODES + j] = q[j + 1]
         # run_trial's supervision (cmmsd.control.supervision), the same operations
         if k == 0 and closed_loop and kernels.start_refused(enc, x_ref, start_tolerance):
             supervision |= SUPERVISION_START_REFUSED
@@ -594,6 +617,9 @@ def run_trial_modal(z0, direction0, n_samples, period, segments, controller, pla
         else:
             applied = command
         drive_force = y[OUT_DRIVE_FORCE] if has_lag else applied
+        if full_trace:
+            trace[k, TRACE_APPLIED] = applied
+            trace[k, TRACE_DRIVE_FORCE] = drive_force
         motor, load = origin + y[OUT_MOTOR_POSITION], origin + y[OUT_LOAD_POSITION]
         last_out_motor, dev_out_motor, dev_after_motor = kernels.track_band(
             k, abs(motor - target), rise_tolerance, last_out_motor, dev_out_motor,

@@ -263,6 +263,7 @@ def simulate(
     supervision: Supervision = Supervision(),
     encoder_dropout: np.ndarray | None = None,
     engine: Literal["compiled", "reference"] = "compiled",
+    step: Literal["auto", "dense", "modal"] = "auto",
 ) -> Trial:
     """Run one sampled-data trial of ``n_samples`` samples.
 
@@ -295,12 +296,41 @@ def simulate(
         encoder_dropout: ``(n_samples,)`` booleans: where True the encoder reads NaN (a
             lost frame), to test the supervision's hold.
         engine: "compiled" (numba) or "reference" (the same steps, interpreted).
+        step: how the plant is advanced. ``"dense"``: the dense exact step, bit for bit
+            the reference engine's and ``simulate_batch(step="dense")``'s. ``"modal"``:
+            in the chain's modes, as ``simulate_batch(step="modal")`` steps it, every
+            signal rebuilt from the modes at each t_k: equal to the dense step's to
+            rounding, not bit for bit (tested); for a linear chain under feedback,
+            without a parameter map, accelerometer filter or encoder dropout, in the
+            compiled engine, else refused. ``"auto"`` (default): the dense step. Measured
+            (``bench/long_chains.py``), the modes with every signal rebuilt are faster
+            only where friction events fill most samples (a chattering stick-slip,
+            2-4.7x at N = 8-20), slower elsewhere (0.5-0.9x: rebuilding every signal
+            costs what the dense step costs), and whether a trial chatters is not known
+            before it runs; so only ``"modal"`` chooses them. ``Trial.in_modes`` says
+            which ran.
     """
     if engine not in ("compiled", "reference"):
         raise SimulationError("engine", engine, "must be 'compiled' or 'reference'")
+    if not isinstance(step, str) or step not in ("auto", "dense", "modal"):
+        raise SimulationError("step", step, "must be 'auto', 'dense' or 'modal'")
     n_samples, n, kind, params, open_loop, nz, z0, direction0 = _trial_inputs(
         chain, controller, reference, n_samples, friction, sensors, actuator, rng,
         initial_state)
+    if step == "modal":
+        unfit = _why_not_in_modes(chain, open_loop, parameter_map, sensors, encoder_dropout,
+                                  engine)
+        if unfit:
+            raise SimulationError("step", step, f"the modal step is refused: {unfit}")
+        ts = check_sampling(chain, period)
+        form = _modal_form(chain.masses, chain.stiffnesses, chain.dampings, friction.viscous,
+                           actuator.current_loop_time_constant, _filter_rate(sensors), ts, nz)
+        if isinstance(form, str):
+            raise SimulationError("chain", "no accurate modal form",
+                                  f"must decompose for step='modal': {form}")
+        return _trial_in_modes(chain, controller, kind, params, reference, n_samples, ts,
+                               friction, sensors, actuator, rng, z0, direction0, feedforward,
+                               supervision, form)
 
     if parameter_map is not None:
         map_args, chain_start, map_coordinate = _map_arguments(
@@ -461,6 +491,135 @@ def simulate_in_modes(
                       trace[:, modal.OUT_SECOND_VELOCITY], trace[:, modal.OUT_DRIVE_FORCE],
                       positions[:, 2],
                       {name: float(metrics[i]) for i, name in enumerate(METRIC_NAMES)})
+
+
+def _why_not_in_modes(chain, open_loop, parameter_map, sensors, encoder_dropout,
+                      engine) -> str:
+    """Why :func:`simulate` cannot step this trial in modes ("" when it can)."""
+    if engine != "compiled":
+        return "the modal step exists in the compiled engine only"
+    if not chain.is_linear:
+        return "the chain has hardening springs (the modal step is for linear chains)"
+    if open_loop is not None:
+        return "an open-loop force (the modal step is for AF and cascade feedback)"
+    if parameter_map is not None:
+        return "a parameter map changes the plant sample by sample"
+    if math.isfinite(sensors.accelerometer_bandwidth):
+        return ("the accelerometers' filters (the modes advance only their weighted sum, "
+                "not each reading)")
+    if encoder_dropout is not None:
+        return "encoder dropout is simulated by the dense step only"
+    return ""
+
+
+def _trial_in_modes(chain, controller, kind, params, reference, n_samples, ts, friction,
+                    sensors, actuator, rng, z0, direction0, feedforward, supervision,
+                    form) -> Trial:
+    """:func:`simulate` stepped in modes: ``modal.run_trial_modal`` with the full trace,
+    then every signal rebuilt at each t_k from the modes (the state ``W_r q`` of the
+    sample's regime r) and from what the kernel recorded (the command, the drive's force,
+    the encoder, the motor's direction, the reference), as the dense kernel records
+    them."""
+    n = chain.n_masses
+    lag = actuator.current_loop_time_constant
+    core = form.to_state.shape[-1]
+    phi, gamma = (np.array(table) for table in _tables(
+        chain.masses, chain.stiffnesses, chain.dampings, friction.viscous, lag,
+        _filter_rate(sensors), ts, FRICTION_LEVELS, core))
+    segments = _segments(reference, 0.0)
+    accelerometer_noise, force_noise = np.empty((n_samples, n - 1)), np.empty(n_samples)
+    _fill_noise(sensors, rng, accelerometer_noise, force_noise)
+    target, start = float(segments[-1, 1]), float(segments[0, 1])
+    trace = np.empty((n_samples, modal.TRACE_MODES + core))
+    metrics = np.empty(kernels.N_METRICS)
+    status, stop = modal.run_trial_modal(
+        z0, direction0, n_samples, ts, segments,
+        kernels.Controller(kind, params, np.empty(0), np.empty(0) if feedforward is None
+                           else np.ascontiguousarray(finite_array(
+                               "feedforward", feedforward, SimulationError,
+                               shape=(n_samples,))),
+                           *_supervision_fields(supervision)),
+        kernels.Plant(phi, gamma, np.array(chain.masses), np.array(chain.stiffnesses),
+                      np.array(chain.dampings), np.array(chain.hardening), friction.viscous,
+                      friction.coulomb, friction.static, FRICTION_LEVELS, 1),
+        _drive_record(kernels, actuator),
+        kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
+                        _filter_rate(sensors), accelerometer_noise, force_noise,
+                        np.empty(0, dtype=np.bool_)),
+        kernels.Settling(target, start, RISE_TOLERANCE, CYCLE_TOLERANCE,
+                         excursion_bound(segments, z0[:n], start)),
+        form, trace, metrics)
+    _raise_for_status(status, stop, ts, controller, None, None)
+    # the state at every t_k from its regime's modes, positions back from the target
+    regime = trace[:, modal.TRACE_REGIME]
+    modes = trace[:, modal.TRACE_MODES:]
+    slipping = regime == kernels.REGIME_SLIP
+    if np.all(slipping):  # one regime throughout: one product, no gather
+        state = modes @ form.to_state[kernels.REGIME_SLIP].T
+    else:
+        state = np.empty((n_samples, core))
+        for r, rows in ((kernels.REGIME_SLIP, slipping), (kernels.REGIME_STUCK, ~slipping)):
+            state[rows] = modes[rows] @ form.to_state[r].T
+    positions = state[:, :n] + target
+    velocities = np.ascontiguousarray(state[:, n:2 * n])
+    # the outputs the metrics read, as the kernel read them (a stuck motor exactly where
+    # it stuck: the modes give it only to rounding)
+    positions[:, 0] = trace[:, modal.OUT_MOTOR_POSITION] + target
+    velocities[:, 0] = trace[:, modal.OUT_MOTOR_VELOCITY]
+    positions[:, n - 1] = trace[:, modal.OUT_LOAD_POSITION] + target
+    if n > 1:
+        positions[:, 1] = trace[:, modal.OUT_SECOND_POSITION] + target
+        velocities[:, 1] = trace[:, modal.OUT_SECOND_VELOCITY]
+        state[:, 1] = positions[:, 1] - target
+        state[:, n + 1] = velocities[:, 1]
+    state[:, 0] = positions[:, 0] - target
+    state[:, n] = velocities[:, 0]
+    applied = trace[:, modal.TRACE_APPLIED].copy()
+    drive = trace[:, modal.TRACE_DRIVE_FORCE].copy()
+    direction = trace[:, modal.TRACE_DIRECTION]
+    a = np.zeros((2, core, core))
+    g = np.zeros((2, core, 2 + max(n - 1, 0)))
+    kernels.build_continuous(np.array(chain.masses), np.array(chain.stiffnesses),
+                             np.array(chain.dampings), friction.viscous, lag,
+                             _filter_rate(sensors), a, g)
+    slip_a, slip_g = a[kernels.REGIME_SLIP], g[kernels.REGIME_SLIP]
+    accelerations = np.empty((n_samples, n))
+    # masses 2..N: the springs and dampers on each side (eq. 1; the motor's friction is
+    # not in them), O(N) a sample where their rows of A would be O(N^2)
+    if n > 1:
+        link = np.array(chain.stiffnesses) * (state[:, :n - 1] - state[:, 1:n]) \
+            + np.array(chain.dampings) * (state[:, n:2 * n - 1] - state[:, n + 1:2 * n])
+        pulled = link.copy()
+        pulled[:, :-1] -= link[:, 1:]
+        accelerations[:, 1:] = pulled / np.array(chain.masses[1:])
+    # the motor: slipping, its row with the command and the Coulomb force of its
+    # direction; stuck, the net force's excess over the Coulomb force once it breaks away
+    sliding = state @ slip_a[n] + slip_g[n, 0] * applied \
+        + slip_g[n, 1] * (-direction * friction.coulomb)
+    if n > 1:
+        net = drive - (chain.stiffnesses[0] * (state[:, 0] - state[:, 1])
+                       + chain.dampings[0] * (state[:, n] - state[:, n + 1]))
+    else:
+        net = drive
+    held = np.where(np.abs(net) <= friction.static, 0.0,
+                    (net - np.copysign(friction.coulomb, net)) / chain.masses[0])
+    accelerations[:, 0] = np.where(direction == 0, held, sliding)
+    accelerometers = accelerations[:, 1:] + sensors.accelerometer_bias + accelerometer_noise
+    radius = loop_spectral_radius(chain, controller, ts, actuator,
+                                  sensors.accelerometer_bandwidth, friction.viscous)
+    warn_if_unstable(radius, "simulate")
+    reference_signals = trace[:, modal.TRACE_REFERENCE:modal.TRACE_REFERENCE + 3]
+    return Trial(
+        period=ts,
+        reference_position=reference_signals[:, 0].copy(),
+        reference_velocity=reference_signals[:, 1].copy(),
+        reference_acceleration=reference_signals[:, 2].copy(),
+        encoder=trace[:, modal.TRACE_ENCODER].copy(), accelerometers=accelerometers,
+        force_measured=drive + force_noise, positions=positions, velocities=velocities,
+        accelerations=accelerations, force=applied, motor_force=drive, stuck=direction == 0,
+        metrics={name: float(metrics[i]) for i, name in enumerate(METRIC_NAMES)},
+        spectral_radius=radius, in_modes=True,
+    )
 
 
 # the fused lockstep pass (lockstep.run_lockstep_fused) where the shape fits; False runs

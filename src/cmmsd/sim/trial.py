@@ -38,6 +38,8 @@ class Trial:
       (:mod:`cmmsd.sim.loop_stability`); None where there is no single linear
       loop (an open-loop force, hardening springs, a workspace map). 1 or more:
       the trial is ``diverging``, its numbers a transient, at any length.
+    - in_modes: the trial was stepped in the chain's modes (``simulate``'s ``step``):
+      its signals equal the dense step's to rounding, not bit for bit.
 
     Optional in either:
 
@@ -62,6 +64,7 @@ class Trial:
     metrics: dict[str, float] | None = None
     workspace_positions: dict[str, np.ndarray] | None = None
     spectral_radius: float | None = None
+    in_modes: bool = False
 
     @property
     def diverging(self) -> bool:
