@@ -4,8 +4,9 @@
 O(N), but its per-sample scalar part (the reference, the control law, the supervision,
 the streaming metrics) then costs as much as the step itself. Here, as in
 :mod:`cmmsd.sim.lockstep`, every phase of a sample is one loop over the trials, on arrays
-laid out trials-last (``q[j, t]``), so that part runs in the CPU's vector lanes, and the
-modal step is one pass over the modes with the trials inner. A trial with a friction
+laid out trials-last (``q[j, t]``), so that part runs in the CPU's vector lanes, and so
+does the modal step: one pass over the trials per mode, then the few quantities a sample
+reads from the step's end in passes of one or two sums each. A trial with a friction
 event in a sample is peeled off to run_trial_modal's halving search in modes
 (``modal._advance_piece_modal``) and put back.
 
@@ -68,10 +69,13 @@ def run_lockstep_modal(z0, direction0, n_samples, period, segments, kind, params
     # the AF law's weighted readings, per trial, as run_trial_modal builds them from its
     # controller's masses (the same loops, the same order)
     weights = np.zeros((max(n - 1, 0), n_trials))
+    # noise-free, the bias's part of eq. (2), sum_i m_i bias, is the same every sample
+    bias_terms = np.zeros(n_trials)
     if af:
         for i in range(n - 1):
             for t in range(n_trials):
                 weights[i, t] = params[3 + i, t]
+                bias_terms[t] += weights[i, t] * bias
     held = n_trials if has_filter else 1
     weighted_levels = np.zeros((held, 2, n_levels, core))
     weighted_inputs = np.zeros((held, 2, n_levels, 2))
@@ -207,14 +211,14 @@ def run_lockstep_modal(z0, direction0, n_samples, period, segments, kind, params
                 c = params[2, t] * a_ref + params[0, t] * (reference_velocity - velocity) \
                     + params[1, t] * (x_ref - encoder[t])
                 candidate[t] = c + readings[t]
-            for i in range(n - 1):
-                w = weights[i]
-                if noisy:
+            if noisy:
+                for i in range(n - 1):
+                    w = weights[i]
                     for t in range(n_trials):
                         candidate[t] += w[t] * (bias + noise[t, k, i])
-                else:
-                    for t in range(n_trials):
-                        candidate[t] += w[t] * (bias + 0.0)
+            elif bias != 0.0:  # the same sum every sample: added once, summed once
+                for t in range(n_trials):
+                    candidate[t] += bias_terms[t]
         else:
             cascade_law(period, x_ref, a_ref, params, encoder, previous_encoder,
                         previous_reference, missed, alpha, filtered_velocity, filtered_next,
@@ -268,134 +272,83 @@ def run_lockstep_modal(z0, direction0, n_samples, period, segments, kind, params
             sum_load[t] = 0.0
             sum_bound[t] = 0.0
         if not any_stuck:
-            # every trial slipping: the slipping regime's coefficients, no select, and
-            # four modes a pass over the trials, each trial's sums kept in registers
-            # between them (added one by one in the modes' order)
-            j = 0
-            while j + 4 <= core:
-                a0, a1 = form.inputs[REGIME_SLIP, 0, j, 0], form.inputs[REGIME_SLIP, 0, j + 1, 0]
-                a2, a3 = form.inputs[REGIME_SLIP, 0, j + 2, 0], \
-                    form.inputs[REGIME_SLIP, 0, j + 3, 0]
-                f0, f1 = form.inputs[REGIME_SLIP, 0, j, 1], form.inputs[REGIME_SLIP, 0, j + 1, 1]
-                f2, f3 = form.inputs[REGIME_SLIP, 0, j + 2, 1], \
-                    form.inputs[REGIME_SLIP, 0, j + 3, 1]
-                l0, l1 = form.lower[REGIME_SLIP, 0, j], form.lower[REGIME_SLIP, 0, j + 1]
-                l2, l3 = form.lower[REGIME_SLIP, 0, j + 2], form.lower[REGIME_SLIP, 0, j + 3]
-                d0, d1 = form.diagonal[REGIME_SLIP, 0, j], form.diagonal[REGIME_SLIP, 0, j + 1]
-                d2, d3 = form.diagonal[REGIME_SLIP, 0, j + 2], \
-                    form.diagonal[REGIME_SLIP, 0, j + 3]
-                u0, u1 = form.upper[REGIME_SLIP, 0, j], form.upper[REGIME_SLIP, 0, j + 1]
-                u2, u3 = form.upper[REGIME_SLIP, 0, j + 2], form.upper[REGIME_SLIP, 0, j + 3]
-                x0 = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j]
-                x1_ = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j + 1]
-                x2_ = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j + 2]
-                x3 = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j + 3]
-                w0 = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j]
-                w1 = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j + 1]
-                w2 = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j + 2]
-                w3 = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j + 3]
-                g0 = form.outputs[REGIME_SLIP, OUT_LOAD_POSITION, j]
-                g1 = form.outputs[REGIME_SLIP, OUT_LOAD_POSITION, j + 1]
-                g2 = form.outputs[REGIME_SLIP, OUT_LOAD_POSITION, j + 2]
-                g3 = form.outputs[REGIME_SLIP, OUT_LOAD_POSITION, j + 3]
-                b0 = form.divergence_bound[REGIME_SLIP, j]
-                b1 = form.divergence_bound[REGIME_SLIP, j + 1]
-                b2 = form.divergence_bound[REGIME_SLIP, j + 2]
-                b3 = form.divergence_bound[REGIME_SLIP, j + 3]
-                r0, r1 = lane_weighted[REGIME_SLIP, j], lane_weighted[REGIME_SLIP, j + 1]
-                r2, r3 = lane_weighted[REGIME_SLIP, j + 2], lane_weighted[REGIME_SLIP, j + 3]
-                qm, q0, q1, q2, q3, q4 = q[j], q[j + 1], q[j + 2], q[j + 3], q[j + 4], q[j + 5]
-                o0, o1, o2, o3 = trial[j + 1], trial[j + 2], trial[j + 3], trial[j + 4]
-                for t in range(n_trials):
-                    force, friction = applied[t], sliding[t]
-                    v0 = a0 * force + f0 * friction + l0 * qm[t] + d0 * q0[t] + u0 * q1[t]
-                    v1 = a1 * force + f1 * friction + l1 * q0[t] + d1 * q1[t] + u1 * q2[t]
-                    v2 = a2 * force + f2 * friction + l2 * q1[t] + d2 * q2[t] + u2 * q3[t]
-                    v3 = a3 * force + f3 * friction + l3 * q2[t] + d3 * q3[t] + u3 * q4[t]
-                    o0[t], o1[t], o2[t], o3[t] = v0, v1, v2, v3
-                    acc = sum_x1[t]
-                    acc += x0 * v0
-                    acc += x1_ * v1
-                    acc += x2_ * v2
-                    acc += x3 * v3
-                    sum_x1[t] = acc
-                    acc = sum_v1[t]
-                    acc += w0 * v0
-                    acc += w1 * v1
-                    acc += w2 * v2
-                    acc += w3 * v3
-                    sum_v1[t] = acc
-                    acc = sum_load[t]
-                    acc += g0 * v0
-                    acc += g1 * v1
-                    acc += g2 * v2
-                    acc += g3 * v3
-                    sum_load[t] = acc
-                    acc = sum_bound[t]
-                    acc += b0 * abs(v0)
-                    acc += b1 * abs(v1)
-                    acc += b2 * abs(v2)
-                    acc += b3 * abs(v3)
-                    sum_bound[t] = acc
-                    acc = next_sum[t]
-                    acc += r0[t] * (q0[t] if has_filter else v0)
-                    acc += r1[t] * (q1[t] if has_filter else v1)
-                    acc += r2[t] * (q2[t] if has_filter else v2)
-                    acc += r3[t] * (q3[t] if has_filter else v3)
-                    next_sum[t] = acc
-                j += 4
-            while j < core:
+            # every trial slipping: the slipping regime's coefficients, no select. The step
+            # one pass over the trials per mode, then what is read from its end in passes
+            # of one or two sums each, every sum added in the modes' order: a loop over few
+            # arrays is vectorised, where one loop writing every sum was not (too many
+            # arrays for the compiler's overlap checks: measured, the step's part of a
+            # sample at N = 20 went from 65 to 24-27 ns a trial in a standalone copy)
+            for j in range(core):
                 a0, f0 = form.inputs[REGIME_SLIP, 0, j, 0], form.inputs[REGIME_SLIP, 0, j, 1]
                 l0, d0 = form.lower[REGIME_SLIP, 0, j], form.diagonal[REGIME_SLIP, 0, j]
                 u0 = form.upper[REGIME_SLIP, 0, j]
+                below, here, above, out = q[j], q[j + 1], q[j + 2], trial[j + 1]
+                for t in range(n_trials):
+                    out[t] = a0 * applied[t] + f0 * sliding[t] + l0 * below[t] \
+                        + d0 * here[t] + u0 * above[t]
+            for j in range(core):
                 x0 = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j]
                 w0 = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j]
+                out = trial[j + 1]
+                for t in range(n_trials):
+                    sum_x1[t] += x0 * out[t]
+                    sum_v1[t] += w0 * out[t]
+            for j in range(core):
                 g0 = form.outputs[REGIME_SLIP, OUT_LOAD_POSITION, j]
                 b0 = form.divergence_bound[REGIME_SLIP, j]
-                r0 = lane_weighted[REGIME_SLIP, j]
-                qm, q0, q1, o0 = q[j], q[j + 1], q[j + 2], trial[j + 1]
+                out = trial[j + 1]
                 for t in range(n_trials):
-                    v0 = a0 * applied[t] + f0 * sliding[t] + l0 * qm[t] + d0 * q0[t] \
-                        + u0 * q1[t]
-                    o0[t] = v0
-                    sum_x1[t] += x0 * v0
-                    sum_v1[t] += w0 * v0
-                    sum_load[t] += g0 * v0
-                    sum_bound[t] += b0 * abs(v0)
-                    next_sum[t] += r0[t] * (q0[t] if has_filter else v0)
-                j += 1
-        else:  # some trial stuck: each regime's coefficient chosen per trial by a select
+                    sum_load[t] += g0 * out[t]
+                    sum_bound[t] += b0 * abs(out[t])
+            for j in range(core):
+                r0 = lane_weighted[REGIME_SLIP, j]
+                read = q[j + 1] if has_filter else trial[j + 1]  # filtered: from the start
+                for t in range(n_trials):
+                    next_sum[t] += r0[t] * read[t]
+        else:  # some trial stuck: each regime's coefficient chosen per trial by a select,
+            # in the same passes as above
             for j in range(core):
                 a_s, a_p = form.inputs[REGIME_STUCK, 0, j, 0], form.inputs[REGIME_SLIP, 0, j, 0]
                 f_s, f_p = form.inputs[REGIME_STUCK, 0, j, 1], form.inputs[REGIME_SLIP, 0, j, 1]
                 l_s, l_p = form.lower[REGIME_STUCK, 0, j], form.lower[REGIME_SLIP, 0, j]
                 d_s, d_p = form.diagonal[REGIME_STUCK, 0, j], form.diagonal[REGIME_SLIP, 0, j]
                 u_s, u_p = form.upper[REGIME_STUCK, 0, j], form.upper[REGIME_SLIP, 0, j]
-                ox1_s = form.outputs[REGIME_STUCK, OUT_MOTOR_POSITION, j]
-                ox1_p = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j]
-                ov1_s = form.outputs[REGIME_STUCK, OUT_MOTOR_VELOCITY, j]
-                ov1_p = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j]
+                below, here, above, out = q[j], q[j + 1], q[j + 2], trial[j + 1]
+                for t in range(n_trials):
+                    s = stuck[t]
+                    out[t] = (a_s if s else a_p) * applied[t] + (f_s if s else f_p) * sliding[t] \
+                        + (l_s if s else l_p) * below[t] + (d_s if s else d_p) * here[t] \
+                        + (u_s if s else u_p) * above[t]
+            # the motor's position and velocity are read for the slipping trials only (a
+            # stuck motor stays where it stuck, at rest): the slipping rows, no select
+            for j in range(core):
+                x0 = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j]
+                w0 = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j]
+                out = trial[j + 1]
+                for t in range(n_trials):
+                    sum_x1[t] += x0 * out[t]
+                    sum_v1[t] += w0 * out[t]
+            for j in range(core):
                 ol_s = form.outputs[REGIME_STUCK, OUT_LOAD_POSITION, j]
                 ol_p = form.outputs[REGIME_SLIP, OUT_LOAD_POSITION, j]
                 b_s = form.divergence_bound[REGIME_STUCK, j]
                 b_p = form.divergence_bound[REGIME_SLIP, j]
-                below, here, above, out = q[j], q[j + 1], q[j + 2], trial[j + 1]
-                w_s, w_p = lane_weighted[REGIME_STUCK, j], lane_weighted[REGIME_SLIP, j]
+                out = trial[j + 1]
                 for t in range(n_trials):
                     s = stuck[t]
-                    v = (a_s if s else a_p) * applied[t] + (f_s if s else f_p) * sliding[t] \
-                        + (l_s if s else l_p) * below[t] + (d_s if s else d_p) * here[t] \
-                        + (u_s if s else u_p) * above[t]
-                    out[t] = v
-                    sum_x1[t] += (ox1_s if s else ox1_p) * v
-                    sum_v1[t] += (ov1_s if s else ov1_p) * v
-                    sum_load[t] += (ol_s if s else ol_p) * v
-                    sum_bound[t] += (b_s if s else b_p) * abs(v)
-                    next_sum[t] += (w_s[t] if s else w_p[t]) * (here[t] if has_filter else v)
-                # the break-away test of a stuck trial reads the second mass and the force
+                    sum_load[t] += (ol_s if s else ol_p) * out[t]
+                    sum_bound[t] += (b_s if s else b_p) * abs(out[t])
+            for j in range(core):
+                w_s, w_p = lane_weighted[REGIME_STUCK, j], lane_weighted[REGIME_SLIP, j]
+                read = q[j + 1] if has_filter else trial[j + 1]
+                for t in range(n_trials):
+                    next_sum[t] += (w_s[t] if stuck[t] else w_p[t]) * read[t]
+            # the break-away test of a stuck trial reads the second mass and the force
+            for j in range(core):
                 ox2_s = form.outputs[REGIME_STUCK, OUT_SECOND_POSITION, j]
                 ov2_s = form.outputs[REGIME_STUCK, OUT_SECOND_VELOCITY, j]
                 of_s = form.outputs[REGIME_STUCK, OUT_DRIVE_FORCE, j]
+                out = trial[j + 1]
                 for t in range(n_trials):
                     v = out[t] if stuck[t] else 0.0
                     sum_x2[t] += ox2_s * v
