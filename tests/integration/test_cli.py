@@ -50,6 +50,10 @@ def test_writes_figures_results_and_report(reproduction):
         assert baseline in report
     assert "## A second mode: the three-mass axis" in report
     assert "No trial ran unstable." in report
+    # the prior study's trials that ran unstable are stated in the report, per spread,
+    # not printed as raw Python warnings besides (make demo printed two)
+    assert "UnstableLoopWarning" not in completed.stderr, completed.stderr
+    assert "unstable trials (radius >= 1) at" in report or "; no trial unstable" in report
     assert not list(out.glob(".*.tmp"))
     assert "## Planning against vibration, and the physical limit" in report
     assert (out / "fig9_planners.png").read_bytes()[:4] == b"\x89PNG"

@@ -14,6 +14,7 @@ Pure: no files, no plots. ``run_reproduction`` returns a :class:`Reproduction` w
 from __future__ import annotations
 
 import math
+import warnings
 from typing import TYPE_CHECKING
 from dataclasses import dataclass, field, replace
 from typing import Callable
@@ -705,11 +706,16 @@ def run_reproduction(scenario: PaperScenario = PaperScenario(), seed: int = 0,
 
     def vary_the_prior(learner: str, make: Callable) -> None:
         """The combined learning with the load's sqrt(P0) at each spread, by ``make(prior)``."""
+        from ..sim import UnstableLoopWarning
+
         for spread in PRIOR_SPREADS:
             prior = tuple(s.prior_std[:-1]) + (spread,)
-            records = tuple(run_jerk_tuning(af_trial, make(prior), s.n_iterations,
-                                            stiffnesses=s.chain.stiffnesses, a_max=s.a_max,
-                                            tune_jerk=True, guard=guard))
+            with warnings.catch_warnings():  # the study records every trial's radius and
+                # the report states the unstable ones per spread: no raw warning besides
+                warnings.simplefilter("ignore", UnstableLoopWarning)
+                records = tuple(run_jerk_tuning(af_trial, make(prior), s.n_iterations,
+                                                stiffnesses=s.chain.stiffnesses,
+                                                a_max=s.a_max, tune_jerk=True, guard=guard))
             prior_study.append((learner, spread, records,
                                 tuple(trial_radius(s, s.chain, r.masses) for r in records)))
 
