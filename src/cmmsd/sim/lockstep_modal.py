@@ -252,10 +252,12 @@ def run_lockstep_modal(z0, direction0, n_samples, period, segments, kind, params
                         for j in range(core + 2):
                             q[j, t] = q_column[j]
         any_stuck = False
+        all_stuck = True
         for t in range(n_trials):
             stuck[t] = direction[t] == 0
             sliding[t] = -direction[t] * coulomb
             any_stuck = any_stuck | stuck[t]
+            all_stuck = all_stuck & stuck[t]
         # the step in modes (each mode from itself and its block's partner) and what is
         # read from its end, in passes over the modes with the trials inner
         for t in range(n_trials):
@@ -272,41 +274,20 @@ def run_lockstep_modal(z0, direction0, n_samples, period, segments, kind, params
             sum_load[t] = 0.0
             sum_bound[t] = 0.0
         if not any_stuck:
-            # every trial slipping: the slipping regime's coefficients, no select. The step
-            # one pass over the trials per mode, then what is read from its end in passes
-            # of one or two sums each, every sum added in the modes' order: a loop over few
-            # arrays is vectorised, where one loop writing every sum was not (too many
-            # arrays for the compiler's overlap checks: measured, the step's part of a
-            # sample at N = 20 went from 65 to 24-27 ns a trial in a standalone copy)
-            for j in range(core):
-                a0, f0 = form.inputs[REGIME_SLIP, 0, j, 0], form.inputs[REGIME_SLIP, 0, j, 1]
-                l0, d0 = form.lower[REGIME_SLIP, 0, j], form.diagonal[REGIME_SLIP, 0, j]
-                u0 = form.upper[REGIME_SLIP, 0, j]
-                below, here, above, out = q[j], q[j + 1], q[j + 2], trial[j + 1]
-                for t in range(n_trials):
-                    out[t] = a0 * applied[t] + f0 * sliding[t] + l0 * below[t] \
-                        + d0 * here[t] + u0 * above[t]
-            for j in range(core):
-                x0 = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j]
-                w0 = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j]
-                out = trial[j + 1]
-                for t in range(n_trials):
-                    sum_x1[t] += x0 * out[t]
-                    sum_v1[t] += w0 * out[t]
-            for j in range(core):
-                g0 = form.outputs[REGIME_SLIP, OUT_LOAD_POSITION, j]
-                b0 = form.divergence_bound[REGIME_SLIP, j]
-                out = trial[j + 1]
-                for t in range(n_trials):
-                    sum_load[t] += g0 * out[t]
-                    sum_bound[t] += b0 * abs(out[t])
-            for j in range(core):
-                r0 = lane_weighted[REGIME_SLIP, j]
-                read = q[j + 1] if has_filter else trial[j + 1]  # filtered: from the start
-                for t in range(n_trials):
-                    next_sum[t] += r0[t] * read[t]
-        else:  # some trial stuck: each regime's coefficient chosen per trial by a select,
-            # in the same passes as above
+            # every trial slipping: the slipping regime's coefficients, no select
+            _step_in_regime(form, REGIME_SLIP, q, trial, applied, sliding)
+            _read_motor(form, trial, sum_x1, sum_v1)
+            _read_load_and_bound(form, REGIME_SLIP, trial, sum_load, sum_bound)
+            _read_weighted(lane_weighted[REGIME_SLIP], q if has_filter else trial, next_sum)
+        elif all_stuck:
+            # every trial stuck (a settled batch): the stuck regime's, no select; a stuck
+            # motor's position and velocity are never read from the modes
+            _step_in_regime(form, REGIME_STUCK, q, trial, applied, sliding)
+            _read_load_and_bound(form, REGIME_STUCK, trial, sum_load, sum_bound)
+            _read_weighted(lane_weighted[REGIME_STUCK], q if has_filter else trial, next_sum)
+            _read_break_away(form, trial, sum_x2, sum_v2, sum_force)
+        else:  # some trials stuck: each regime's coefficient chosen per trial by a select,
+            # in the same passes
             for j in range(core):
                 a_s, a_p = form.inputs[REGIME_STUCK, 0, j, 0], form.inputs[REGIME_SLIP, 0, j, 0]
                 f_s, f_p = form.inputs[REGIME_STUCK, 0, j, 1], form.inputs[REGIME_SLIP, 0, j, 1]
@@ -321,13 +302,7 @@ def run_lockstep_modal(z0, direction0, n_samples, period, segments, kind, params
                         + (u_s if s else u_p) * above[t]
             # the motor's position and velocity are read for the slipping trials only (a
             # stuck motor stays where it stuck, at rest): the slipping rows, no select
-            for j in range(core):
-                x0 = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j]
-                w0 = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j]
-                out = trial[j + 1]
-                for t in range(n_trials):
-                    sum_x1[t] += x0 * out[t]
-                    sum_v1[t] += w0 * out[t]
+            _read_motor(form, trial, sum_x1, sum_v1)
             for j in range(core):
                 ol_s = form.outputs[REGIME_STUCK, OUT_LOAD_POSITION, j]
                 ol_p = form.outputs[REGIME_SLIP, OUT_LOAD_POSITION, j]
@@ -444,3 +419,72 @@ def run_lockstep_modal(z0, direction0, n_samples, period, segments, kind, params
                                over_motor[t], over_load[t], squared_error[t], max_force[t],
                                stop_sample[t], origin + y[OUT_MOTOR_POSITION, t] - target,
                                origin + y[OUT_LOAD_POSITION, t] - target, supervision[t])
+
+
+# The modal step's passes, over every trial of the chunk. Each loop reads or writes few
+# arrays, so that it is vectorised: one loop writing the step and every sum was not (too
+# many arrays for the compiler's overlap checks; measured at N = 20, the step's part of a
+# sample went from 65 to 24-27 ns a trial in a standalone copy). Every sum is added in
+# the modes' order.
+@numba.njit(cache=True, error_model="numpy", nogil=True, fastmath=FASTMATH)
+def _step_in_regime(form, regime, q, trial, applied, sliding):
+    """trial = the step of every trial from q, all in ``regime`` (one pass a mode)."""
+    n_trials = applied.shape[0]
+    for j in range(trial.shape[0] - 2):
+        a0, f0 = form.inputs[regime, 0, j, 0], form.inputs[regime, 0, j, 1]
+        l0, d0, u0 = form.lower[regime, 0, j], form.diagonal[regime, 0, j], \
+            form.upper[regime, 0, j]
+        below, here, above, out = q[j], q[j + 1], q[j + 2], trial[j + 1]
+        for t in range(n_trials):
+            out[t] = a0 * applied[t] + f0 * sliding[t] + l0 * below[t] + d0 * here[t] \
+                + u0 * above[t]
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True, fastmath=FASTMATH)
+def _read_motor(form, trial, sum_x1, sum_v1):
+    """The motor's position and velocity from the slipping modes (read for slipping
+    trials only)."""
+    for j in range(trial.shape[0] - 2):
+        x0 = form.outputs[REGIME_SLIP, OUT_MOTOR_POSITION, j]
+        w0 = form.outputs[REGIME_SLIP, OUT_MOTOR_VELOCITY, j]
+        out = trial[j + 1]
+        for t in range(sum_x1.shape[0]):
+            sum_x1[t] += x0 * out[t]
+            sum_v1[t] += w0 * out[t]
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True, fastmath=FASTMATH)
+def _read_load_and_bound(form, regime, trial, sum_load, sum_bound):
+    """The load's position and the divergence bound, every trial in ``regime``."""
+    for j in range(trial.shape[0] - 2):
+        g0 = form.outputs[regime, OUT_LOAD_POSITION, j]
+        b0 = form.divergence_bound[regime, j]
+        out = trial[j + 1]
+        for t in range(sum_load.shape[0]):
+            sum_load[t] += g0 * out[t]
+            sum_bound[t] += b0 * abs(out[t])
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True, fastmath=FASTMATH)
+def _read_weighted(weights, modes, next_sum):
+    """The AF law's next readings: each trial's weighted row (``weights (nz, T)``) times
+    ``modes`` (the step's end, or its start with filters)."""
+    for j in range(weights.shape[0]):
+        row, read = weights[j], modes[j + 1]
+        for t in range(next_sum.shape[0]):
+            next_sum[t] += row[t] * read[t]
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True, fastmath=FASTMATH)
+def _read_break_away(form, trial, sum_x2, sum_v2, sum_force):
+    """What the break-away test reads, every trial stuck: the second mass and the
+    drive's force from the stuck modes."""
+    for j in range(trial.shape[0] - 2):
+        ox2 = form.outputs[REGIME_STUCK, OUT_SECOND_POSITION, j]
+        ov2 = form.outputs[REGIME_STUCK, OUT_SECOND_VELOCITY, j]
+        of = form.outputs[REGIME_STUCK, OUT_DRIVE_FORCE, j]
+        out = trial[j + 1]
+        for t in range(sum_x2.shape[0]):
+            sum_x2[t] += ox2 * out[t]
+            sum_v2[t] += ov2 * out[t]
+            sum_force[t] += of * out[t]
