@@ -818,7 +818,7 @@ def simulate_batch(
     (:mod:`cmmsd.sim.lockstep`), split over numba's threads; the metrics are bit for
     bit the same as one trial at a time (``lockstep=False``, and any other chunk). Such a
     chunk stepped in modes runs in lockstep in its modes (:mod:`cmmsd.sim.lockstep_modal`;
-    at N = 20, 0.45-0.47x the time of one modal trial at a time in
+    at N = 20, 0.31-0.47x the time of one modal trial at a time in
     ``bench/long_chains.py``): equal to one modal trial at a time to rounding (its sums
     over the modes in the modes' order; tested to 1e-8 relative), not bit for bit.
 
