@@ -463,16 +463,41 @@ def simulate_in_modes(
     form = _modal_form(*key, nz)
     if isinstance(form, str):
         raise SimulationError("chain", "no accurate modal form", f"must decompose: {form}")
-    phi, gamma = (np.array(table) for table in _tables(*key, FRICTION_LEVELS, nz))
+    trace, metrics, target, _, _ = _run_in_modes(
+        chain, controller, kind, params, reference, n_samples, ts, friction, sensors,
+        actuator, rng, z0, direction0, None, supervision, form, modal.N_OUTPUTS)
+    positions = trace[:, [modal.OUT_MOTOR_POSITION, modal.OUT_SECOND_POSITION,
+                          modal.OUT_LOAD_POSITION]] + target  # the trace is target-relative
+    return ModalTrace(positions[:, 0], positions[:, 1], trace[:, modal.OUT_MOTOR_VELOCITY],
+                      trace[:, modal.OUT_SECOND_VELOCITY], trace[:, modal.OUT_DRIVE_FORCE],
+                      positions[:, 2],
+                      {name: float(metrics[i]) for i, name in enumerate(METRIC_NAMES)})
+
+
+def _run_in_modes(chain, controller, kind, params, reference, n_samples, ts, friction,
+                  sensors, actuator, rng, z0, direction0, feedforward, supervision, form,
+                  columns: int):
+    """``modal.run_trial_modal`` of one checked trial with a trace of ``columns`` per
+    sample (``N_OUTPUTS``: the outputs; ``TRACE_MODES + core``: the full trace), the noise
+    drawn from ``rng`` as :func:`simulate` draws it. Returns (trace, metrics, target,
+    accelerometer noise, force noise); raises for a trial that diverged."""
+    n = chain.n_masses
+    phi, gamma = (np.array(table) for table in _tables(
+        chain.masses, chain.stiffnesses, chain.dampings, friction.viscous,
+        actuator.current_loop_time_constant, _filter_rate(sensors), ts, FRICTION_LEVELS,
+        z0.shape[0]))
     segments = _segments(reference, 0.0)
     accelerometer_noise, force_noise = np.empty((n_samples, n - 1)), np.empty(n_samples)
     _fill_noise(sensors, rng, accelerometer_noise, force_noise)
     target, start = float(segments[-1, 1]), float(segments[0, 1])
-    trace = np.empty((n_samples, modal.N_OUTPUTS))
+    trace = np.empty((n_samples, columns))
     metrics = np.empty(kernels.N_METRICS)
     status, stop = modal.run_trial_modal(
         z0, direction0, n_samples, ts, segments,
-        kernels.Controller(kind, params, np.empty(0), np.empty(0),
+        kernels.Controller(kind, params, np.empty(0), np.empty(0) if feedforward is None
+                           else np.ascontiguousarray(finite_array(
+                               "feedforward", feedforward, SimulationError,
+                               shape=(n_samples,))),
                            *_supervision_fields(supervision)),
         kernels.Plant(phi, gamma, np.array(chain.masses), np.array(chain.stiffnesses),
                       np.array(chain.dampings), np.array(chain.hardening), friction.viscous,
@@ -485,12 +510,7 @@ def simulate_in_modes(
                          excursion_bound(segments, z0[:n], start)),
         form, trace, metrics)
     _raise_for_status(status, stop, ts, controller, None, None)
-    positions = trace[:, [modal.OUT_MOTOR_POSITION, modal.OUT_SECOND_POSITION,
-                          modal.OUT_LOAD_POSITION]] + target  # the trace is target-relative
-    return ModalTrace(positions[:, 0], positions[:, 1], trace[:, modal.OUT_MOTOR_VELOCITY],
-                      trace[:, modal.OUT_SECOND_VELOCITY], trace[:, modal.OUT_DRIVE_FORCE],
-                      positions[:, 2],
-                      {name: float(metrics[i]) for i, name in enumerate(METRIC_NAMES)})
+    return trace, metrics, target, accelerometer_noise, force_noise
 
 
 def _why_not_in_modes(chain, open_loop, parameter_map, sensors, encoder_dropout,
@@ -523,33 +543,10 @@ def _trial_in_modes(chain, controller, kind, params, reference, n_samples, ts, f
     n = chain.n_masses
     lag = actuator.current_loop_time_constant
     core = form.to_state.shape[-1]
-    phi, gamma = (np.array(table) for table in _tables(
-        chain.masses, chain.stiffnesses, chain.dampings, friction.viscous, lag,
-        _filter_rate(sensors), ts, FRICTION_LEVELS, core))
-    segments = _segments(reference, 0.0)
-    accelerometer_noise, force_noise = np.empty((n_samples, n - 1)), np.empty(n_samples)
-    _fill_noise(sensors, rng, accelerometer_noise, force_noise)
-    target, start = float(segments[-1, 1]), float(segments[0, 1])
-    trace = np.empty((n_samples, modal.TRACE_MODES + core))
-    metrics = np.empty(kernels.N_METRICS)
-    status, stop = modal.run_trial_modal(
-        z0, direction0, n_samples, ts, segments,
-        kernels.Controller(kind, params, np.empty(0), np.empty(0) if feedforward is None
-                           else np.ascontiguousarray(finite_array(
-                               "feedforward", feedforward, SimulationError,
-                               shape=(n_samples,))),
-                           *_supervision_fields(supervision)),
-        kernels.Plant(phi, gamma, np.array(chain.masses), np.array(chain.stiffnesses),
-                      np.array(chain.dampings), np.array(chain.hardening), friction.viscous,
-                      friction.coulomb, friction.static, FRICTION_LEVELS, 1),
-        _drive_record(kernels, actuator),
-        kernels.Sensing(sensors.encoder_resolution, sensors.accelerometer_bias,
-                        _filter_rate(sensors), accelerometer_noise, force_noise,
-                        np.empty(0, dtype=np.bool_)),
-        kernels.Settling(target, start, RISE_TOLERANCE, CYCLE_TOLERANCE,
-                         excursion_bound(segments, z0[:n], start)),
-        form, trace, metrics)
-    _raise_for_status(status, stop, ts, controller, None, None)
+    trace, metrics, target, accelerometer_noise, force_noise = _run_in_modes(
+        chain, controller, kind, params, reference, n_samples, ts, friction, sensors,
+        actuator, rng, z0, direction0, feedforward, supervision, form,
+        modal.TRACE_MODES + core)
     # the state at every t_k from its regime's modes, positions back from the target
     regime = trace[:, modal.TRACE_REGIME]
     modes = trace[:, modal.TRACE_MODES:]
