@@ -300,7 +300,9 @@ def simulate(
             the reference engine's and ``simulate_batch(step="dense")``'s. ``"modal"``:
             in the chain's modes, as ``simulate_batch(step="modal")`` steps it, every
             signal rebuilt from the modes at each t_k: equal to the dense step's to
-            rounding, not bit for bit (tested); for a linear chain under feedback,
+            rounding, not bit for bit (tested; where rounding decides a tie, such as a
+            motor creeping at 1e-14 m/s against exactly its Coulomb force, the two may
+            stick at different samples); for a linear chain under feedback,
             without a parameter map, accelerometer filter or encoder dropout, in the
             compiled engine, else refused. ``"auto"`` (default): the dense step. Measured
             (``bench/long_chains.py``), the modes with every signal rebuilt are faster
