@@ -407,8 +407,9 @@ def _closed_loops(ad: np.ndarray, bd: np.ndarray, c: np.ndarray,
     a[:, n_p:, n_p:] = law.a
     b = np.zeros((p, n_p + n_c, 1))
     b[:, :n_p] = bd
-    feedback = -1.0 * np.concatenate((law.d[:, :n] @ c,
-                                      np.broadcast_to(law.c, (p,) + law.c.shape)), axis=2)
+    feedback = np.empty((p, law.c.shape[0], n_p + n_c))  # -(D C, C_law), filled in place
+    np.negative(law.d[:, :n] @ c, out=feedback[:, :, :n_p])
+    np.negative(law.c, out=feedback[:, :, n_p:])
     return a - b @ feedback
 
 

@@ -677,8 +677,9 @@ def excursion_bound(segments: np.ndarray, positions0: np.ndarray, start: float) 
     positions. No stable loop on a machine axis gets there; an unstable one would
     otherwise return positions kilometres off a millimetre move as if they were data."""
     references = segments[..., 1]
+    # the initial positions are few (one per mass): a Python max, the same numbers
     span = max(float(np.max(references) - np.min(references)),
-               float(np.max(np.abs(positions0 - start))) if positions0.size else 0.0)
+               max(abs(float(x) - start) for x in positions0) if positions0.size else 0.0)
     return 1.0 + EXCURSION_FACTOR * span
 
 
