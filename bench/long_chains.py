@@ -136,15 +136,15 @@ def single_trials(repeats: int) -> None:
         for label, make, friction in cases:
             chain = make(n)
             controller = AccelerationFeedback.from_bandwidth(chain.masses, 2 * np.pi * 10)
-            best: dict[str, float] = {}
-            for step in ("modal", "auto") * (repeats + 1):  # the first pair warms up
+            for step in ("modal", "auto"):  # compiled, the decomposition cached
+                simulate(chain, controller, MOVE, N_SAMPLES, friction=friction, step=step)
+            best = {"modal": float("inf"), "auto": float("inf")}
+            for step in ("modal", "auto") * repeats:
                 start = time.perf_counter()
                 trial = simulate(chain, controller, MOVE, N_SAMPLES, friction=friction,
                                  step=step)
-                elapsed = time.perf_counter() - start
+                best[step] = min(best[step], time.perf_counter() - start)
                 assert trial.in_modes == (step == "modal")
-                key = step if step + " warm" in best else step + " warm"
-                best[key] = min(best.get(key, elapsed), elapsed)
             new = Chain(tuple(m * 1.0001 for m in chain.masses), chain.stiffnesses,
                         chain.dampings)  # not in the cache: the decomposition is paid
             start = time.perf_counter()

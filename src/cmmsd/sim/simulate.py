@@ -305,16 +305,16 @@ def simulate(
             stick at different samples); for a linear chain under feedback,
             without a parameter map, accelerometer filter or encoder dropout, in the
             compiled engine, else refused. ``"auto"`` (default): the dense step. Measured
-            (``bench/long_chains.py``), the modes with every signal rebuilt are faster
-            only where friction events fill most samples (a chattering stick-slip,
-            2-4.7x at N = 8-20), slower elsewhere (0.5-0.9x: rebuilding every signal
-            costs what the dense step costs), and whether a trial chatters is not known
-            before it runs; so only ``"modal"`` chooses them. ``Trial.in_modes`` says
-            which ran.
+            (``bench/long_chains.py``, 10^4 samples, five runs), the modes with every
+            signal rebuilt are slower at N = 8 (0.50-0.94x: rebuilding every signal
+            costs about what the dense step costs) and faster at N = 20 (1.12-1.83x, and
+            2.50-3.17x on a chattering stick-slip chain), but a new plant's
+            decomposition (7-111 ms) costs more than such a trial; so only ``"modal"``
+            chooses them. ``Trial.in_modes`` says which ran.
     """
     if engine not in ("compiled", "reference"):
         raise SimulationError("engine", engine, "must be 'compiled' or 'reference'")
-    if not isinstance(step, str) or step not in ("auto", "dense", "modal"):
+    if step not in ("auto", "dense", "modal"):
         raise SimulationError("step", step, "must be 'auto', 'dense' or 'modal'")
     n_samples, n, kind, params, open_loop, nz, z0, direction0 = _trial_inputs(
         chain, controller, reference, n_samples, friction, sensors, actuator, rng,
